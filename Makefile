@@ -1,0 +1,32 @@
+# Two entry points that work on a fresh machine with only Python 3.11+:
+#   make demo   -> virtual environment, install, run the demo (writes demo.png)
+#   make test   -> virtual environment, install with test extras, run the test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench bench-peers clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/biased-mppi demo --out demo.png
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2
+
+bench: $(STAMP)
+	$(BIN)/biased-mppi bench
+
+bench-peers: $(STAMP)
+	bash benchmarks/peers.sh
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis build src/*.egg-info

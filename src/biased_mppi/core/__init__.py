@@ -1,0 +1,12 @@
+"""The controller core: configuration, proposals, weighting, temperature rules, noise."""
+
+from biased_mppi.core.config import MPPIConfig
+from biased_mppi.core.controller import Controller, ControllerState, StepInfo
+from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
+from biased_mppi.core.temperature import EtaBand, FixedTemperature
+from biased_mppi.core.weighting import classic_control_cost, normalized_weights, sanitize_costs
+
+__all__ = [
+    "MPPIConfig", "Controller", "ControllerState", "StepInfo", "FeedbackPolicy", "OpenLoop", "constant",
+    "EtaBand", "FixedTemperature", "classic_control_cost", "normalized_weights", "sanitize_costs",
+]

@@ -1,0 +1,182 @@
+"""The controller's configuration: static, immutable, validated when it is built.
+
+Notation (used in every docstring of ``biased_mppi.core``):
+  T  horizon (number of inputs in a plan)      K  total samples per step
+  J  ancillary controllers (one sample each)   n  state dimension      m  input dimension
+  Sigma_s  sampling covariance [m, m]          Sigma  natural covariance (classic weighting only)
+  lambda   temperature                         eta  weight normaliser, sum_k exp(-(S_k - min S)/lambda)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+import jax
+import numpy as np
+
+from biased_mppi.core.noise import NOISE_GENERATORS
+from biased_mppi.core.temperature import EtaBand, FixedTemperature, TemperatureRule
+
+__all__ = ["MPPIConfig", "Weighting", "ShiftFill"]
+
+Weighting = Literal["biased", "classic"]
+ShiftFill = Literal["repeat", "zero"]
+
+
+def _as_cov(value, m: int, what: str) -> np.ndarray:
+    """A scalar, [m] diagonal or [m, m] covariance as a validated [m, m] float64 matrix."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        cov = np.eye(m) * float(arr)
+    elif arr.shape == (m,):
+        cov = np.diag(arr)
+    elif arr.shape == (m, m):
+        cov = arr
+    else:
+        raise ValueError(
+            f"{what} must be a scalar, a length-{m} diagonal or an {m}x{m} matrix "
+            f"(control_dim={m}); got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(cov)):
+        raise ValueError(f"{what} contains NaN or inf")
+    if not np.allclose(cov, cov.T, atol=1e-12 * max(1.0, np.abs(cov).max())):
+        raise ValueError(f"{what} must be symmetric")
+    eig = np.linalg.eigvalsh(cov)
+    if eig.min() <= 0:
+        raise ValueError(
+            f"{what} must be positive definite (every variance > 0); smallest eigenvalue is {eig.min():.3g}"
+        )
+    return cov
+
+
+def _as_bound(value, m: int, fill: float, what: str) -> np.ndarray:
+    if value is None:
+        return np.full(m, fill)
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(m, float(arr))
+    if arr.shape != (m,):
+        raise ValueError(f"{what} must be a scalar or have shape ({m},) (control_dim={m}); got {arr.shape}")
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{what} contains NaN")
+    return arr
+
+
+@dataclasses.dataclass(frozen=True)
+class MPPIConfig:
+    """Static settings of one controller. Everything here fixes shapes or branches, so changing it
+    recompiles; the temperature and the plan live in the state instead.
+
+    Attributes:
+      horizon: T, inputs per plan.
+      num_samples: K, all samples per step, ancillary ones included (K >= J + 1).
+      state_dim: n.   control_dim: m.
+      noise_cov: Sigma_s, the sampling covariance: scalar, [m] diagonal or [m, m].
+      lower, upper: input bounds, scalars or [m] (None: unbounded). Samples are clipped to them before
+        the rollout, and the clipped sequences are averaged.
+      temperature: the initial lambda (> 0). The authors use 0.1 everywhere.
+      temperature_rule: ``FixedTemperature()`` or ``EtaBand(eta_min, eta_max, ...)``.
+      weighting: ``"biased"`` (paper: w ~ exp(-S/lambda), no importance term, right for any mix of
+        proposals) or ``"classic"`` (information-theoretic MPPI, see ``core.weighting``).
+      natural_cov: Sigma for ``"classic"``; None means Sigma = Sigma_s.
+      shift_fill: how the plan's last input is filled after the one-step shift: ``"repeat"`` the last
+        input, ``"zero"`` (zeros clipped into the bounds), or a length-m value.
+      include_plan: the un-perturbed shifted plan is one of the K samples (sample J).
+      noise: ``"hash"`` (fast counter-based, default) or ``"jax"`` (``jax.random.normal``).
+      dtype: ``"float32"`` (default) or ``"float64"`` (needs ``jax_enable_x64``).
+      record_samples: also return every sampled input sequence and state rollout in the step info
+        ([K, T, m] and [K, T + 1, n]); off by default, they are large.
+      plan_states: roll the new plan out once more and return its state trajectory [T + 1, n].
+    """
+
+    horizon: int
+    num_samples: int
+    state_dim: int
+    control_dim: int
+    noise_cov: float | tuple | np.ndarray = 1.0
+    lower: float | tuple | np.ndarray | None = None
+    upper: float | tuple | np.ndarray | None = None
+    temperature: float = 0.1
+    temperature_rule: TemperatureRule = dataclasses.field(default_factory=FixedTemperature)
+    weighting: Weighting = "biased"
+    natural_cov: float | tuple | np.ndarray | None = None
+    shift_fill: ShiftFill | tuple | np.ndarray = "repeat"
+    include_plan: bool = True
+    noise: str = "hash"
+    dtype: Literal["float32", "float64"] = "float32"
+    record_samples: bool = False
+    plan_states: bool = True
+
+    def __post_init__(self):
+        for name in ("horizon", "num_samples", "state_dim", "control_dim"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"MPPIConfig.{name} must be a positive integer, got {v!r}")
+        m = int(self.control_dim)
+        cov = _as_cov(self.noise_cov, m, "noise_cov (Sigma_s)")
+        nat = cov if self.natural_cov is None else _as_cov(self.natural_cov, m, "natural_cov (Sigma)")
+        lo = _as_bound(self.lower, m, -np.inf, "lower")
+        hi = _as_bound(self.upper, m, np.inf, "upper")
+        if np.any(lo > hi):
+            i = int(np.argmax(lo > hi))
+            raise ValueError(f"lower bound {lo[i]} is above upper bound {hi[i]} for input {i}; swap them")
+        if not (isinstance(self.temperature, (int, float)) and math.isfinite(self.temperature)
+                and self.temperature > 0):
+            raise ValueError(f"temperature (lambda) must be a finite number > 0, got {self.temperature!r}")
+        if not isinstance(self.temperature_rule, (FixedTemperature, EtaBand)):
+            raise ValueError("temperature_rule must be FixedTemperature() or EtaBand(...)")
+        self.temperature_rule.validate()
+        if self.weighting not in ("biased", "classic"):
+            raise ValueError(f"weighting must be 'biased' or 'classic', got {self.weighting!r}")
+        if self.natural_cov is not None and self.weighting != "classic":
+            raise ValueError("natural_cov only matters for weighting='classic'; remove it or switch weighting")
+        if isinstance(self.shift_fill, str):
+            if self.shift_fill not in ("repeat", "zero"):
+                raise ValueError(f"shift_fill must be 'repeat', 'zero' or a length-{m} value, got {self.shift_fill!r}")
+            fill = None
+        else:
+            fill = _as_bound(self.shift_fill, m, 0.0, "shift_fill")
+            if not np.all(np.isfinite(fill)):
+                raise ValueError("shift_fill must be finite")
+        if self.noise not in NOISE_GENERATORS:
+            raise ValueError(f"noise must be one of {NOISE_GENERATORS}, got {self.noise!r}")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        if self.dtype == "float64" and not jax.config.jax_enable_x64:
+            raise ValueError(
+                "dtype='float64' needs 64-bit JAX: call jax.config.update('jax_enable_x64', True) first"
+            )
+        # Derived arrays, cached on the frozen instance (float64 NumPy; cast when used).
+        object.__setattr__(self, "_sampling_cov", cov)
+        object.__setattr__(self, "_natural_cov", nat)
+        object.__setattr__(self, "_lower", lo)
+        object.__setattr__(self, "_upper", hi)
+        object.__setattr__(self, "_fill", fill)
+
+    # Hashing by identity keeps the config usable as a static jit argument despite array fields.
+    __hash__ = object.__hash__
+
+    def __eq__(self, other):
+        return self is other
+
+    @property
+    def sampling_cov(self) -> np.ndarray:
+        """Sigma_s as [m, m]."""
+        return self._sampling_cov
+
+    @property
+    def natural_cov_matrix(self) -> np.ndarray:
+        """Sigma as [m, m] (equals Sigma_s unless natural_cov was given)."""
+        return self._natural_cov
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower [m], upper [m]); -inf / +inf where unbounded."""
+        return self._lower, self._upper
+
+    @property
+    def fill_value(self) -> np.ndarray | None:
+        """The constant shift fill [m], or None for 'repeat' / 'zero'."""
+        return self._fill

@@ -1,0 +1,365 @@
+"""The Biased-MPPI controller: ``init`` and a pure ``step`` that jit, vmap and scan.
+
+One step (paper Sec. III, notes in ``config``):
+  1. K input sequences: J from the ancillary controllers (samples 0..J-1, in the given order), the
+     un-perturbed shifted plan (sample J, if ``include_plan``) and Gaussian perturbations
+     V ~ N(U, Sigma_s) of the plan U for the rest. All are clipped to the bounds.
+  2. One batched rollout through the model, feedback policies evaluated on their own rollout's state
+     at every horizon step; S_k = sum_t running_cost(x_{t+1}, u_t, t) + terminal_cost(x_T).
+  3. Weights (``core.weighting``), new plan U* = sum_k w_k V_k (the clipped, actually applied
+     sequences); apply U*[0]; lambda follows the temperature rule; the plan is shifted one step.
+
+Conventions: the model is ``dynamics(x, u, params) -> x_next`` for one state x [n] and input u [m];
+``running_cost(x_next, u, t, params) -> scalar`` is charged on the state that u_t leads to (t is
+0..T-1); ``terminal_cost(x_T, params) -> scalar`` is optional. The library vectorises them over
+samples (internally states are [n, K], samples last, which is ~2x faster on the CPU than [K, n]).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi.core.config import MPPIConfig
+from biased_mppi.core.noise import standard_normal
+from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
+from biased_mppi.core.weighting import classic_control_cost, normalized_weights, sanitize_costs
+
+__all__ = ["Controller", "ControllerState", "StepInfo"]
+
+Dynamics = Callable[[Any, Any, Any], Any]
+RunningCost = Callable[[Any, Any, Any, Any], Any]
+TerminalCost = Callable[[Any, Any], Any]
+
+
+class ControllerState(NamedTuple):
+    """What carries from one step to the next (a pytree; vmap it for many controllers).
+
+    plan: [T, m] the shifted plan, mean of the next step's Gaussian samples.
+    temperature: [] lambda for the next step.
+    key: PRNG key, split once per step.
+    step: [] int32, number of steps taken.
+    """
+
+    plan: jax.Array
+    temperature: jax.Array
+    key: jax.Array
+    step: jax.Array
+
+
+class StepInfo(NamedTuple):
+    """What one step saw and decided (returned, never stored).
+
+    costs: [K] S_k, the rollout costs (NaN already turned into +inf).
+    control_costs: [K] the classic weighting's control-cost term (zeros for 'biased').
+    weights: [K] non-negative, summing to 1 (all zero on fallback).
+    eta: [] the weight normaliser, sum_k exp(-(S_k - min S)/lambda) (0 on fallback).
+    temperature: [] the lambda these weights used.
+    best_index: [] int32, the sample with the lowest (weighting) cost.
+    sources: [K] int32, which proposal each sample came from: an index into
+      ``Controller.source_names`` (the ancillary names, then 'plan', then 'gaussian').
+    shares: [P] the total weight of each source (P = len(source_names)); shares[:J] is each ancillary
+      controller's influence on the new plan.
+    plan: [T, m] the new (un-shifted) plan; plan[0] is the applied input.
+    planned_states: [T + 1, n] the new plan rolled out from x (None if ``plan_states`` is off).
+    fallback: [] bool, True when every cost was infinite and the previous plan was kept.
+    sampled_controls: [K, T, m] the clipped sequences (None unless ``record_samples``).
+    sampled_states: [K, T + 1, n] their rollouts (None unless ``record_samples``).
+    """
+
+    costs: jax.Array
+    control_costs: jax.Array
+    weights: jax.Array
+    eta: jax.Array
+    temperature: jax.Array
+    best_index: jax.Array
+    sources: jax.Array
+    shares: jax.Array
+    plan: jax.Array
+    planned_states: jax.Array | None
+    fallback: jax.Array
+    sampled_controls: jax.Array | None
+    sampled_states: jax.Array | None
+
+
+def _is_tracer(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Controller:
+    """A Biased-MPPI (or classic MPPI) controller for one model and cost.
+
+    Args:
+      config: the static settings (``MPPIConfig``).
+      dynamics: ``f(x [n], u [m], params) -> x_next [n]``.
+      running_cost: ``c(x_next [n], u [m], t, params) -> []``.
+      terminal_cost: optional ``phi(x_T [n], params) -> []``.
+      ancillary: the J ancillary controllers (``FeedbackPolicy`` / ``OpenLoop``), one sample each.
+
+    Use: ``state = ctrl.init(key)``; ``u, state, info = ctrl.step(state, x, params)``. ``step`` is
+    pure; called eagerly it checks x and runs a cached jit-compiled step; inside ``jax.jit``,
+    ``jax.vmap`` or ``lax.scan`` it traces like any JAX function.
+    """
+
+    config: MPPIConfig
+    dynamics: Dynamics
+    running_cost: RunningCost
+    terminal_cost: TerminalCost | None = None
+    ancillary: Sequence[FeedbackPolicy | OpenLoop] = ()
+
+    def __post_init__(self):
+        cfg = self.config
+        if not isinstance(cfg, MPPIConfig):
+            raise TypeError("config must be an MPPIConfig")
+        for name in ("dynamics", "running_cost"):
+            if not callable(getattr(self, name)):
+                raise TypeError(f"{name} must be callable")
+        if self.terminal_cost is not None and not callable(self.terminal_cost):
+            raise TypeError("terminal_cost must be callable or None")
+        anc = tuple(self.ancillary)
+        for a in anc:
+            if not isinstance(a, (FeedbackPolicy, OpenLoop)):
+                raise TypeError(f"ancillary controllers must be FeedbackPolicy or OpenLoop, got {type(a).__name__}")
+        names = [a.name for a in anc]
+        if len(set(names)) != len(names) or {"plan", "gaussian"} & set(names):
+            raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian': {names}")
+        j = len(anc)
+        if cfg.num_samples < j + 1:
+            raise ValueError(
+                f"num_samples K={cfg.num_samples} is too small for {j} ancillary controllers: "
+                f"K must be at least J + 1 = {j + 1} (one sample each, plus at least one around the plan)"
+            )
+        object.__setattr__(self, "ancillary", anc)
+        sources = list(range(j))
+        source_names = names[:]
+        if cfg.include_plan:
+            source_names.append("plan")
+            sources.append(j)
+        source_names.append("gaussian")
+        sources += [len(source_names) - 1] * (cfg.num_samples - len(sources))
+        object.__setattr__(self, "source_names", tuple(source_names))
+        object.__setattr__(self, "_sources", np.asarray(sources, dtype=np.int32))
+        object.__setattr__(self, "_jit_step", jax.jit(self._step))
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def num_ancillary(self) -> int:
+        """J."""
+        return len(self.ancillary)
+
+    def init(self, key, plan=None) -> ControllerState:
+        """The initial state. key: a PRNG key; plan: optional [T, m] warm start (default zeros,
+        clipped into the bounds)."""
+        cfg = self.config
+        dtype = jnp.dtype(cfg.dtype)
+        lo, hi = cfg.bounds
+        shape = (cfg.horizon, cfg.control_dim)
+        if plan is None:
+            plan = np.clip(np.zeros(shape), lo, hi)
+        else:
+            if np.shape(plan) != shape:
+                raise ValueError(f"plan must have shape (T, m) = {shape}, got {np.shape(plan)}")
+            if not _is_tracer(plan) and not np.all(np.isfinite(np.asarray(plan))):
+                raise ValueError("plan contains NaN or inf")
+            plan = jnp.clip(jnp.asarray(plan), lo, hi)
+        key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+        return ControllerState(
+            plan=jnp.asarray(plan, dtype),
+            temperature=jnp.asarray(cfg.temperature, dtype),
+            key=key,
+            step=jnp.zeros((), jnp.int32),
+        )
+
+    def step(self, state: ControllerState, x, params=None):
+        """One control step. x: [n] the current state. Returns (u [m], next state, StepInfo)."""
+        n = self.config.state_dim
+        if np.shape(x) != (n,):
+            raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {np.shape(x)}")
+        if not _is_tracer(x):
+            bad = ~np.isfinite(np.asarray(x, dtype=np.float64))
+            if bad.any():
+                raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {np.asarray(x)}")
+        return self._jit_step(state, x, params)
+
+    # ------------------------------------------------------------------ internals
+    def _check_model(self, x, u, params):
+        n = self.config.state_dim
+        out = jax.eval_shape(self.dynamics, x, u, params)
+        if getattr(out, "shape", None) != (n,):
+            raise ValueError(f"dynamics(x, u, params) must return shape ({n},), got {getattr(out, 'shape', out)}")
+        c = jax.eval_shape(self.running_cost, x, u, jnp.int32(0), params)
+        if getattr(c, "shape", None) != ():
+            raise ValueError(f"running_cost(x, u, t, params) must return a scalar, got shape {getattr(c, 'shape', c)}")
+        if self.terminal_cost is not None:
+            c = jax.eval_shape(self.terminal_cost, x, params)
+            if getattr(c, "shape", None) != ():
+                raise ValueError(f"terminal_cost(x, params) must return a scalar, got shape {getattr(c, 'shape', c)}")
+
+    def _sample_controls(self, key, plan, x, params):
+        """All K clipped sequences [T, m, K] (feedback columns hold placeholders)."""
+        cfg = self.config
+        T, m, K, J = cfg.horizon, cfg.control_dim, cfg.num_samples, self.num_ancillary
+        dtype = plan.dtype
+        columns = []
+        for a in self.ancillary:
+            if isinstance(a, OpenLoop):
+                seq = jnp.asarray(a.sequence(x, params), dtype)
+                if seq.shape not in ((m,), (T, m)):
+                    raise ValueError(f"OpenLoop {a.name!r} must return [m] or [T, m] = {(T, m)}, got {seq.shape}")
+                columns.append(jnp.broadcast_to(seq, (T, m)))
+            else:
+                columns.append(jnp.zeros((T, m), dtype))
+        num_noise = K - J - int(cfg.include_plan)
+        if cfg.include_plan:
+            columns.append(plan)
+        parts = [jnp.stack(columns, axis=-1)] if columns else []
+        if num_noise > 0:
+            z = standard_normal(key, (T, m, num_noise), cfg.noise).astype(dtype)
+            cov = cfg.sampling_cov
+            if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
+                eps = jnp.asarray(np.sqrt(np.diag(cov)), dtype)[None, :, None] * z
+            else:
+                chol = jnp.asarray(np.linalg.cholesky(cov), dtype)
+                eps = jnp.einsum("ij,tjk->tik", chol, z)
+            parts.append(plan[:, :, None] + eps)
+        controls = jnp.concatenate(parts, axis=-1)
+        lo, hi = cfg.bounds
+        return jnp.clip(controls, jnp.asarray(lo, dtype)[None, :, None], jnp.asarray(hi, dtype)[None, :, None])
+
+    def _rollout(self, x, controls, params):
+        """Batched rollout. controls [T, m, K]. Returns (costs [K], used controls [T, m, K], states
+        [T, n, K] of x_1..x_T or None)."""
+        cfg = self.config
+        T, K = cfg.horizon, cfg.num_samples
+        lo, hi = (jnp.asarray(b, controls.dtype) for b in cfg.bounds)
+        feedback = [(i, a) for i, a in enumerate(self.ancillary) if isinstance(a, FeedbackPolicy)]
+        fb_index = np.asarray([i for i, _ in feedback], dtype=np.int32)
+        f = jax.vmap(self.dynamics, in_axes=(1, 1, None), out_axes=1)
+        c = jax.vmap(self.running_cost, in_axes=(1, 1, None, None))
+        pstates0 = tuple(a.init(x, params) if a.stateful else None for _, a in feedback)
+        n = x.shape[0]
+        # The carry holds the n state components as separate [K] rows, re-stacked for the model and
+        # split again after it. XLA then cancels each slice(concatenate) pair, so the model's
+        # ``jnp.stack`` never materialises; carrying the stacked [n, K] array instead made XLA fuse the
+        # model into a concatenate and recompute shared terms per row (measured: 3-4x slower).
+        rows0 = tuple(jnp.broadcast_to(x[i], (K,)) for i in range(n))
+
+        def body(carry, inputs):
+            rows, pstates, cost = carry
+            states = jnp.stack(rows)  # [n, K]
+            u, t = inputs
+            fb_u, new_pstates = [], []
+            for (i, a), ps in zip(feedback, pstates):
+                if a.stateful:
+                    ui, ps = a.policy(states[:, i], t, params, ps)
+                else:
+                    ui = a.policy(states[:, i], t, params)
+                fb_u.append(jnp.clip(jnp.asarray(ui, u.dtype).reshape(u.shape[0]), lo, hi))
+                new_pstates.append(ps)
+            if feedback:
+                fb_u = jnp.stack(fb_u, axis=-1)  # [m, Jfb]
+                u = u.at[:, fb_index].set(fb_u)
+            nxt = f(states, u, params)
+            cost = cost + c(nxt, u, t, params)
+            out = (fb_u if feedback else None, nxt if cfg.record_samples else None)
+            return (tuple(nxt[i] for i in range(n)), tuple(new_pstates), cost), out
+
+        carry0 = (rows0, pstates0, jnp.zeros((K,), controls.dtype))
+        (final, _, cost), (fb_seq, states) = jax.lax.scan(
+            body, carry0, (controls, jnp.arange(T, dtype=jnp.int32))
+        )
+        if self.terminal_cost is not None:
+            cost = cost + jax.vmap(self.terminal_cost, in_axes=(1, None))(jnp.stack(final), params)
+        if feedback:
+            controls = controls.at[:, :, fb_index].set(fb_seq)
+        return cost, controls, states
+
+    def _plan_rollout(self, x, plan, params):
+        """The plan [T, m] rolled out from x: [T + 1, n] (rows carry, as in ``_rollout``)."""
+        n = x.shape[0]
+
+        def body(rows, u):
+            nxt = self.dynamics(jnp.stack(rows), u, params)
+            return tuple(nxt[i] for i in range(n)), nxt
+
+        _, xs = jax.lax.scan(body, tuple(x[i] for i in range(n)), plan)
+        return jnp.concatenate([x[None], xs], axis=0)
+
+    def _shift(self, plan):
+        cfg = self.config
+        if cfg.fill_value is not None:
+            last = jnp.asarray(cfg.fill_value, plan.dtype)
+        elif cfg.shift_fill == "zero":
+            lo, hi = cfg.bounds
+            last = jnp.asarray(np.clip(np.zeros(cfg.control_dim), lo, hi), plan.dtype)
+        else:
+            last = plan[-1]
+        return jnp.concatenate([plan[1:], last[None]], axis=0)
+
+    def _step(self, state: ControllerState, x, params):
+        cfg = self.config
+        dtype = jnp.dtype(cfg.dtype)
+        x = jnp.asarray(x, dtype)
+        plan = jnp.asarray(state.plan, dtype)
+        if plan.shape != (cfg.horizon, cfg.control_dim):
+            raise ValueError(f"state.plan must have shape {(cfg.horizon, cfg.control_dim)}, got {plan.shape}")
+        temperature = jnp.asarray(state.temperature, dtype)
+        self._check_model(x, plan[0], params)
+
+        key, noise_key = jax.random.split(state.key)
+        controls = self._sample_controls(noise_key, plan, x, params)
+        invalid = jnp.any(jnp.isnan(controls), axis=(0, 1))
+        controls = jnp.where(jnp.isnan(controls), 0.0, controls)
+        costs, controls, states = self._rollout(x, controls, params)
+        costs = jnp.where(invalid, jnp.inf, sanitize_costs(costs))
+
+        if cfg.weighting == "classic":
+            nat = cfg.natural_cov_matrix
+            samp = cfg.sampling_cov
+            nat_p = jnp.asarray(np.linalg.inv(nat), dtype)
+            samp_p = None if np.allclose(nat, samp) else jnp.asarray(np.linalg.inv(samp), dtype)
+            control_costs = classic_control_cost(plan, controls - plan[:, :, None], temperature, nat_p, samp_p)
+            control_costs = jnp.where(jnp.isfinite(costs), control_costs, 0.0)
+        else:
+            control_costs = jnp.zeros_like(costs)
+        total = costs + control_costs
+        weights, eta, ok = normalized_weights(total, temperature)
+        new_plan = jnp.where(ok, jnp.einsum("tmk,k->tm", controls, weights), plan)
+        next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
+
+        sources = jnp.asarray(self._sources)
+        shares = jnp.zeros((len(self.source_names),), dtype).at[sources].add(weights)
+        planned = self._plan_rollout(x, new_plan, params) if cfg.plan_states else None
+        if cfg.record_samples:
+            sampled_controls = jnp.transpose(controls, (2, 0, 1))
+            sampled_states = jnp.concatenate(
+                [jnp.broadcast_to(x[None, :], (cfg.num_samples, 1, x.shape[0])), jnp.transpose(states, (2, 0, 1))],
+                axis=1,
+            )
+        else:
+            sampled_controls = sampled_states = None
+        info = StepInfo(
+            costs=costs,
+            control_costs=control_costs,
+            weights=weights,
+            eta=eta,
+            temperature=temperature,
+            best_index=jnp.argmin(sanitize_costs(total)).astype(jnp.int32),
+            sources=sources,
+            shares=shares,
+            plan=new_plan,
+            planned_states=planned,
+            fallback=~ok,
+            sampled_controls=sampled_controls,
+            sampled_states=sampled_states,
+        )
+        next_state = ControllerState(
+            plan=self._shift(new_plan), temperature=next_temperature, key=key, step=state.step + 1
+        )
+        return new_plan[0], next_state, info

@@ -1,0 +1,66 @@
+"""Sample weights: the one place where costs become a new plan.
+
+Shapes: costs [K]; controls, perturbations [T, m, K] (samples last, the rollout's layout);
+plan [T, m].
+
+Biased-MPPI (paper Sec. III-A):  w_k = exp(-(S_k - min S) / lambda) / eta,
+  eta = sum_k exp(-(S_k - min S) / lambda). No importance-sampling term, whatever the proposal mix.
+
+Classic information-theoretic MPPI (paper eq. "original_weight", Williams et al. 2018): S is
+augmented by the control cost
+  (lambda / 2) sum_t [ u_t' Sigma^-1 u_t + 2 u_t' Sigma^-1 eps_t + eps_t' (Sigma^-1 - Sigma_s^-1) eps_t ]
+with u the plan the samples were drawn around and eps_t = v_t - u_t the perturbation *after*
+clipping. This is -lambda log(p(V) / q_s(V | U)) up to a constant, with p = N(0, Sigma) the base
+measure and q_s = N(U, Sigma_s) the sampling density; for Sigma_s = Sigma the last term vanishes and
+it is exactly the paper's expression. (pytorch_mppi keeps only lambda u' Sigma^-1 eps, jax-mppi uses
+1/2 eps' Sigma^-1 eps without lambda, faran and the authors' code add nothing: see docs.)
+
+Degenerate costs: NaN counts as +inf. If some cost is -inf, the -inf samples share the weight
+equally. If every cost is +inf there are no valid weights: ``ok`` is False, the weights are all zero
+and eta is zero; the controller then falls back to its previous plan.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+__all__ = ["sanitize_costs", "normalized_weights", "classic_control_cost"]
+
+
+def sanitize_costs(costs):
+    """costs [K] with NaN replaced by +inf."""
+    return jnp.where(jnp.isnan(costs), jnp.inf, costs)
+
+
+def normalized_weights(costs, temperature):
+    """(weights [K], eta [], ok []) for costs [K] and a temperature lambda > 0.
+
+    Softmax of -costs / lambda computed after subtracting the minimum, so the best sample has
+    unnormalised weight 1 and eta is in [1, K] whenever ok.
+    """
+    costs = sanitize_costs(costs)
+    ok = jnp.any(costs < jnp.inf)
+    neg_inf = costs == -jnp.inf
+    shifted = jnp.where(jnp.any(neg_inf), jnp.where(neg_inf, 0.0, jnp.inf), costs - jnp.min(costs))
+    shifted = jnp.where(ok, shifted, jnp.inf)
+    unnormalised = jnp.exp(-shifted / temperature)
+    eta = jnp.sum(unnormalised)
+    weights = jnp.where(ok, unnormalised / jnp.where(ok, eta, 1.0), 0.0)
+    return weights, eta, ok
+
+
+def classic_control_cost(plan, perturbations, temperature, natural_precision, sampling_precision):
+    """The information-theoretic control cost [K] (see the module docstring).
+
+    plan [T, m]; perturbations [T, m, K] (clipped sample minus plan); precisions [m, m] are
+    Sigma^-1 and Sigma_s^-1; pass ``sampling_precision=None`` when Sigma_s = Sigma (the
+    eps' (Sigma^-1 - Sigma_s^-1) eps term is then zero and skipped).
+    """
+    pu = plan @ natural_precision.T  # [T, m]: Sigma^-1 u_t
+    quad_u = jnp.sum(plan * pu)  # sum_t u' Sigma^-1 u (the same for every sample)
+    cross = jnp.einsum("tm,tmk->k", pu, perturbations)
+    total = quad_u + 2.0 * cross
+    if sampling_precision is not None:
+        delta = natural_precision - sampling_precision
+        total = total + jnp.einsum("tik,ij,tjk->k", perturbations, delta, perturbations)
+    return 0.5 * temperature * total

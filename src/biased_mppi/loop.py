@@ -1,0 +1,71 @@
+"""Closed loops: a controller driving a plant for a whole episode, as one ``lax.scan``.
+
+The plant may differ from the controller's model (perturbed parameters, a finer integrator); by
+default it is the controller's own ``dynamics``. ``run_episode`` jits, vmaps over seeds or
+controller states, and never leaves JAX.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from biased_mppi.core.controller import Controller, ControllerState
+
+__all__ = ["Episode", "run_episode"]
+
+
+class Episode(NamedTuple):
+    """One closed-loop run of N steps.
+
+    states: [N + 1, n] plant states, x_0 first.
+    controls: [N, m] applied inputs.
+    controller_states: ControllerState with a leading [N] axis: the state *before* each step, so
+      that ``controller.step(index(controller_states, k), states[k])`` replays step k exactly.
+    eta: [N].  temperature: [N] lambda used at each step.  fallback: [N] bool.
+    shares: [N, P] each proposal's share of the weight (``controller.source_names``).
+    best_cost: [N] lowest sample cost of each step.
+    """
+
+    states: jax.Array
+    controls: jax.Array
+    controller_states: ControllerState
+    eta: jax.Array
+    temperature: jax.Array
+    fallback: jax.Array
+    shares: jax.Array
+    best_cost: jax.Array
+
+
+def run_episode(
+    controller: Controller,
+    state: ControllerState,
+    x0,
+    num_steps: int,
+    params: Any = None,
+    plant: Callable | None = None,
+    plant_params: Any = None,
+) -> Episode:
+    """Run ``num_steps`` control steps from x0 [n]; ``plant(x, u, plant_params) -> x_next``."""
+    plant = controller.dynamics if plant is None else plant
+    plant_params = params if plant_params is None else plant_params
+    x0 = jnp.asarray(x0, jnp.dtype(controller.config.dtype))
+
+    def body(carry, _):
+        cstate, x = carry
+        u, next_cstate, info = controller.step(cstate, x, params)
+        x_next = plant(x, u, plant_params).astype(x.dtype)
+        out = (x_next, u, cstate, info.eta, info.temperature, info.fallback, info.shares,
+               jnp.min(info.costs))
+        return (next_cstate, x_next), out
+
+    _, (xs, us, cstates, eta, temp, fallback, shares, best) = jax.lax.scan(
+        body, (state, x0), None, length=num_steps
+    )
+    return Episode(
+        states=jnp.concatenate([x0[None], xs], axis=0), controls=us, controller_states=cstates,
+        eta=eta, temperature=temp, fallback=fallback, shares=shares, best_cost=best,
+    )
