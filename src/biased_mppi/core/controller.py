@@ -185,6 +185,8 @@ class Controller:
             bad = ~np.isfinite(np.asarray(x, dtype=np.float64))
             if bad.any():
                 raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {np.asarray(x)}")
+            # One dtype for every call: a float64 NumPy state must not compile a second version.
+            x = jnp.asarray(x, self.config.dtype)
         return self._jit_step(state, x, params)
 
     # ------------------------------------------------------------------ internals
