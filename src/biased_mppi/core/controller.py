@@ -182,11 +182,17 @@ class Controller:
         if np.shape(x) != (n,):
             raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {np.shape(x)}")
         if not _is_tracer(x):
-            bad = ~np.isfinite(np.asarray(x, dtype=np.float64))
+            # One dtype for every call (a float64 NumPy state must not compile a second version);
+            # NumPy stays NumPy here: jnp.asarray would cost ~30 us per call, more than a small step.
+            dtype = np.dtype(self.config.dtype)
+            if isinstance(x, jax.Array):
+                host = np.asarray(x)
+                x = x if x.dtype == dtype else x.astype(dtype)
+            else:
+                host = x = np.asarray(x, dtype=dtype)
+            bad = ~np.isfinite(host)
             if bad.any():
-                raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {np.asarray(x)}")
-            # One dtype for every call: a float64 NumPy state must not compile a second version.
-            x = jnp.asarray(x, self.config.dtype)
+                raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {host}")
         return self._jit_step(state, x, params)
 
     # ------------------------------------------------------------------ internals

@@ -1,0 +1,111 @@
+"""Controller step timing on the peer benchmark's problem (``shared/bench/peers``).
+
+Problem: gym Pendulum-v1 from hanging down, u in [-2, 2], dt 0.05, cost wrap(theta)^2 +
+0.1 theta_dot^2 + 0.001 u^2, T = 50, lambda = 1, noise std 1. Closed loop: the plant is stepped in
+NumPy between calls, untimed. Reported: median wall ms of one ``step`` call after ``warmup`` calls,
+with the process CPU time (robust to other processes) and p10/p90.
+
+Modes timed:
+  classic: MPPI with the classic weighting, no ancillary samples (what the peers run).
+  biased:  Biased-MPPI with two closed-loop ancillary policies (energy pumping, LQR) inside the rollout.
+
+Set single-threaded XLA *before* JAX is imported (``single_thread_env``); the CLI does this.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+
+import numpy as np
+
+__all__ = ["single_thread_env", "time_controller", "run_benchmark", "peer_json"]
+
+HORIZON = 50
+WARMUP = 30
+TIMED = 50
+
+
+def single_thread_env() -> None:
+    """Ask XLA for one CPU thread (must run before ``import jax``)."""
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+
+
+def _plant_step(x, u):
+    u = float(np.clip(u, -2.0, 2.0))
+    theta_dot = np.clip(x[1] + (3 * 10.0 / 2 * np.sin(x[0]) + 3.0 * u) * 0.05, -8.0, 8.0)
+    return np.array([x[0] + theta_dot * 0.05, theta_dot])
+
+
+def _gym_cost(x, u):
+    return (((x[0] + np.pi) % (2 * np.pi)) - np.pi) ** 2 + 0.1 * x[1] ** 2 + 0.001 * u * u
+
+
+def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: int = 0) -> dict:
+    """Time ``controller.step`` in closed loop on the gym pendulum from hanging down."""
+    import jax
+
+    state = controller.init(jax.random.key(seed))
+    x = np.array([np.pi, 0.0])
+    cost = 0.0
+    walls, cpus = [], []
+    for i in range(warmup + timed):
+        c0, t0 = time.process_time(), time.perf_counter()
+        u, state, _ = controller.step(state, x)
+        u = float(np.asarray(u)[0])  # blocks until ready
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if i >= warmup:
+            walls.append(wall * 1e3)
+            cpus.append(cpu * 1e3)
+        x = _plant_step(x, u)
+        cost += _gym_cost(x, u)
+    walls.sort()
+    return {
+        "median_ms": statistics.median(walls),
+        "cpu_median_ms": statistics.median(cpus),
+        "p10_ms": walls[int(0.1 * (len(walls) - 1))],
+        "p90_ms": walls[int(0.9 * (len(walls) - 1))],
+        "n": len(walls),
+        "closed_loop_cost": float(cost),
+        "final_abs_th": abs(float(((x[0] + np.pi) % (2 * np.pi)) - np.pi)),
+    }
+
+
+def run_benchmark(samples=(100, 1000, 4000), modes=("classic", "biased"), warmup=WARMUP, timed=TIMED,
+                  progress=None) -> list[dict]:
+    """One row per (mode, K)."""
+    from biased_mppi.scenarios.gym_pendulum import make_controller
+
+    rows = []
+    for mode in modes:
+        for k in samples:
+            ctrl = make_controller(mode, int(k), horizon=HORIZON)
+            row = {"mode": mode, "K": int(k), **time_controller(ctrl, warmup, timed)}
+            rows.append(row)
+            if progress is not None:
+                progress(row)
+    return rows
+
+
+def peer_json(rows: list[dict]) -> dict:
+    """The rows in the peer harness's results format (``common.report``)."""
+    import platform
+    import sys
+
+    import jax
+
+    from biased_mppi import __version__
+
+    return {
+        "lib": "biased_mppi",
+        "version": __version__,
+        "jax": jax.__version__,
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "horizon": HORIZON,
+        "rows": rows,
+    }

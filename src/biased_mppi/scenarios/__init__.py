@@ -1,0 +1,1 @@
+"""Scenarios: a plant, a nominal model, a cost, proposals and metrics, bundled per experiment."""
