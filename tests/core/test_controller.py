@@ -130,7 +130,7 @@ def test_same_key_same_result_other_key_other_result():
     assert not np.allclose(a[2].costs, c[2].costs)
 
 
-def test_jit_equals_no_jit_and_no_recompilation():
+def test_jit_equals_no_jit():
     ctrl = make(ancillary=(FeedbackPolicy(pd, "pd"),), temperature_rule=EtaBand(2, 5))
     state = ctrl.init(jax.random.key(0))
     u_jit, s_jit, i_jit = ctrl.step(state, X0, 1.0)
@@ -139,11 +139,24 @@ def test_jit_equals_no_jit_and_no_recompilation():
     np.testing.assert_allclose(u_jit, u_eager, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(i_jit.costs, i_eager.costs, rtol=1e-4)
     np.testing.assert_allclose(s_jit.temperature, s_eager.temperature, rtol=1e-5)
-    # Second and later calls, with new states, temperatures and params values, reuse the compilation.
-    state = s_jit
-    for goal in (0.5, 2.0):
-        _, state, _ = ctrl.step(state, np.array([0.1, 0.0]), goal)
-    assert ctrl._jit_step._cache_size() == 1
+
+
+def test_no_recompilation_on_later_calls():
+    traces = []
+
+    def counting_cost(x, u, t, params):
+        traces.append(1)  # runs only while JAX traces the step
+        return cost(x, u, t, params)
+
+    ctrl = Controller(make().config, dynamics, counting_cost, ancillary=(FeedbackPolicy(pd, "pd"),))
+    state = ctrl.init(jax.random.key(0))
+    _, state, _ = ctrl.step(state, X0, 1.0)
+    traced = len(traces)
+    assert traced > 0
+    # New states (JAX or float64 NumPy), temperatures, keys and params values reuse the compilation.
+    for x, goal in ((np.array([0.1, 0.0]), 0.5), (jnp.array([0.2, 0.1]), 2.0), ([0.0, 0.3], 1.5)):
+        _, state, _ = ctrl.step(state, x, goal)
+    assert len(traces) == traced
 
 
 def test_vmap_equals_a_loop():
