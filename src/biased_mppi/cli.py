@@ -133,5 +133,82 @@ def bench(
     console.print(table)
 
 
+def _out_dir(out: Path) -> Path:
+    if out.exists() and not out.is_dir():
+        raise typer.BadParameter(f"--out {out} is a file; give a folder (it is created if missing)")
+    return out
+
+
+def _run_campaign_cli(scenario_name: str, options: dict, methods: list[str], ks: list[int], runs: int, out: Path,
+                      jobs: int) -> list[dict]:
+    """Grid, resume, parallel run with a progress bar. Returns every row in the results file."""
+    import time
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
+    from biased_mppi.experiments.campaign import CampaignInterrupted, resolve_scenario
+
+    scenario = resolve_scenario(scenario_name, options)
+    try:
+        specs = grid(scenario, methods, ks, range(runs))
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+    try:
+        store = ResultsStore(out / "results.jsonl", scenario.name, meta={"options": options})
+    except ResultsError as e:
+        console.print(f"[red]error:[/red] {e}")
+        raise typer.Exit(2) from None
+    if store.torn_tail:
+        console.print("[yellow]the last line of results.jsonl was an unfinished write; it was cut and that run "
+                      "will be redone[/yellow]")
+    done = sum(store.done(tuple(s)) for s in specs)
+    console.print(f"{len(specs)} runs in the grid, {done} already in {store.path}, {len(specs) - done} to run "
+                  f"on {jobs} worker(s)")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("eta"), TimeRemainingColumn())
+    t0 = time.perf_counter()
+    with Progress(*columns, console=console) as progress:
+        task = progress.add_task(scenario.name, total=len(specs) - done)
+
+        def on_row(row, n, total):
+            progress.update(task, completed=n, description=f"{scenario.name} {row['method']} K={row['K']}")
+
+        try:
+            run_campaign(scenario_name, options, specs, store, jobs=jobs, on_row=on_row)
+        except CampaignInterrupted as e:
+            progress.stop()
+            console.print(f"[yellow]{e}; the finished runs are saved: run the same command to resume[/yellow]")
+            raise typer.Exit(130) from None
+    rows = [r for r in store.rows if tuple((r["scenario"], r["method"], r["K"], r["seed"])) in set(map(tuple, specs))]
+    peak = max((r.get("peak_rss_mb", 0) for r in rows), default=0)
+    console.print(f"finished in {time.perf_counter() - t0:.0f} s; peak worker memory {peak:.0f} MB")
+    return rows
+
+
+@app.command()
+def pendulum(
+    runs: int = typer.Option(20, min=1, help="Runs (seeds) per method and K; the paper uses 50."),
+    samples: str = typer.Option("50,100,200,500,1000", help="Comma-separated K values."),
+    methods: str = typer.Option("biased,classic,switching", help="Comma-separated methods."),
+    out: Path = typer.Option(Path("results/pendulum"), help="Results folder (created; resumed if it exists)."),
+    jobs: int = typer.Option(max(1, os.cpu_count() or 1), min=1, help="Worker processes."),
+    steps: int = typer.Option(250, min=10, help="Steps per episode (250 = 5 s at 50 Hz)."),
+):
+    """The paper's rotary-pendulum experiment: campaign, table, box plots and Fig. 6."""
+    ks = _parse_ints(samples, "--samples")
+    method_list = [m.strip() for m in methods.split(",") if m.strip()]
+    out = _out_dir(out)
+    rows = _run_campaign_cli("pendulum", {"num_steps": steps}, method_list, ks, runs, out, jobs)
+    from biased_mppi.reports.pendulum import render
+    from biased_mppi.scenarios.qube import QubeScenario
+
+    with console.status("rendering the table and figures..."):
+        written = render(out, rows, QubeScenario(num_steps=steps))
+    console.print((out / "table.md").read_text())
+    for name, path in written.items():
+        console.print(f"{name}: [bold]{path}[/bold]")
+
+
 if __name__ == "__main__":
     app()

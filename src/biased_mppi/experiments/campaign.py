@@ -1,0 +1,161 @@
+"""Campaigns: a grid of scenario x method x K x seed, run in parallel, resumable.
+
+A *scenario* object (see ``Scenario``) knows its methods and builds, for one (method, K), a runner
+``seed -> metrics`` that compiles once and is reused for every seed. Workers are separate processes
+(``spawn``: JAX is not fork-safe), each single-threaded for XLA; they cache their runners, and runs
+are submitted grouped by (method, K) so that each worker compiles each group at most once.
+
+Only the parent writes results: every finished run is appended to the ``ResultsStore`` at once,
+so Ctrl-C, a kill or a crash loses at most the runs in flight; re-running the same command skips the
+finished ones.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import importlib
+import multiprocessing
+import os
+import resource
+import time
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, NamedTuple, Protocol
+
+from biased_mppi.experiments.store import ResultsStore, run_key
+
+__all__ = ["Scenario", "RunSpec", "grid", "run_campaign", "resolve_scenario", "SCENARIOS", "CampaignInterrupted"]
+
+SCENARIOS = {
+    "pendulum": "biased_mppi.scenarios.qube:QubeScenario",
+}
+
+
+class Scenario(Protocol):
+    """What a campaign needs of a scenario."""
+
+    name: str
+    methods: tuple[str, ...]
+
+    def uses_samples(self, method: str) -> bool: ...
+
+    def make_runner(self, method: str, num_samples: int | None) -> Callable[[int], dict]: ...
+
+    def describe(self, method: str, num_samples: int | None) -> dict: ...
+
+
+class RunSpec(NamedTuple):
+    scenario: str
+    method: str
+    K: int | None
+    seed: int
+
+
+class CampaignInterrupted(RuntimeError):
+    """Raised after Ctrl-C once the finished runs are safely on disk."""
+
+
+def resolve_scenario(name: str, options: dict | None = None) -> Scenario:
+    """A scenario by registered name (``SCENARIOS``) or ``"module:factory"``."""
+    target = SCENARIOS.get(name, name)
+    if ":" not in target:
+        raise ValueError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}")
+    module, attr = target.split(":", 1)
+    return getattr(importlib.import_module(module), attr)(**(options or {}))
+
+
+def grid(scenario: Scenario, methods: Sequence[str], samples: Sequence[int], seeds: Iterable[int]) -> list[RunSpec]:
+    """Every (method, K, seed); methods without samples (e.g. a switching controller) run once per seed."""
+    seeds = list(seeds)
+    unknown = [m for m in methods if m not in scenario.methods]
+    if unknown:
+        raise ValueError(f"unknown method(s) {unknown} for {scenario.name}; choose from {list(scenario.methods)}")
+    specs = []
+    for method in methods:
+        ks = list(samples) if scenario.uses_samples(method) else [None]
+        for k in ks:
+            specs.extend(RunSpec(scenario.name, method, k, s) for s in seeds)
+    return specs
+
+
+# ---------------------------------------------------------------------- worker side
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(scenario_name: str, options: dict) -> None:
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    _WORKER["scenario"] = resolve_scenario(scenario_name, options)
+    _WORKER["runners"] = {}
+
+
+def _run_one(spec: RunSpec) -> dict:
+    scenario = _WORKER["scenario"]
+    runners = _WORKER["runners"]
+    group = (spec.method, spec.K)
+    if group not in runners:
+        runners.clear()  # one compiled group at a time keeps memory bounded
+        runners[group] = scenario.make_runner(spec.method, spec.K)
+    t0 = time.perf_counter()
+    metrics = runners[group](spec.seed)
+    from biased_mppi import __version__
+
+    return {
+        **spec._asdict(),
+        **metrics,
+        "config": scenario.describe(spec.method, spec.K),
+        "version": __version__,
+        "wall_s": round(time.perf_counter() - t0, 4),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    }
+
+
+# ---------------------------------------------------------------------- parent side
+def run_campaign(
+    scenario_name: str,
+    options: dict,
+    specs: Sequence[RunSpec],
+    store: ResultsStore,
+    jobs: int = 1,
+    on_row: Callable[[dict, int, int], None] | None = None,
+) -> list[dict]:
+    """Run every spec not yet in ``store``; returns the rows written now.
+
+    jobs: worker processes (1 runs in this process). on_row(row, done, total) is called after each
+    row is on disk (the CLI's progress bar).
+    """
+    pending = [s for s in specs if not store.done(run_key(s._asdict()))]
+    written: list[dict] = []
+    total = len(pending)
+    if not pending:
+        return written
+    if jobs <= 1:
+        _init_worker(scenario_name, options)
+        try:
+            for spec in pending:
+                row = _run_one(spec)
+                store.append(row)
+                written.append(row)
+                if on_row:
+                    on_row(row, len(written), total)
+        except KeyboardInterrupt:
+            raise CampaignInterrupted(f"interrupted after {len(written)} of {total} runs") from None
+        return written
+
+    ctx = multiprocessing.get_context("spawn")
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                                  initargs=(scenario_name, options))
+    try:
+        futures = [pool.submit(_run_one, spec) for spec in pending]  # already grouped by (method, K)
+        for fut in cf.as_completed(futures):
+            row = fut.result()
+            store.append(row)
+            written.append(row)
+            if on_row:
+                on_row(row, len(written), total)
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise CampaignInterrupted(f"interrupted after {len(written)} of {total} runs") from None
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return written

@@ -1,0 +1,86 @@
+"""Summaries of campaign rows: medians, spreads, success rates, one-sided Mann-Whitney tests."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["group_rows", "summarize", "markdown_table", "mann_whitney_less"]
+
+
+def group_rows(rows: Sequence[dict]) -> dict[tuple, list[dict]]:
+    """Rows grouped by (method, K)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["method"], r["K"]), []).append(r)
+    return groups
+
+
+def mann_whitney_less(a: Sequence[float], b: Sequence[float]) -> float:
+    """One-sided p-value that a is stochastically smaller than b (Mann-Whitney U, scipy)."""
+    from scipy.stats import mannwhitneyu
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) == 0 or len(b) == 0:
+        return math.nan
+    return float(mannwhitneyu(a, b, alternative="less").pvalue)
+
+
+def _fmt(x: float, digits: int = 1) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def summarize(rows: Sequence[dict], metrics: Sequence[str], rate_metrics: Sequence[str] = ()) -> list[dict]:
+    """One summary per (method, K): n, median and IQR of each metric, the rate of each boolean one."""
+    out = []
+    for (method, k), group in group_rows(rows).items():
+        s = {"method": method, "K": k, "n": len(group)}
+        for m in metrics:
+            v = np.asarray([g[m] for g in group], float)
+            v = v[np.isfinite(v)]
+            s[m] = {"median": float(np.median(v)) if v.size else math.nan,
+                    "q1": float(np.percentile(v, 25)) if v.size else math.nan,
+                    "q3": float(np.percentile(v, 75)) if v.size else math.nan}
+        for m in rate_metrics:
+            s[m] = float(np.mean([bool(g[m]) for g in group]))
+        out.append(s)
+    return out
+
+
+def markdown_table(rows: Sequence[dict], metrics: Sequence[str], rate_metrics: Sequence[str] = (),
+                   test_metric: str | None = None, method: str | None = None, baselines: Sequence[str] = (),
+                   samples: Sequence[int] = ()) -> str:
+    """Per (method, K): n, median [IQR] of each metric, rates; and, for ``method`` against each
+    baseline at each K, the one-sided Mann-Whitney p-value on ``test_metric`` (paired by K; a baseline
+    without samples is compared at every K)."""
+    summaries = summarize(rows, metrics, rate_metrics)
+    summaries.sort(key=lambda s: (s["K"] is not None, s["K"] or 0, s["method"]))
+    head = ["method", "K", "n"] + [f"{m} median [IQR]" for m in metrics] + [f"{m} rate" for m in rate_metrics]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summaries:
+        cells = [s["method"], "-" if s["K"] is None else str(s["K"]), str(s["n"])]
+        cells += [f"{_fmt(s[m]['median'])} [{_fmt(s[m]['q1'])}, {_fmt(s[m]['q3'])}]" for m in metrics]
+        cells += [f"{100 * s[m]:.0f}%" for m in rate_metrics]
+        lines.append("| " + " | ".join(cells) + " |")
+    if test_metric and method and baselines:
+        groups = group_rows(rows)
+        lines += ["", f"One-sided Mann-Whitney U tests, H1: {method} has lower {test_metric} than the baseline "
+                  "(p-value; median difference ours - baseline):", "",
+                  "| K | " + " | ".join(baselines) + " |", "|---|" + "---|" * len(baselines)]
+        ks = sorted({k for (m, k) in groups if m == method and k is not None}) or list(samples)
+        for k in ks:
+            ours = [g[test_metric] for g in groups.get((method, k), [])]
+            cells = []
+            for b in baselines:
+                theirs = groups.get((b, k)) or groups.get((b, None)) or []
+                theirs = [g[test_metric] for g in theirs]
+                if not ours or not theirs:
+                    cells.append("-")
+                    continue
+                p = mann_whitney_less(ours, theirs)
+                diff = float(np.median(ours) - np.median(theirs))
+                cells.append(f"p = {p:.2g} ({diff:+.1f})")
+            lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

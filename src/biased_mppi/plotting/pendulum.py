@@ -1,0 +1,54 @@
+"""The paper's Fig. 6 for the rotary pendulum: one Biased-MPPI episode, with the samples and the
+planned input sequence at three instants and the most influential ancillary controller highlighted."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["influence_figure"]
+
+ANCILLARY_COLOURS = {"ebc": "tab:orange", "lqr": "tab:purple", "lqi": "tab:green"}
+
+
+def influence_figure(path, dt, states, controls, snapshots, names, title=""):
+    """states [N + 1, 4], controls [N, 1]; snapshots: list of dict(step, samples [K, T], plan [T],
+    shares [J], ancillary [J, T]) for the chosen instants; names: the J ancillary names."""
+    fig, axes = plt.subplots(3, 1, figsize=(12, 9), sharex=True, constrained_layout=True,
+                             gridspec_kw=dict(height_ratios=[2.2, 1, 1]))
+    t = np.arange(len(controls)) * dt
+    ax = axes[0]
+    ax.step(t, controls[:, 0], where="post", color="k", lw=1.4, label="applied input")
+    for snap in snapshots:
+        k = snap["step"]
+        tt = (k + np.arange(snap["plan"].shape[0])) * dt
+        ax.plot(tt, snap["samples"].T, color="0.6", lw=0.4, alpha=0.35)
+        top = int(np.argmax(snap["shares"]))
+        name = names[top]
+        for j, other in enumerate(names):
+            if j != top:
+                ax.plot(tt, snap["ancillary"][j], color=ANCILLARY_COLOURS.get(other, f"C{j}"), lw=1.0, ls=":")
+        ax.plot(tt, snap["ancillary"][top], color=ANCILLARY_COLOURS.get(name, "C3"), lw=2.6, ls="--",
+                label=f"t = {k * dt:.2f} s: most influential {name.upper()} ({100 * snap['shares'][top]:.0f}% of weight)")
+        ax.plot(tt, snap["plan"], color="tab:blue", lw=2.2)
+        ax.axvline(k * dt, color="0.3", lw=0.8, ls="--")
+    ax.plot([], [], color="tab:blue", lw=2.2, label="planned input sequence")
+    ax.plot([], [], color="0.6", lw=0.8, label="samples")
+    ax.set_ylabel("voltage [V]")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title)
+    ts = np.arange(len(states)) * dt
+    axes[1].plot(ts, states[:, 0], label="theta (arm)")
+    axes[1].axhline(1.0, color="k", lw=0.8, ls=":", label="theta_r")
+    axes[1].set_ylabel("[rad]")
+    axes[1].legend(fontsize=8)
+    alpha = (states[:, 1] + np.pi) % (2 * np.pi) - np.pi
+    axes[2].plot(ts, alpha, color="tab:red", label="alpha (pendulum, 0 = upright)")
+    axes[2].set_ylabel("[rad]")
+    axes[2].set_xlabel("time [s]")
+    axes[2].legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,92 @@
+"""Render the pendulum experiment's folder: table.md, boxplots.png, influence.png.
+
+Fig. 6 (influence.png) replays one Biased-MPPI episode (seed 0, the largest K in the results, or
+``episode_samples``) with every sample recorded at three instants: the first step at which each
+ancillary controller (EBC, LQR, LQI) is the most influential one. The replay data are saved next to
+the figure (influence.npz) so that re-rendering needs no simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from biased_mppi.experiments.stats import markdown_table
+from biased_mppi.plotting.campaign import box_plots
+from biased_mppi.plotting.pendulum import influence_figure
+from biased_mppi.scenarios.qube import METRICS, RATE_METRICS, QubeScenario
+
+__all__ = ["render", "influence_data"]
+
+LABELS = {"total_cost": "total cost  sum C_p", "total_effort": "total effort  sum |u| [V]"}
+
+
+def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> dict:
+    """Run one Biased-MPPI episode and replay three instants with all samples recorded."""
+    import jax
+
+    from biased_mppi.core import Controller
+
+    ctrl, fn = scenario.episode_fn("biased", num_samples)
+    ep = fn(jax.random.key(seed))
+    shares = np.asarray(ep.shares)[:, : ctrl.num_ancillary]  # [N, J]
+    leader = shares.argmax(axis=1)
+    steps = []
+    for j in range(ctrl.num_ancillary):
+        hits = np.flatnonzero((leader == j) & (shares.max(axis=1) > 0.05))
+        if hits.size:
+            steps.append(int(hits[0]) if j != leader[0] else 3)
+    steps = sorted(set(steps))[:3] or [0]
+    recorder = Controller(dataclasses.replace(ctrl.config, record_samples=True), ctrl.dynamics, ctrl.running_cost,
+                          ctrl.terminal_cost, ctrl.ancillary)
+    snaps = {"steps": np.array(steps)}
+    samples, plans, share_list, anc = [], [], [], []
+    for k in steps:
+        cstate = jax.tree.map(lambda a: a[k], ep.controller_states)
+        _, _, info = recorder.step(cstate, ep.states[k])
+        controls = np.asarray(info.sampled_controls[:, :, 0])
+        order = np.argsort(np.asarray(info.costs))[:200]  # the 200 best samples are plenty to see
+        samples.append(controls[order])
+        plans.append(np.asarray(info.plan[:, 0]))
+        share_list.append(np.asarray(info.shares[: ctrl.num_ancillary]))
+        anc.append(controls[: ctrl.num_ancillary])
+    snaps.update(samples=np.stack(samples), plans=np.stack(plans), shares=np.stack(share_list),
+                 ancillary=np.stack(anc), states=np.asarray(ep.states), controls=np.asarray(ep.controls),
+                 names=np.array(ctrl.source_names[: ctrl.num_ancillary]), K=num_samples, seed=seed)
+    return snaps
+
+
+def render(out: Path, rows: list[dict], scenario: QubeScenario | None = None, episode_samples: int | None = None,
+           replay: bool = True) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+    out = Path(out)
+    written = {}
+    methods = [m for m in ("biased", "classic", "switching") if any(r["method"] == m for r in rows)]
+    ks = sorted({r["K"] for r in rows if r["K"] is not None})
+    table = markdown_table(rows, METRICS, RATE_METRICS, test_metric="total_cost", method="biased",
+                           baselines=[m for m in methods if m != "biased"], samples=ks)
+    header = ("# Rotary pendulum (QUBE-Servo 2) swing-up and tracking\n\n"
+              "Per method and K: median [IQR] over the runs. swung_up: |alpha| < 0.1 rad during the whole last "
+              "second. upright_time: seconds until |alpha| < 0.2 rad for the rest of the episode.\n\n")
+    (out / "table.md").write_text(header + table + "\n")
+    written["table"] = out / "table.md"
+    box_plots(out / "boxplots.png", rows, ["total_cost", "total_effort"], LABELS, methods, log=("total_cost",))
+    written["boxplots"] = out / "boxplots.png"
+    npz = out / "influence.npz"
+    if npz.exists():
+        data = dict(np.load(npz, allow_pickle=False))
+    elif replay and "biased" in methods and ks:
+        data = influence_data(scenario or QubeScenario(), episode_samples or max(ks))
+        np.savez(npz, **data)
+    else:
+        return written
+    snaps = [dict(step=int(k), samples=data["samples"][i], plan=data["plans"][i], shares=data["shares"][i],
+                  ancillary=data["ancillary"][i]) for i, k in enumerate(data["steps"])]
+    influence_figure(out / "influence.png", 0.02, data["states"], data["controls"], snaps,
+                     [str(n) for n in data["names"]],
+                     title=f"Biased-MPPI, K = {int(data['K'])}, seed {int(data['seed'])}: samples (grey), "
+                           "planned input (blue), most influential ancillary controller (dashed)")
+    written["influence"] = out / "influence.png"
+    return written
