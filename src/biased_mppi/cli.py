@@ -205,7 +205,35 @@ def pendulum(
 
     with console.status("rendering the table and figures..."):
         written = render(out, rows, QubeScenario(num_steps=steps))
-    console.print((out / "table.md").read_text())
+    from rich.markdown import Markdown
+
+    console.print(Markdown((out / "table.md").read_text()))
+    for name, path in written.items():
+        console.print(f"{name}: [bold]{path}[/bold]")
+
+
+@app.command("thrown-box")
+def thrown_box(
+    runs: int = typer.Option(10, min=1, help="Runs (seeds, one random throw each) per method and K; the paper ran 10."),
+    samples: str = typer.Option("300", help="Comma-separated K values (the paper: 300)."),
+    methods: str = typer.Option("biased,classic", help="Comma-separated methods."),
+    out: Path = typer.Option(Path("results/thrown-box"), help="Results folder (created; resumed if it exists)."),
+    jobs: int = typer.Option(1, min=1, help="Worker processes (a run takes well under a second; one is plenty)."),
+    frames: int = typer.Option(60, min=2, help="Frames per animation (GIF)."),
+):
+    """The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per method."""
+    ks = _parse_ints(samples, "--samples")
+    method_list = [m.strip() for m in methods.split(",") if m.strip()]
+    out = _out_dir(out)
+    rows = _run_campaign_cli("thrown-box", {}, method_list, ks, runs, out, jobs)
+    from biased_mppi.reports.thrown_box import render
+    from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+
+    with console.status("rendering the table, Fig. 8 and the animations..."):
+        written = render(out, rows, ThrownBoxScenario(), frames=frames)
+    from rich.markdown import Markdown
+
+    console.print(Markdown((out / "table.md").read_text()))
     for name, path in written.items():
         console.print(f"{name}: [bold]{path}[/bold]")
 

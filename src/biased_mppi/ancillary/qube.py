@@ -32,13 +32,13 @@ __all__ = ["LQR_Q", "LQR_R", "LQI_Q", "LQI_R", "EBC_MU", "lqr_gain", "lqi_gain",
 EBC, LQR, LQI = 0, 1, 2
 
 # State weights on [theta - theta_ref, alpha, theta_dot, alpha_dot] and the voltage weight.
-LQR_Q = (5.0, 1.0, 0.1, 0.1)
-LQR_R = 1.0
+LQR_Q = (5.0, 50.0, 0.5, 0.5)
+LQR_R = 0.1
 # LQI: the same state weights plus one on the integrated arm error (rad s).
-LQI_Q = (5.0, 1.0, 0.1, 0.1, 5.0)
-LQI_R = 1.0
+LQI_Q = (5.0, 50.0, 0.5, 0.5, 10.0)
+LQI_R = 0.1
 # Energy-pumping gain (m/s^2 of pivot acceleration per joule of energy error).
-EBC_MU = 175.0
+EBC_MU = 150.0
 
 
 def _diag(w) -> np.ndarray:
@@ -77,10 +77,11 @@ def lqr(params=None, q=LQR_Q, r=LQR_R, theta_ref: float = qube.THETA_REF) -> Fee
 
     The paper's LQR only "stabilises the top"; a gain on the arm angle is needed for the closed loop to
     be asymptotically stable (theta would otherwise drift), so the arm is regulated to theta_ref (the
-    task's 1 rad by default, so that the LQR -> LQI hand-over in ``switching`` is smooth). Weights
-    Q = diag(5, 1, 0.1, 0.1), R = 1: the gain is close to Quanser's own balance gain
-    [-2, 35, -1.5, 3] in magnitude, catches the pendulum from |alpha| = 0.2 rad while it still moves at
-    the ~2 rad/s of the swing-up's arrival, and keeps the voltage near the top below the 10 V limit.
+    task's 1 rad by default, so that the LQR -> LQI hand-over in ``switching`` is smooth).
+    Weights ``LQR_Q`` = diag(5, 50, 0.5, 0.5), ``LQR_R`` = 0.1, giving K = [-1.79, 27.2, -1.14, 2.25]
+    on the nominal model (Quanser's balance gain is [-2, 35, -1.5, 3]). Chosen from a grid of 16
+    weightings as the one whose switching swing-up (catching from |alpha| = 0.2 at up to ~10 rad/s)
+    succeeded on 100/100 plants perturbed by 5 %, with margin against the 10 V limit.
     """
     gain = jnp.asarray(lqr_gain(params, q, r)[0], jnp.float32)  # [4]
 
@@ -114,11 +115,13 @@ def lqi(theta_ref: float = qube.THETA_REF, params=None, q=LQI_Q, r=LQI_R) -> Fee
 
     V = -K_x [theta - theta_ref, wrap(alpha), theta_dot, alpha_dot] - K_z z, clipped to +-V_MAX, with
     the policy state z (a scalar, ``init`` -> 0) advanced by z <- z + DT (theta - theta_ref) after
-    each input. Weights Q = diag(5, 1, 0.1, 0.1, 5) (the last on z, rad s), R = 1: the LQR's weights
-    plus a moderate integral weight, so the arm settles on theta_ref within ~2-3 s without
-    overshooting the voltage limit. (With the nominal model there is no steady-state offset for the
-    integrator to remove, since V = 0 holds the top at any theta; it removes offsets from unmodelled
-    constant torques.)
+    each input. Weights ``LQI_Q`` = diag(5, 50, 0.5, 0.5, 10) (the last on z, in rad s), ``LQI_R`` =
+    0.1: the LQR's weights plus an integral weight, K = [-3.05, 29.7, -1.36, 2.48, -2.49]. Measured on
+    the nominal model: a 1-rad arm step from upright at rest settles within 2 % in 3.1 s (27 %
+    overshoot, |alpha| <= 0.12 rad, |V| <= 3.1 V); a larger integral weight settles faster but
+    overshoots more, a larger theta weight overshoots less but settles slower. (With the nominal model
+    there is no steady-state offset for the integrator to remove, since V = 0 holds the top at any
+    theta; it removes offsets from unmodelled constant torques.)
     """
     control_and_next = _lqi_parts(params, q, r, theta_ref)
 
@@ -135,9 +138,11 @@ def energy_swing_up(mu: float = EBC_MU, params=None) -> FeedbackPolicy:
     Pivot acceleration a = sat_amax(mu (E_r - E) sign(alpha_dot cos alpha)), amax = kt V_MAX /
     (Rm mr Lr), voltage V = (Rm / kt) mr Lr a, where E is ``qube.energy`` (zero hanging at rest) and
     E_r = mp g Lp. sign(0) is taken as +1, so that the pump starts from rest at alpha = pi. With the
-    pivot still, dE/dt = 1/2 mp Lp Lr cos(alpha) alpha_dot theta_dd, hence the sign. mu = 175 (the
-    middle of the 150-200 range the implementation notes report; checked here: from rest at the
-    bottom it reaches |alpha| < 0.2 within ~2 s, 6 swings; mu = 50 never gets there).
+    pivot still, dE/dt is proportional to cos(alpha) alpha_dot theta_dd, hence the sign; note that E
+    uses the centre-of-mass inertia, as the implementation notes do (see ``qube.energy`` for why).
+    mu = ``EBC_MU`` = 150, the low end of the notes' 150-200. Measured: alone from rest at the bottom
+    it first reaches |alpha| < 0.2 after ~1 s (mu = 50 never does); inside ``switching`` it swung up
+    and balanced 200/200 plants perturbed by 5 % (mu = 125: 200/200, mu = 175: 193/200).
     """
     p = qube.NOMINAL if params is None else params
     energy_top = float(qube.upright_energy(p))

@@ -27,6 +27,7 @@ __all__ = ["Scenario", "RunSpec", "grid", "run_campaign", "resolve_scenario", "S
 
 SCENARIOS = {
     "pendulum": "biased_mppi.scenarios.qube:QubeScenario",
+    "thrown-box": "biased_mppi.scenarios.thrown_box:ThrownBoxScenario",
 }
 
 

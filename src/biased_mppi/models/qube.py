@@ -35,7 +35,7 @@ from biased_mppi.ancillary.linear import linearize
 from biased_mppi.models.integrators import rk4
 
 __all__ = ["QubeParams", "NOMINAL", "G", "DT", "V_MAX", "SUBSTEPS", "THETA_REF", "perturbed",
-           "derivative", "dynamics", "pivot_inertia", "upright_energy", "energy", "total_energy",
+           "derivative", "dynamics", "upright_energy", "energy", "total_energy",
            "running_cost", "linearize_top", "linearize_top_continuous"]
 
 
@@ -81,7 +81,7 @@ def _resolve(params) -> QubeParams:
 
 
 def derivative(x, u, params=None):
-    """Continuous-time dynamics: x [4], u [1] -> x_dot [4] (V clipped to +-V_MAX)."""
+    """Continuous-time dynamics: x [4], u [1] -> x_dot [4] (V clipped to +-V_MAX), in x's dtype."""
     p = _resolve(params)
     theta_dot, alpha_dot = x[2], x[3]
     s, c = numerics.sin(x[1]), numerics.cos(x[1])
@@ -100,7 +100,7 @@ def derivative(x, u, params=None):
     inv_det = 1.0 / (m11 * m22 - m12 * m12)
     theta_dd = (m22 * rhs1 - m12 * rhs2) * inv_det
     alpha_dd = (m11 * rhs2 - m12 * rhs1) * inv_det
-    return jnp.stack([theta_dot, alpha_dot, theta_dd, alpha_dd])
+    return jnp.stack([theta_dot, alpha_dot, theta_dd, alpha_dd]).astype(jnp.result_type(x))
 
 
 _step = rk4(derivative, DT, SUBSTEPS)
@@ -111,12 +111,6 @@ def dynamics(x, u, params=None):
     return _step(x, u, _resolve(params))
 
 
-def pivot_inertia(params=None):
-    """Pendulum inertia about its pivot, Jp + 1/4 mp Lp^2 = mp Lp^2 / 3 (the m22 of the mass matrix)."""
-    p = _resolve(params)
-    return p.mp * p.Lp**2 / 12.0 + 0.25 * p.mp * p.Lp**2
-
-
 def upright_energy(params=None):
     """E_r = mp g Lp: the pendulum energy ``energy`` at rest upright."""
     p = _resolve(params)
@@ -124,16 +118,20 @@ def upright_energy(params=None):
 
 
 def energy(x, params=None):
-    """Pendulum energy of the swing-up law: E = 1/2 J alpha_dot^2 + 1/2 mp g Lp (1 + cos alpha).
+    """The swing-up law's pendulum energy, as in the implementation notes (Sec. 2.4):
+    E = 1/2 Jp alpha_dot^2 + 1/2 mp g Lp (1 + cos alpha),  Jp = mp Lp^2 / 12.
 
-    Zero hanging at rest, E_r = mp g Lp upright at rest. J is the inertia about the *pivot*
-    (``pivot_inertia``; the implementation notes' "Jp" in this formula): with the pivot held still
-    this E is conserved, so E = E_r is exactly the orbit through the upright rest state (Astrom &
-    Furuta). With the centre-of-mass inertia mp Lp^2 / 12 that level set would instead reach the top
-    still spinning.
+    Zero hanging at rest; E_r = mp g Lp (``upright_energy``) upright at rest. Jp is the inertia about
+    the pendulum's *centre*, not its pivot (mp Lp^2 / 3), so this is not the energy of the pendulum
+    with the pivot held still (``total_energy`` is the physical energy). Measured here, with the
+    pivot inertia the level E = E_r is the homoclinic orbit in theory but the swing-up stalls near
+    |alpha| = 1.4-1.9 rad on this plant for every mu in 50-300: the arm spins at ~15 rad/s and the
+    centrifugal term 1/4 mp Lp^2 c s theta_dot^2 holds the pendulum near horizontal. With Jp the law
+    pumps harder and the pendulum arrives at the top still moving, where the LQR catches it.
     """
     p = _resolve(params)
-    return 0.5 * pivot_inertia(p) * x[3] ** 2 + 0.5 * p.mp * G * p.Lp * (1.0 + numerics.cos(x[1]))
+    jp = p.mp * p.Lp**2 / 12.0
+    return 0.5 * jp * x[3] ** 2 + 0.5 * p.mp * G * p.Lp * (1.0 + numerics.cos(x[1]))
 
 
 def total_energy(x, params=None):
@@ -148,7 +146,7 @@ def total_energy(x, params=None):
     theta_dot, alpha_dot = x[2], x[3]
     m11 = p.mr * p.Lr**2 / 12.0 + p.mp * p.Lr**2 + 0.25 * p.mp * p.Lp**2 * s * s
     m12 = -0.5 * p.mp * p.Lp * p.Lr * c
-    m22 = pivot_inertia(p)
+    m22 = p.mp * p.Lp**2 / 3.0  # Jp + 1/4 mp Lp^2, the inertia about the pivot
     kinetic = 0.5 * (m11 * theta_dot**2 + 2.0 * m12 * theta_dot * alpha_dot + m22 * alpha_dot**2)
     return kinetic + 0.5 * p.mp * G * p.Lp * (1.0 + c)
 
@@ -161,11 +159,21 @@ def running_cost(x, u, t=None, params=None, theta_ref: float = THETA_REF):
     return 100.0 * ((x[0] - theta_ref) ** 2 + alpha**2) + x[2] ** 2 + 2.0 * x[3] ** 2
 
 
+# Jitted once so that designing several controllers does not re-trace the RK4 step each time.
+_dynamics_jit = jax.jit(dynamics)
+_derivative_jit = jax.jit(derivative)
+
+
+def _as_arrays(params) -> QubeParams:
+    """Parameters as strongly typed default-float arrays (one compilation for floats and arrays)."""
+    return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.result_type(float)), _resolve(params))
+
+
 def linearize_top(params=None) -> tuple[np.ndarray, np.ndarray]:
     """Discrete-time (A [4, 4], B [4, 1]) of ``dynamics`` at x = 0 (upright), u = 0, float64 NumPy."""
-    return linearize(dynamics, np.zeros(4), np.zeros(1), _resolve(params))
+    return linearize(_dynamics_jit, np.zeros(4), np.zeros(1), _as_arrays(params))
 
 
 def linearize_top_continuous(params=None) -> tuple[np.ndarray, np.ndarray]:
     """Continuous-time (A [4, 4], B [4, 1]) of ``derivative`` at x = 0, u = 0, float64 NumPy."""
-    return linearize(derivative, np.zeros(4), np.zeros(1), _resolve(params))
+    return linearize(_derivative_jit, np.zeros(4), np.zeros(1), _as_arrays(params))

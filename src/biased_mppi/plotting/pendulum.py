@@ -31,8 +31,13 @@ def influence_figure(path, dt, states, controls, snapshots, names, title=""):
         for j, other in enumerate(names):
             if j != top:
                 ax.plot(tt, snap["ancillary"][j], color=ANCILLARY_COLOURS.get(other, f"C{j}"), lw=1.0, ls=":")
-        ax.plot(tt, snap["ancillary"][top], color=ANCILLARY_COLOURS.get(name, "C3"), lw=2.6, ls="--",
-                label=f"t = {k * dt:.2f} s: most influential {name.upper()} ({100 * snap['shares'][top]:.0f}% of weight)")
+        if snap["shares"][top] >= 0.01:
+            ax.plot(tt, snap["ancillary"][top], color=ANCILLARY_COLOURS.get(name, "C3"), lw=2.6, ls="--",
+                    label=f"t = {k * dt:.2f} s: most influential {name.upper()} "
+                          f"({100 * snap['shares'][top]:.0f}% of weight)")
+        else:
+            ax.plot(tt, snap["ancillary"][top], color=ANCILLARY_COLOURS.get(name, "C3"), lw=1.0, ls=":",
+                    label=f"t = {k * dt:.2f} s: no ancillary controller carries weight")
         ax.plot(tt, snap["plan"], color="tab:blue", lw=2.2)
         ax.axvline(k * dt, color="0.3", lw=0.8, ls="--")
     ax.plot([], [], color="tab:blue", lw=2.2, label="planned input sequence")
@@ -50,5 +55,7 @@ def influence_figure(path, dt, states, controls, snapshots, names, title=""):
     axes[2].set_ylabel("[rad]")
     axes[2].set_xlabel("time [s]")
     axes[2].legend(fontsize=8)
+    last = max(s["step"] for s in snapshots) + snapshots[0]["plan"].shape[0]
+    axes[0].set_xlim(0, min(len(controls), max(last, 100)) * dt)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -32,13 +32,16 @@ def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> d
     ctrl, fn = scenario.episode_fn("biased", num_samples)
     ep = fn(jax.random.key(seed))
     shares = np.asarray(ep.shares)[:, : ctrl.num_ancillary]  # [N, J]
-    leader = shares.argmax(axis=1)
     steps = []
-    for j in range(ctrl.num_ancillary):
-        hits = np.flatnonzero((leader == j) & (shares.max(axis=1) > 0.05))
-        if hits.size:
-            steps.append(int(hits[0]) if j != leader[0] else 3)
-    steps = sorted(set(steps))[:3] or [0]
+    for j in range(ctrl.num_ancillary):  # the step where each ancillary controller leads most clearly
+        leads = shares.argmax(axis=1) == j
+        if leads.any() and shares[leads, j].max() > 0.01:
+            steps.append(int(np.flatnonzero(leads)[np.argmax(shares[leads, j])]))
+    for fallback in (5, 20, 50):  # fewer than three leaders: fill with instants of the transient
+        if len(set(steps)) >= 3:
+            break
+        steps.append(fallback)
+    steps = sorted(set(steps))[:3]
     recorder = Controller(dataclasses.replace(ctrl.config, record_samples=True), ctrl.dynamics, ctrl.running_cost,
                           ctrl.terminal_cost, ctrl.ancillary)
     snaps = {"steps": np.array(steps)}
@@ -78,7 +81,8 @@ def render(out: Path, rows: list[dict], scenario: QubeScenario | None = None, ep
     if npz.exists():
         data = dict(np.load(npz, allow_pickle=False))
     elif replay and "biased" in methods and ks:
-        data = influence_data(scenario or QubeScenario(), episode_samples or max(ks))
+        k_fig = episode_samples or min(ks, key=lambda k: abs(k - 200))
+        data = influence_data(scenario or QubeScenario(), k_fig)
         np.savez(npz, **data)
     else:
         return written

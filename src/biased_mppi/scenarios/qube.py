@@ -19,7 +19,8 @@ Metrics per run:
   total_cost:   sum_{t=0}^{250} C_p(x_t) (the paper's, states x_0..x_250 of the plant);
   total_effort: sum_{t=0}^{249} |u_t| (volts);
   swung_up:     |wrap(alpha)| < 0.1 rad over the whole last second (50 steps);
-  upright_time: seconds until |wrap(alpha)| < 0.2 rad for the rest of the episode (NaN if never);
+  upright_time: seconds until |wrap(alpha)| < 0.2 rad for the rest of the episode (NaN unless that
+                rest is at least the last second);
   final_theta_error: |theta - theta_r| at the end;  fallbacks: steps whose costs were all infinite.
 """
 
@@ -155,7 +156,9 @@ class QubeScenario:
         up = alpha < 0.2
         # first index from which the pendulum stays within 0.2 rad to the end
         stays = np.flip(np.cumprod(np.flip(up)))
-        upright_time = float(np.argmax(stays) * qube.DT) if stays.any() else math.nan
+        first = int(np.argmax(stays)) if stays.any() else len(up)
+        # NaN unless it stays up for at least the final second (the swung_up window)
+        upright_time = float(first * qube.DT) if len(up) - first >= UPRIGHT_WINDOW else math.nan
         finite = np.all(np.isfinite(states))
         return {
             "total_cost": float(cost.sum()) if finite else math.inf,

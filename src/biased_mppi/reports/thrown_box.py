@@ -1,0 +1,167 @@
+"""Render the thrown-box experiment's folder: table.md, fig8.png, run_<method>.gif.
+
+table.md: collisions per method and K ("n/N", beside the paper's 6/10 for MPPI and 0/10 for
+Biased-MPPI, with a one-sided Fisher exact test), then median [IQR] of the clearance and the time to
+the goal and the rates (``experiments.stats.markdown_table``).
+
+fig8.png (the paper's Fig. 8) and the GIFs replay one seed with every method: the lowest seed where
+MPPI collides and Biased-MPPI does not, else the lowest seed where MPPI collides, else the first one.
+Fig. 8 shows, for each method, the 50 lowest-cost sampled trajectories of the control step at which
+the box lands (its first estimate at rest on the path), coloured by cost. The replay re-runs the
+episodes (a few seconds; the runs are deterministic given the seed) and records that step's samples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from biased_mppi.experiments.stats import markdown_table
+from biased_mppi.models import unicycle
+from biased_mppi.scenarios.thrown_box import (
+    BOX_RADIUS, COST_MARGIN, GOAL, METRICS, RATE_METRICS, ROBOT_RADIUS, SUBSTEPS, BoxEstimate, ThrownBoxScenario,
+    box_state, clearances,
+)
+
+__all__ = ["render", "collision_table", "choose_seed", "replay"]
+
+PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
+METHOD_ORDER = ("biased", "classic")
+
+
+def _fisher_less(ours: tuple[int, int], theirs: tuple[int, int]) -> float:
+    """One-sided Fisher exact p-value that ``ours`` (hits, n) collides less often than ``theirs``."""
+    from scipy.stats import fisher_exact
+
+    (a, n), (b, m) = ours, theirs
+    return float(fisher_exact([[a, n - a], [b, m - b]], alternative="less").pvalue)
+
+
+def collision_table(rows: list[dict]) -> str:
+    """Markdown: per method and K, collisions n/N (the paper's beside), min clearance and time to goal."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["method"], r["K"]), []).append(r)
+    head = ["method", "K", "collisions (ours)", "collisions (paper, real robot)", "min clearance [m] median (min-max)",
+            "time to goal [s] median (min-max)", "reached"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    order = sorted(groups, key=lambda g: (g[1] or 0, METHOD_ORDER.index(g[0]) if g[0] in METHOD_ORDER else 9))
+    for method, k in order:
+        g = groups[(method, k)]
+        hits = sum(bool(r["collision"]) for r in g)
+        clear = np.asarray([r["min_clearance"] for r in g], float)
+        ttg = np.asarray([r["time_to_goal"] for r in g], float)
+        ttg = ttg[np.isfinite(ttg)]
+        ttg_cell = f"{np.median(ttg):.1f} ({ttg.min():.1f}-{ttg.max():.1f})" if ttg.size else "-"
+        lines.append(
+            f"| {method} | {k} | {hits}/{len(g)} | {PAPER_COLLISIONS.get(method, '-')} | "
+            f"{np.median(clear):.2f} ({clear.min():.2f} to {clear.max():.2f}) | {ttg_cell} | "
+            f"{sum(bool(r['reached']) for r in g)}/{len(g)} |"
+        )
+    tests = []
+    for (method, k) in order:
+        if method == "biased" and ("classic", k) in groups:
+            b, c = groups[("biased", k)], groups[("classic", k)]
+            p = _fisher_less((sum(r["collision"] for r in b), len(b)), (sum(r["collision"] for r in c), len(c)))
+            tests.append(f"K = {k}: one-sided Fisher exact test, H1: Biased-MPPI collides less often than MPPI: "
+                         f"p = {p:.2g}")
+    return "\n".join(lines + ([""] + tests if tests else []))
+
+
+def choose_seed(rows: list[dict]) -> int:
+    """The lowest seed where classic collides and biased does not; else where classic collides; else the
+    lowest seed."""
+    by_seed: dict[int, dict[str, bool]] = {}
+    for r in rows:
+        by_seed.setdefault(int(r["seed"]), {})[r["method"]] = bool(r["collision"])
+    seeds = sorted(by_seed)
+    for want in (lambda d: d.get("classic") and d.get("biased") is False, lambda d: d.get("classic")):
+        hits = [s for s in seeds if want(by_seed[s])]
+        if hits:
+            return hits[0]
+    return seeds[0]
+
+
+def replay(scenario: ThrownBoxScenario, method: str, num_samples: int, seed: int) -> dict:
+    """Re-run one episode and record every sample at the step the box lands."""
+    import jax
+
+    from biased_mppi.core import Controller
+
+    ctrl, fn = scenario.episode_fn(method, num_samples)
+    throw = scenario.throw(seed)
+    ep = fn(jax.random.key(seed), throw)
+    n = scenario.num_steps
+    dt = unicycle.DT
+    k = int(min(n - 1, math.ceil(float(throw.landing_time) / dt - 1e-6)))
+    recorder = Controller(dataclasses.replace(ctrl.config, record_samples=True), ctrl.dynamics, ctrl.running_cost,
+                          ctrl.terminal_cost, ctrl.ancillary)
+    cstate = jax.tree.map(lambda a: a[k], ep.controller_states)
+    estimate = BoxEstimate(ep.box_position[k], ep.box_velocity[k])
+    _, _, info = recorder.step(cstate, ep.states[k], estimate)
+    states = np.asarray(ep.states, np.float64)
+    times = np.arange(n + 1) * dt
+    _, gaps = clearances(states, throw)
+    braking = ctrl.source_names.index("braking") if "braking" in ctrl.source_names else None
+    return dict(
+        method=method, seed=seed, K=num_samples, step=k, time=k * dt, states=states, times=times,
+        box_positions=np.asarray(box_state(throw, times).position, np.float64),
+        box_velocities=np.concatenate([np.asarray(ep.box_velocity, np.float64), np.zeros((1, 2))]),
+        planned=np.asarray(ep.planned_states, np.float64)[:, :, :2], gaps=gaps[::SUBSTEPS],
+        samples=np.asarray(info.sampled_states, np.float64)[:, :, :2], costs=np.asarray(info.costs, np.float64),
+        braking=braking, share=None if braking is None else float(info.shares[braking]),
+        plan=np.asarray(info.planned_states, np.float64)[:, :2], collided=bool(gaps.min() < 0.0), dt=dt,
+        throw_step=int(math.floor(float(throw.time) / dt)),
+    )
+
+
+def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = None, replay_runs: bool = True,
+           frames: int = 60) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+    from biased_mppi.plotting.thrown_box import METHOD_TITLES, animate_run, fig8
+
+    out = Path(out)
+    scenario = scenario or ThrownBoxScenario()
+    written = {}
+    header = (
+        "# Thrown box (paper Sec. VI), simulated unicycle\n\n"
+        f"Collision: the robot disc (radius {ROBOT_RADIUS} m) overlaps the true box (radius {BOX_RADIUS} m). "
+        f"The cost penalises being within {BOX_RADIUS + COST_MARGIN:.1f} m of the *predicted* box "
+        "(constant velocity from the current estimate). Time to goal: within 0.2 m of the goal. The paper's "
+        "numbers are from ten runs on the real Jackal.\n\n"
+    )
+    summary = markdown_table(rows, METRICS, RATE_METRICS)
+    (out / "table.md").write_text(header + collision_table(rows) + "\n\nMedian [IQR] over the runs:\n\n"
+                                  + summary + "\n")
+    written["table"] = out / "table.md"
+    methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
+    if not (replay_runs and methods):
+        return written
+    seed = choose_seed(rows)
+    runs = {}
+    for m in methods:
+        ks = sorted({r["K"] for r in rows if r["method"] == m})
+        runs[m] = replay(scenario, m, ks[-1], seed)
+    panels = []
+    for m in methods:
+        r = runs[m]
+        panels.append(dict(method=m, time=r["time"], robot=r["states"][r["step"]], trail=r["states"][: r["step"] + 1, :2],
+                           box=r["box_positions"][r["step"]], box_velocity=r["box_velocities"][r["step"]],
+                           samples=r["samples"], costs=r["costs"], plan=r["plan"], braking=r["braking"], share=r["share"],
+                           collided=r["collided"]))
+    fig8(out / "fig8.png", panels, GOAL, ROBOT_RADIUS, BOX_RADIUS, BOX_RADIUS + COST_MARGIN,
+         title=f"Top 50 of K = {runs[methods[0]]['K']} sampled trajectories when the box lands (seed {seed}), "
+               "coloured by cost")
+    written["fig8"] = out / "fig8.png"
+    for m in methods:
+        r = runs[m]
+        path = out / f"run_{m}.gif"
+        animate_run(path, r["times"], r["states"], r["box_positions"], r["box_velocities"], r["planned"], GOAL,
+                    ROBOT_RADIUS, BOX_RADIUS, BOX_RADIUS + COST_MARGIN, r["dt"], r["gaps"],
+                    title=f"{METHOD_TITLES.get(m, m)}, seed {seed}", frames=frames,
+                    focus=(r["throw_step"] - 3, r["step"] + 15))
+        written[f"run_{m}"] = path
+    return written
