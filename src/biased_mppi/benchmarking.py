@@ -35,33 +35,40 @@ def single_thread_env() -> None:
 
 
 def _plant_step(x, u):
-    u = float(np.clip(u, -2.0, 2.0))
+    u = float(np.clip(np.asarray(u).reshape(-1)[0], -2.0, 2.0))
     theta_dot = np.clip(x[1] + (3 * 10.0 / 2 * np.sin(x[0]) + 3.0 * u) * 0.05, -8.0, 8.0)
     return np.array([x[0] + theta_dot * 0.05, theta_dot])
 
 
 def _gym_cost(x, u):
+    u = float(np.clip(np.asarray(u).reshape(-1)[0], -2.0, 2.0))
     return (((x[0] + np.pi) % (2 * np.pi)) - np.pi) ** 2 + 0.1 * x[1] ** 2 + 0.001 * u * u
 
 
-def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: int = 0) -> dict:
-    """Time ``controller.step`` in closed loop on the gym pendulum from hanging down."""
+def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: int = 0, plant=None, x0=None,
+                    cost=None) -> dict:
+    """Time ``controller.step`` in closed loop. By default the plant is the gym pendulum from hanging
+    down (the peer benchmark); ``plant(x, u) -> x_next`` (NumPy) and ``x0`` replace it, ``cost(x, u)``
+    accumulates a closed-loop cost."""
     import jax
 
+    if plant is None:
+        plant, x0, cost = _plant_step, np.array([np.pi, 0.0]), _gym_cost
     state = controller.init(jax.random.key(seed))
-    x = np.array([np.pi, 0.0])
-    cost = 0.0
+    x = np.asarray(x0, np.float64)
+    total = 0.0
     walls, cpus = [], []
     for i in range(warmup + timed):
         c0, t0 = time.process_time(), time.perf_counter()
         u, state, _ = controller.step(state, x)
-        u = float(np.asarray(u)[0])  # blocks until ready
+        u = np.asarray(u)  # blocks until ready
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         if i >= warmup:
             walls.append(wall * 1e3)
             cpus.append(cpu * 1e3)
-        x = _plant_step(x, u)
-        cost += _gym_cost(x, u)
+        x = np.asarray(plant(x, u), np.float64)
+        if cost is not None:
+            total += float(cost(x, u))
     walls.sort()
     return {
         "median_ms": statistics.median(walls),
@@ -69,7 +76,7 @@ def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: 
         "p10_ms": walls[int(0.1 * (len(walls) - 1))],
         "p90_ms": walls[int(0.9 * (len(walls) - 1))],
         "n": len(walls),
-        "closed_loop_cost": float(cost),
+        "closed_loop_cost": float(total),
         "final_abs_th": abs(float(((x[0] + np.pi) % (2 * np.pi)) - np.pi)),
     }
 

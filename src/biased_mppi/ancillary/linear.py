@@ -22,10 +22,12 @@ __all__ = ["linearize", "dlqr_gain", "lqr_policy"]
 
 def linearize(dynamics: Callable, x_eq, u_eq, params=None) -> tuple[np.ndarray, np.ndarray]:
     """(A [n, n], B [n, m]) of x_next = dynamics(x, u, params) at (x_eq, u_eq), in float64 NumPy."""
-    x_eq = jnp.asarray(x_eq, jnp.float32)
-    u_eq = jnp.asarray(u_eq, jnp.float32)
-    a = jax.jacfwd(dynamics, argnums=0)(x_eq, u_eq, params)
-    b = jax.jacfwd(dynamics, argnums=1)(x_eq, u_eq, params)
+    # Concrete even when called while JAX traces (a policy built inside jit): the synthesis is NumPy.
+    with jax.ensure_compile_time_eval():
+        x_eq = jnp.asarray(x_eq, jnp.float32)
+        u_eq = jnp.asarray(u_eq, jnp.float32)
+        a = jax.jacfwd(dynamics, argnums=0)(x_eq, u_eq, params)
+        b = jax.jacfwd(dynamics, argnums=1)(x_eq, u_eq, params)
     return np.asarray(a, np.float64), np.asarray(b, np.float64)
 
 

@@ -159,11 +159,6 @@ def running_cost(x, u, t=None, params=None, theta_ref: float = THETA_REF):
     return 100.0 * ((x[0] - theta_ref) ** 2 + alpha**2) + x[2] ** 2 + 2.0 * x[3] ** 2
 
 
-# Jitted once so that designing several controllers does not re-trace the RK4 step each time.
-_dynamics_jit = jax.jit(dynamics)
-_derivative_jit = jax.jit(derivative)
-
-
 def _as_arrays(params) -> QubeParams:
     """Parameters as strongly typed default-float arrays (one compilation for floats and arrays)."""
     return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.result_type(float)), _resolve(params))
@@ -171,9 +166,9 @@ def _as_arrays(params) -> QubeParams:
 
 def linearize_top(params=None) -> tuple[np.ndarray, np.ndarray]:
     """Discrete-time (A [4, 4], B [4, 1]) of ``dynamics`` at x = 0 (upright), u = 0, float64 NumPy."""
-    return linearize(_dynamics_jit, np.zeros(4), np.zeros(1), _as_arrays(params))
+    return linearize(dynamics, np.zeros(4), np.zeros(1), _as_arrays(params))
 
 
 def linearize_top_continuous(params=None) -> tuple[np.ndarray, np.ndarray]:
     """Continuous-time (A [4, 4], B [4, 1]) of ``derivative`` at x = 0, u = 0, float64 NumPy."""
-    return linearize(_derivative_jit, np.zeros(4), np.zeros(1), _as_arrays(params))
+    return linearize(derivative, np.zeros(4), np.zeros(1), _as_arrays(params))

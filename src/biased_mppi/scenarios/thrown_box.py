@@ -1,0 +1,290 @@
+"""The thrown-box experiment of the paper (Sec. VI), in simulation: a unicycle drives to a goal at full
+speed and a box is thrown into its path halfway.
+
+Task: start at X0 = (-5, 0) heading +x, reach GOAL = (2.7, 0); 10 Hz, episodes of 100 steps (10 s:
+Biased-MPPI waits behind the landed box for a while, so 8 s cut some of its runs short).
+The robot is the unicycle of ``models.unicycle`` (|v| <= 2 m/s, |w| <= 1 rad/s); its model is exact.
+
+The box (a disc of radius BOX_RADIUS = 0.5 m, as in the authors' simulation) rests at its start until
+the throw, flies in a straight line at constant speed to a landing point on the robot's line y = 0
+and stays there (``Throw``, ``box_state``). Each seed draws one throw (``sample_throw``), the same for
+every method:
+  landing point  (x_l, 0), x_l ~ U[LANDING_X]             (around the middle of the way)
+  start          (x_l + U[START_DX], U[START_Y])          (beside the path, like the authors' y = 2)
+  speed          U[THROW_SPEED] m/s
+  landing time   U[LANDING_TIME] s; the throw time is the landing time minus the flight time.
+Both MPPIs drive at about 1.7 m/s on average (noise clipped at v = 2), reaching x ~ -1.7 at t = 2 s, so
+the box comes down in the robot's path 0.1-2.2 m in front of it (``lead_at_landing``) shortly before
+it gets there: the paper's situation (the authors' simulation: from y = 2 at t = 2.2 s to y = 0 in 1 s).
+
+The controllers see the box through a perfect estimate of its current position and velocity (the
+motion-capture system of the paper) and predict it with a constant-velocity model over the horizon:
+at horizon step t the box is predicted at p_b + v_b (t + 1) DT. While the box flies, the prediction
+therefore sweeps on across the path; it does not know the box will stop.
+
+Cost (paper): C = ||p - p_goal|| + 100 [||p - p_box|| < d], charged on every predicted state. The
+paper writes d = 0.5 for the distance between the robot and the box; with a box of radius 0.5 m
+that would allow driving through half of it, so here d is measured from the box's edge:
+d = BOX_RADIUS + COST_MARGIN = 1.0 m between centres (the authors' example code penalises, with 50,
+within 1 m). The true collision uses the geometry instead: a robot disc of ROBOT_RADIUS = 0.25 m
+(about half the Jackal's width) touches the box when the centres are closer than 0.75 m.
+
+Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the paper's weighting):
+  biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence).
+  classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
+
+Metrics per run:
+  collision:     the robot disc overlapped the true box at some instant (checked on 10 sub-steps per
+                 control period: both move along straight segments in between);
+  min_clearance: the smallest gap between the robot disc and the box [m] (negative: penetration);
+  time_to_goal:  seconds until the robot is within GOAL_TOLERANCE = 0.2 m of the goal (NaN if never);
+  reached:       the goal was reached;  fallbacks: steps whose costs were all infinite;
+  and the throw itself (throw_time, throw_speed, landing_x) and lead_at_landing, the robot's distance
+  in x to the landing point at the moment the box lands (what makes a throw hard).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi.core import Controller, EtaBand, MPPIConfig, constant
+from biased_mppi.core.controller import ControllerState
+from biased_mppi.models import unicycle
+
+__all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
+           "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",
+           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS"]
+
+X0 = np.array([-5.0, 0.0, 0.0])
+GOAL = np.array([2.7, 0.0])
+BOX_RADIUS = 0.5  # m
+ROBOT_RADIUS = 0.25  # m
+COST_MARGIN = 0.5  # m, from the box's edge: the cost's indicator fires within 1.0 m of the box's centre
+COLLISION_COST = 100.0
+GOAL_TOLERANCE = 0.2  # m
+SUBSTEPS = 10  # collision check per control period
+
+LANDING_X = (-0.2, 0.6)  # m
+START_DX = (-0.5, 0.5)  # m
+START_Y = (1.5, 2.5)  # m
+THROW_SPEED = (1.5, 3.0)  # m/s
+LANDING_TIME = (2.2, 2.9)  # s
+
+METRICS = ("min_clearance", "time_to_goal")
+RATE_METRICS = ("collision", "reached")
+
+
+class Throw(NamedTuple):
+    """One throw. start, landing: [2] positions of the box's centre [m]; time: [] when it leaves
+    start [s]; speed: [] its constant speed in flight [m/s]."""
+
+    start: jax.Array
+    landing: jax.Array
+    time: jax.Array
+    speed: jax.Array
+
+    @property
+    def landing_time(self):
+        """When the box comes to rest [s]."""
+        return self.time + jnp.linalg.norm(jnp.asarray(self.landing) - jnp.asarray(self.start)) / self.speed
+
+
+class BoxEstimate(NamedTuple):
+    """What the controller knows of the box (its ``params``): position [2] and velocity [2] now."""
+
+    position: jax.Array
+    velocity: jax.Array
+
+
+def sample_throw(key) -> Throw:
+    """A random throw from the ranges of the module docstring (float32)."""
+    keys = jax.random.split(key, 5)
+
+    def uniform(k, bounds):
+        return jax.random.uniform(k, (), jnp.float32, bounds[0], bounds[1])
+
+    landing = jnp.stack([uniform(keys[0], LANDING_X), jnp.float32(0.0)])
+    start = jnp.stack([landing[0] + uniform(keys[1], START_DX), uniform(keys[2], START_Y)])
+    speed = uniform(keys[3], THROW_SPEED)
+    time = uniform(keys[4], LANDING_TIME) - jnp.linalg.norm(landing - start) / speed
+    return Throw(start=start, landing=landing, time=time, speed=speed)
+
+
+def box_state(throw: Throw, t) -> BoxEstimate:
+    """The true box at time t [s] (any shape S): position [S..., 2] and velocity [S..., 2]."""
+    start, landing = jnp.asarray(throw.start), jnp.asarray(throw.landing)
+    delta = landing - start
+    distance = jnp.linalg.norm(delta)
+    direction = delta / jnp.maximum(distance, 1e-9)
+    t = jnp.asarray(t)[..., None]
+    travelled = jnp.clip((t - throw.time) * throw.speed, 0.0, distance)
+    flying = (t >= throw.time) & (travelled < distance)
+    position = start + direction * travelled
+    velocity = jnp.where(flying, direction * throw.speed, 0.0)
+    return BoxEstimate(position=position, velocity=velocity)
+
+
+def running_cost(x, u, t, params: BoxEstimate):
+    """The paper's C on the state x [3] reached by horizon step t: distance to the goal plus 100
+    while closer than BOX_RADIUS + COST_MARGIN to the box predicted at constant velocity."""
+    del u
+    p = x[:2]
+    goal = jnp.asarray(GOAL, x.dtype)
+    box = params.position + params.velocity * ((t + 1) * unicycle.DT)
+    reach = BOX_RADIUS + COST_MARGIN
+    hit = jnp.sum((p - box) ** 2) < reach**2
+    return jnp.sqrt(jnp.sum((p - goal) ** 2)) + COLLISION_COST * hit
+
+
+def clearances(states: np.ndarray, throw: Throw, substeps: int = SUBSTEPS):
+    """Gaps between the robot disc and the true box [m] at every sub-step: times [N * substeps + 1]
+    and gaps of the same shape, from plant states [N + 1, 3] (robot linear within a period)."""
+    states = np.asarray(states, np.float64)
+    n = states.shape[0] - 1
+    frac = np.arange(substeps) / substeps
+    p = states[:-1, None, :2] + frac[None, :, None] * (states[1:, None, :2] - states[:-1, None, :2])
+    p = np.concatenate([p.reshape(-1, 2), states[-1:, :2]])
+    times = np.arange(n * substeps + 1) * (unicycle.DT / substeps)
+    box = np.asarray(box_state(throw, jnp.asarray(times, jnp.float32)).position, np.float64)  # float32: ~1e-6 m
+    gaps = np.linalg.norm(p - box, axis=1) - BOX_RADIUS - ROBOT_RADIUS
+    return times, gaps
+
+
+class EpisodeRecord(NamedTuple):
+    """One closed-loop run of N steps.
+
+    states: [N + 1, 3] robot states.  controls: [N, 2] applied inputs.
+    controller_states: ControllerState with a leading [N] axis, the state *before* each step.
+    box_position, box_velocity: [N, 2] the box estimate given to step k (at t = k DT).
+    planned_states: [N, T + 1, 3] each step's new plan rolled out.
+    shares: [N, P] each proposal's weight share.  fallback: [N] bool.
+    """
+
+    states: jax.Array
+    controls: jax.Array
+    controller_states: ControllerState
+    box_position: jax.Array
+    box_velocity: jax.Array
+    planned_states: jax.Array
+    shares: jax.Array
+    fallback: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class ThrownBoxScenario:
+    """The thrown-box experiment as a campaign scenario."""
+
+    num_steps: int = 100
+    horizon: int = 50
+    noise_cov: float = 0.5
+    eta_min: float = 5.0
+    eta_max: float = 10.0
+    temperature: float = 0.1
+    name: str = "thrown-box"
+    methods: tuple[str, ...] = ("biased", "classic")
+
+    # ------------------------------------------------------------------ recipes
+    def uses_samples(self, method: str) -> bool:
+        return method in self.methods
+
+    def ancillary(self):
+        return (constant(jnp.zeros(2), name="braking"),)
+
+    def controller(self, method: str, num_samples: int, **overrides) -> Controller:
+        cfg = MPPIConfig(
+            horizon=self.horizon, num_samples=num_samples, state_dim=3, control_dim=2,
+            noise_cov=self.noise_cov, lower=unicycle.LOWER, upper=unicycle.UPPER, temperature=self.temperature,
+            temperature_rule=EtaBand(self.eta_min, self.eta_max), **overrides,
+        )
+        if method == "biased":
+            return Controller(cfg, unicycle.dynamics, running_cost, ancillary=self.ancillary())
+        if method == "classic":
+            return Controller(cfg, unicycle.dynamics, running_cost)
+        raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
+
+    def describe(self, method: str, num_samples: int | None) -> dict:
+        return {
+            "num_steps": self.num_steps, "dt": unicycle.DT, "x0": X0.tolist(), "goal": GOAL.tolist(),
+            "v_max": unicycle.V_MAX, "w_max": unicycle.W_MAX, "box_radius": BOX_RADIUS,
+            "robot_radius": ROBOT_RADIUS, "cost_radius": BOX_RADIUS + COST_MARGIN, "collision_cost": COLLISION_COST,
+            "throw": {"landing_x": LANDING_X, "start_dx": START_DX, "start_y": START_Y, "speed": THROW_SPEED,
+                      "landing_time": LANDING_TIME},
+            "horizon": self.horizon, "K": num_samples, "noise_cov": self.noise_cov,
+            "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
+            "ancillary": ["braking"] if method == "biased" else [],
+        }
+
+    # ------------------------------------------------------------------ episodes
+    def throw(self, seed: int) -> Throw:
+        """The throw of one seed (the same for every method)."""
+        return sample_throw(jax.random.fold_in(jax.random.key(seed), 0))
+
+    def episode(self, ctrl: Controller, state: ControllerState, throw: Throw) -> EpisodeRecord:
+        """The closed loop from X0 for ``num_steps`` steps against ``throw`` (traceable: one scan)."""
+        x0 = jnp.asarray(X0, jnp.dtype(ctrl.config.dtype))
+
+        def body(carry, k):
+            cstate, x = carry
+            box = box_state(throw, k * unicycle.DT)
+            estimate = BoxEstimate(box.position.astype(x.dtype), box.velocity.astype(x.dtype))
+            u, next_cstate, info = ctrl.step(cstate, x, estimate)
+            x_next = unicycle.dynamics(x, u).astype(x.dtype)
+            out = (x_next, u, cstate, estimate.position, estimate.velocity, info.planned_states, info.shares,
+                   info.fallback)
+            return (next_cstate, x_next), out
+
+        _, (xs, us, cstates, bpos, bvel, planned, shares, fallback) = jax.lax.scan(
+            body, (state, x0), jnp.arange(self.num_steps)
+        )
+        return EpisodeRecord(states=jnp.concatenate([x0[None], xs]), controls=us, controller_states=cstates,
+                             box_position=bpos, box_velocity=bvel, planned_states=planned, shares=shares,
+                             fallback=fallback)
+
+    @functools.lru_cache(maxsize=4)  # the report replays runs the campaign just compiled
+    def episode_fn(self, method: str, num_samples: int):
+        """(controller, jitted ``(seed_key, throw) -> EpisodeRecord``); compile once, call per seed."""
+        ctrl = self.controller(method, num_samples)
+
+        def run(seed_key, throw):
+            return self.episode(ctrl, ctrl.init(jax.random.fold_in(seed_key, 1)), throw)
+
+        return ctrl, jax.jit(run)
+
+    def make_runner(self, method: str, num_samples: int | None):
+        _, fn = self.episode_fn(method, num_samples)
+
+        def run(seed: int) -> dict:
+            throw = self.throw(seed)
+            ep = fn(jax.random.key(seed), throw)
+            return self.metrics(np.asarray(ep.states), throw, int(np.asarray(ep.fallback).sum()))
+
+        return run
+
+    def metrics(self, states: np.ndarray, throw: Throw, fallbacks: int = 0) -> dict:
+        """The run's metrics from robot states [N + 1, 3] and the throw."""
+        states = np.asarray(states, np.float64)
+        finite = bool(np.all(np.isfinite(states)))
+        times, gaps = clearances(states, throw)
+        to_goal = np.linalg.norm(states[:, :2] - GOAL, axis=1)
+        at_goal = np.flatnonzero(to_goal < GOAL_TOLERANCE)
+        landing_time = float(throw.landing_time)
+        robot_x = np.interp(landing_time, np.arange(len(states)) * unicycle.DT, states[:, 0])
+        return {
+            "collision": bool((not finite) or gaps.min() < 0.0),
+            "min_clearance": float(gaps.min()) if finite else -math.inf,
+            "time_to_goal": float(at_goal[0] * unicycle.DT) if at_goal.size else math.nan,
+            "reached": bool(at_goal.size),
+            "fallbacks": int(fallbacks),
+            "throw_time": float(throw.time),
+            "throw_speed": float(throw.speed),
+            "landing_x": float(throw.landing[0]),
+            "landing_time": landing_time,
+            "lead_at_landing": float(throw.landing[0] - robot_x),
+        }
