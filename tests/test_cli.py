@@ -41,3 +41,34 @@ def test_bench_rejects_bad_samples():
     assert res.exit_code != 0 and "comma-separated integers" in flat(res.output)
     res = runner.invoke(app, ["bench", "--modes", "fancy"])
     assert res.exit_code != 0 and "unknown mode" in flat(res.output)
+
+
+def test_pendulum_campaign_end_to_end_and_resume(tmp_path):
+    out = tmp_path / "pendulum"
+    args = ["pendulum", "--runs", "1", "--samples", "16", "--steps", "30", "--jobs", "1", "--out", str(out)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    for name in ("results.jsonl", "table.md", "boxplots.png", "influence.png"):
+        assert (out / name).exists(), name
+    rows = (out / "results.jsonl").read_text().splitlines()
+    assert len(rows) == 1 + 3  # header + biased, classic (K = 16) and switching
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0 and "3 already in" in flat(res.output)
+    assert len((out / "results.jsonl").read_text().splitlines()) == 4
+
+
+def test_pendulum_bad_arguments_give_one_clear_line(tmp_path):
+    res = runner.invoke(app, ["pendulum", "--samples", "10,x", "--out", str(tmp_path)])
+    assert res.exit_code != 0 and "comma-separated integers" in flat(res.output)
+    a_file = tmp_path / "f.txt"
+    a_file.write_text("x")
+    res = runner.invoke(app, ["pendulum", "--out", str(a_file)])
+    assert res.exit_code != 0 and "is a file" in flat(res.output)
+    res = runner.invoke(app, ["pendulum", "--methods", "biased,magic", "--out", str(tmp_path / "o")])
+    assert res.exit_code != 0 and "unknown method" in flat(res.output)
+    assert "Traceback" not in res.output
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "results.jsonl").write_text("not,ours\n")
+    res = runner.invoke(app, ["pendulum", "--out", str(foreign), "--runs", "1", "--samples", "8"])
+    assert res.exit_code == 2 and "not a biased-mppi-results file" in flat(res.output)
