@@ -1,0 +1,98 @@
+"""The four ancillary controllers of the vessel experiments (paper Sec. V-A), for A vessels at once.
+
+The paper does not say how ancillary sequences are assigned across agents in a joint sample; here
+every ancillary controller contributes one joint sample in which **every vessel** follows that
+controller (paper-notes Sec. 3.3 [S]). Joint state x [A*6] and input [A*4] as in ``models.roboat``.
+
+  go_slow:     constant f1 = f2 = GO_SLOW_THRUST = 1.5 N on the port/starboard thrusters (the
+               paper: "a small amount of thrust to the vessel's side thrusters"; we read the side
+               (port/starboard) thrusters), steady 0.5 m/s straight ahead.
+  go_fast:     constant f1 = f2 = GO_FAST_THRUST = 6 N (full ahead), steady 2 m/s.
+  braking:     zero velocity reference, tracked by the H-infinity controller (``ancillary.hinf``).
+  go_to_goal:  at every horizon step, a velocity reference towards each vessel's goal in
+               ``params`` (the ego vessel's true local goal, the others' estimated ones):
+                 v_world = V_GOAL (g - p) / max(||g - p||, SLOW_RADIUS)  (slows down inside 3 m,
+                            like the speed cost's reference; the vessel needs ~3 m to stop),
+                 [u_ref, v_ref] = R(psi)^T v_world,
+                 r_ref = clip(K_HEADING * wrap(bearing(g - p) - psi), +-R_MAX)   (0 within 1 m),
+               tracked by the H-infinity controller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi import numerics
+from biased_mppi.ancillary.hinf import velocity_tracking_policy
+from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
+from biased_mppi.models import roboat
+
+__all__ = ["go_slow", "go_fast", "braking", "go_to_goal", "goal_reference", "vessel_ancillaries", "GO_SLOW_THRUST",
+           "GO_FAST_THRUST", "V_GOAL", "K_HEADING", "R_MAX", "SLOW_RADIUS"]
+
+GO_SLOW_THRUST = 1.5  # N per surge thruster
+GO_FAST_THRUST = 6.0  # N per surge thruster
+V_GOAL = 1.8  # m/s, go-to-goal speed
+K_HEADING = 1.0  # 1/s, yaw-rate reference per radian of bearing error
+R_MAX = 0.5  # rad/s
+SLOW_RADIUS = 3.0  # m
+
+
+def _surge(num_agents: int, thrust: float) -> np.ndarray:
+    return np.tile([thrust, thrust, 0.0, 0.0], int(num_agents)).astype(np.float32)
+
+
+def go_slow(num_agents: int, thrust: float = GO_SLOW_THRUST) -> OpenLoop:
+    """Every vessel: constant small forward thrust."""
+    return constant(jnp.asarray(_surge(num_agents, thrust)), name="go_slow")
+
+
+def go_fast(num_agents: int, thrust: float = GO_FAST_THRUST) -> OpenLoop:
+    """Every vessel: constant large forward thrust."""
+    return constant(jnp.asarray(_surge(num_agents, thrust)), name="go_fast")
+
+
+def braking(num_agents: int) -> FeedbackPolicy:
+    """Every vessel: track nu_ref = 0 with the H-infinity controller."""
+    count = int(num_agents)
+
+    def reference(x, t, params):
+        del t, params
+        return jnp.zeros((count, 3), x.dtype)
+
+    return velocity_tracking_policy(reference, count, "braking")
+
+
+def goal_reference(x, goals, speed: float = V_GOAL, k_heading: float = K_HEADING, r_max: float = R_MAX):
+    """The go-to-goal velocity reference [A, 3] for the joint state x [A*6] and goals [A, 2]."""
+    s = x.reshape(-1, roboat.STATE_DIM)
+    delta = goals - s[:, :2]
+    dist = jnp.sqrt(jnp.sum(delta**2, axis=1))
+    v_world = speed * delta / jnp.maximum(dist, SLOW_RADIUS)[:, None]
+    psi = s[:, 2]
+    c, sn = numerics.cos(psi), numerics.sin(psi)
+    u_ref = c * v_world[:, 0] + sn * v_world[:, 1]
+    v_ref = -sn * v_world[:, 0] + c * v_world[:, 1]
+    bearing_error = numerics.wrap_angle(jnp.arctan2(delta[:, 1], delta[:, 0]) - psi)
+    r_ref = jnp.where(dist > 1.0, jnp.clip(k_heading * bearing_error, -r_max, r_max), 0.0)
+    return jnp.stack([u_ref, v_ref, r_ref], axis=1)
+
+
+def go_to_goal(num_agents: int, goals_of: Callable | None = None) -> FeedbackPolicy:
+    """Every vessel: towards its goal, re-aimed at every horizon step. ``goals_of(params) -> [A, 2]``
+    (default ``params.goals``)."""
+    goals_of = goals_of or (lambda params: params.goals)
+
+    def reference(x, t, params):
+        del t
+        return goal_reference(x, jnp.asarray(goals_of(params), x.dtype))
+
+    return velocity_tracking_policy(reference, int(num_agents), "go_to_goal")
+
+
+def vessel_ancillaries(num_agents: int, goals_of: Callable | None = None) -> tuple:
+    """The paper's four: (go_slow, go_fast, braking, go_to_goal)."""
+    return (go_slow(num_agents), go_fast(num_agents), braking(num_agents), go_to_goal(num_agents, goals_of))

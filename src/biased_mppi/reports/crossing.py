@@ -1,0 +1,160 @@
+"""Render the crossing experiment's folder: table.md (Table I beside the paper's), crossing.png (the
+paper's crossing figure) and run_<method>.gif.
+
+table.md: per K and method, collisions and runs with a rule violation over all runs ("n/N"), the
+time to arrival and the distance travelled as mean +- standard deviation over the successful runs
+(the paper's "metrics are reported for successful runs"; its +- is read as a standard deviation),
+each beside the paper's number; then one-sided Fisher exact tests (Biased-IA-MPPI has fewer
+collisions / violations) and the campaign's median [IQR] summary.
+
+crossing.png and the GIFs replay one seed with both methods at the largest K in the results: the
+lowest seed where IA-MPPI collides or breaks a rule and Biased-IA-MPPI does neither, else the
+lowest seed where IA-MPPI does, else the first. The figure shows three instants per method: when the
+right-of-way rule first applies, the closest approach, and 3 s later; each with both vessels' hulls,
+trails, own plans (solid), their predictions of the other (dashed), the true local goals (circles)
+and the estimated goals (dots).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from biased_mppi.experiments.stats import markdown_table
+from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario, hulls_overlap
+
+__all__ = ["render", "table_one", "choose_seed", "replay", "PAPER_TABLE_I"]
+
+# Paper Table I (50 runs): collisions, runs with rule violations, time to arrival [s] mean, std,
+# distance travelled [m] mean, std (successful runs).
+PAPER_TABLE_I = {
+    50: {"classic": (4, 9, 16.41, 10.10, 21.89, 8.433), "biased": (0, 0, 17.64, 3.128, 19.13, 2.466)},
+    200: {"classic": (10, 4, 12.77, 9.323, 19.99, 10.16), "biased": (0, 0, 12.66, 1.902, 18.07, 2.012)},
+    500: {"classic": (7, 11, 11.02, 2.731, 18.70, 3.518), "biased": (0, 0, 11.43, 1.541, 17.58, 1.880)},
+    1000: {"classic": (10, 15, 11.78, 3.823, 19.31, 3.539), "biased": (0, 0, 11.00, 1.309, 17.35, 1.625)},
+    2000: {"classic": (7, 15, 11.10, 4.101, 19.72, 5.038), "biased": (0, 0, 10.68, 1.245, 17.27, 1.716)},
+}
+METHOD_ORDER = ("classic", "biased")
+TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
+
+
+def _fisher_less(a: tuple[int, int], b: tuple[int, int]) -> float:
+    from scipy.stats import fisher_exact
+
+    (x, n), (y, m) = a, b
+    return float(fisher_exact([[x, n - x], [y, m - y]], alternative="less").pvalue)
+
+
+def _mean_std(values) -> str:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return "-"
+    return f"{v.mean():.2f} +- {v.std(ddof=1) if v.size > 1 else 0.0:.2f}"
+
+
+def table_one(rows: list[dict]) -> str:
+    """Markdown Table I, ours beside the paper's."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["K"], r["method"]), []).append(r)
+    head = ["K", "method", "collisions", "(paper)", "runs with rule violations", "(paper)",
+            "time to arrival [s]", "(paper)", "distance travelled [m]", "(paper)", "successful"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    tests = []
+    for k in sorted({key[0] for key in groups}):
+        for method in [m for m in METHOD_ORDER if (k, m) in groups]:
+            g = groups[(k, method)]
+            ok = [r for r in g if r["success"]]
+            paper = PAPER_TABLE_I.get(k, {}).get(method)
+            cells = [str(k), TITLES.get(method, method), f"{sum(r['collision'] for r in g)}/{len(g)}",
+                     f"{paper[0]}/50" if paper else "-", f"{sum(r['rule_violation'] for r in g)}/{len(g)}",
+                     f"{paper[1]}/50" if paper else "-", _mean_std([r["time_to_arrival"] for r in ok]),
+                     f"{paper[2]:.2f} +- {paper[3]:.2f}" if paper else "-",
+                     _mean_std([r["distance_travelled"] for r in ok]),
+                     f"{paper[4]:.2f} +- {paper[5]:.2f}" if paper else "-", f"{len(ok)}/{len(g)}"]
+            lines.append("| " + " | ".join(cells) + " |")
+        if (k, "biased") in groups and (k, "classic") in groups:
+            b, c = groups[(k, "biased")], groups[(k, "classic")]
+            parts = []
+            for metric in ("collision", "rule_violation"):
+                p = _fisher_less((sum(r[metric] for r in b), len(b)), (sum(r[metric] for r in c), len(c)))
+                parts.append(f"{metric}: p = {p:.2g}")
+            tests.append(f"- K = {k}: one-sided Fisher exact tests, H1: Biased-IA-MPPI fewer than IA-MPPI: "
+                         + "; ".join(parts))
+    return "\n".join(lines + ([""] + tests if tests else []))
+
+
+def choose_seed(rows: list[dict]) -> int:
+    bad = {}
+    for r in rows:
+        bad.setdefault(int(r["seed"]), {})[r["method"]] = bool(r["collision"] or r["rule_violation"])
+    seeds = sorted(bad)
+    for want in (lambda d: d.get("classic") and d.get("biased") is False, lambda d: d.get("classic")):
+        hits = [s for s in seeds if want(bad[s])]
+        if hits:
+            return hits[0]
+    return seeds[0]
+
+
+def replay(scenario: CrossingScenario, method: str, num_samples: int, seed: int) -> dict:
+    """Re-run one episode with every planner's plan recorded (deterministic given the seed)."""
+    _, run = scenario.episode_fn(method, num_samples, record_plans=True)
+    rec = run(seed)
+    metrics = scenario.metrics(rec.states, int(rec.fallback.sum()))
+    poses = rec.states.reshape(len(rec.states), 2, 6)[:, :, :3]
+    hits = np.flatnonzero(hulls_overlap(poses[:, 0], poses[:, 1]))
+    collision_step = int(hits[0]) if hits.size else None
+    n = len(rec.controls)
+    flagged = np.flatnonzero(rec.priority.any(axis=(1, 2)))
+    first = int(flagged[0]) if flagged.size else min(30, n - 1)
+    dist = np.linalg.norm(poses[:-1, 0, :2] - poses[:-1, 1, :2], axis=1)
+    closest = int(np.argmin(dist))
+    if closest <= first:
+        first = max(0, closest - 20)
+    steps = sorted({first, closest, min(closest + 30, n - 1)})
+    return dict(method=method, seed=seed, K=num_samples, states=rec.states, planned=rec.planned_states,
+                estimated_goals=rec.estimated_goals, steps=steps, metrics=metrics, collision_step=collision_step)
+
+
+def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None, replay_runs: bool = True,
+           frames: int = 50) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+    from biased_mppi.plotting.vessels import METHOD_TITLES, animate_crossing, crossing_figure
+
+    out = Path(out)
+    scenario = scenario or CrossingScenario()
+    written = {}
+    header = (
+        "# Crossing (paper Sec. V-A, Table I), two simulated quarter-scale Roboats\n\n"
+        "Collision: the 0.90 m x 0.45 m hulls overlap (checked 10 times per control period). Rule violation: "
+        "the give-way vessel crosses the stand-on vessel's path less than 6 m ahead of it (the planners' give-way "
+        "term), or a head-on encounter with the other on the starboard side. Collisions and violations are "
+        "counted over all runs; time to arrival (both within 0.5 m of their goals) and distance travelled "
+        "(mean per vessel) are mean +- std over the successful runs (arrived, no collision). The paper's "
+        "numbers are from 50 runs per K with its own vessel simulator; ours differ in the model (no Coriolis "
+        "term, see `models.roboat`), the noise (white Gaussian, no splines or smoothing), the rule ranges and "
+        "the start jitter (see `scenarios.crossing` and `scenarios.ia_mppi`).\n\n"
+    )
+    summary = markdown_table(rows, METRICS, RATE_METRICS)
+    (out / "table.md").write_text(header + table_one(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
+    written["table"] = out / "table.md"
+    methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
+    if not (replay_runs and methods):
+        return written
+    seed = choose_seed(rows)
+    k = max(r["K"] for r in rows)
+    runs = [replay(scenario, m, k, seed) for m in methods]
+    crossing_figure(out / "crossing.png", runs, GOALS,
+                    title=f"Crossing, seed {seed}, K = {k}: vessel 0 (orange) must give way to vessel 1 (blue).\n"
+                          "Solid: a vessel's own plan; dashed: its prediction of the other; circles: true local goals; "
+                          "dots: estimated goals")
+    written["crossing"] = out / "crossing.png"
+    for r in runs:
+        path = out / f"run_{r['method']}.gif"
+        animate_crossing(path, r["states"], r["planned"], r["estimated_goals"], GOALS,
+                         title=f"{METHOD_TITLES.get(r['method'], r['method'])}, seed {seed}, K = {k}", frames=frames,
+                         collision_step=r["collision_step"])
+        written[f"run_{r['method']}"] = path
+    return written

@@ -1,0 +1,363 @@
+"""The crossing experiment of the paper (Sec. V-A, Table I): two vessels must cross each other's paths.
+
+Setup: two identical quarter-scale Roboats (``models.roboat``, exact model for planner and plant,
+10 Hz) start at rest on perpendicular straight paths that intersect at the origin:
+  vessel 0 (give-way): from (-D, 0) heading +x (psi = 0) to its goal (D, 0);
+  vessel 1 (stand-on): from (0, -D) heading +y (psi = pi/2) to its goal (0, D);   D = 8.5 m.
+Vessel 1 comes from vessel 0's starboard (right) side, so it has the right of way and vessel 0 must
+give way. The goals are the true local goals of both (a straight global path each, ~17 m: the
+paper's vessels travel 17-22 m). Each seed jitters both starts (what the paper leaves free):
+along the path U(START_ALONG) m, across it U(START_LATERAL) m, heading U(START_HEADING) rad;
+and it seeds both planners' sampling noise. Identical seeds give identical starts for both methods.
+
+Planners (``scenarios.ia_mppi``, single joint sampling stage, every vessel plans for both and applies
+its own first input; other vessel's goal estimated at constant velocity, clipped at 3 m):
+  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 0.1,
+           eta in [5, 10], the paper's weighting (no importance term), plus the four ancillary
+           controllers Go-Slow, Go-Fast, Braking, Go-to-Goal (``ancillary.vessels``), one joint sample
+           each, every vessel on the same controller.
+  classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
+Episodes last until both vessels have arrived, a collision, or NUM_STEPS (300 steps = 30 s);
+they are simulated in chunks of 50 steps and stop after the chunk in which that happens.
+
+Metrics per run:
+  collision:      the hulls (rectangles LENGTH x WIDTH = 0.90 m x 0.45 m centred on each vessel's
+                  position and aligned with its heading) overlap at some instant, checked on
+                  SUBSTEPS = 10 instants per control period (poses interpolated linearly);
+  min_distance:   the smallest centre distance [m];
+  give_way_violation: the give-way vessel crosses the stand-on vessel's path (its straight line from
+                  start to goal) ahead of it: at the crossing instant the stand-on vessel has not yet
+                  reached the crossing point and is less than AHEAD = 6 m before it along its path
+                  (the planners' own give-way term, ``RuleGeometry.give_way_ahead``);
+  head_on_violation: at some step the vessels meet head-on with the other on a vessel's starboard
+                  side (``ia_mppi.head_on_flags``: within 4 m, opposite headings within 45 deg, both
+                  moving): the wrong side (the rule: keep right, pass port to port). Never arises in
+                  this geometry; kept so that the metric means the same in every scenario;
+  rule_violation: either of the two;
+  arrived:        both came within ARRIVAL_RADIUS = 0.5 m of their goals (first passage);
+  success:        arrived and no collision;
+  time_to_arrival: seconds until the later of the two first arrived (NaN unless arrived);
+  distance_travelled: path length of each vessel from its start to its first arrival, averaged over
+                  the two [m] (NaN unless arrived);
+  stand_on_first: the stand-on vessel crossed the give-way vessel's path first;
+  fallbacks:      planner steps whose costs were all infinite (both planners summed); steps: the
+                  episode's length.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi.ancillary import vessels
+from biased_mppi.core import Controller
+from biased_mppi.models import roboat
+from biased_mppi.scenarios import ia_mppi
+
+__all__ = ["CrossingScenario", "CrossingRecord", "hulls_overlap", "crossing_events", "path_length",
+           "GOALS", "NOMINAL_STARTS", "GIVE_WAY", "STAND_ON", "ARRIVAL_RADIUS", "AHEAD", "SUBSTEPS",
+           "METRICS", "RATE_METRICS", "NUM_AGENTS", "TYPICAL_STEPS"]
+
+NUM_AGENTS = 2
+D = 8.5  # m, start and goal distance from the intersection
+NOMINAL_STARTS = np.array([[-D, 0.0, 0.0], [0.0, -D, np.pi / 2]])  # [A, 3] x, y, psi
+GOALS = np.array([[D, 0.0], [0.0, D]])  # [A, 2]
+GIVE_WAY, STAND_ON = 0, 1
+START_ALONG = (-1.0, 1.0)  # m
+START_LATERAL = (-0.2, 0.2)  # m
+START_HEADING = (-0.05, 0.05)  # rad
+ARRIVAL_RADIUS = 0.5  # m
+AHEAD = ia_mppi.RuleGeometry().give_way_ahead  # m, 6
+SUBSTEPS = 10
+NUM_STEPS = 300
+CHUNK = 50
+TYPICAL_STEPS = 220  # a typical episode's length (for duration estimates)
+
+METRICS = ("time_to_arrival", "distance_travelled", "min_distance")
+RATE_METRICS = ("collision", "rule_violation", "success")
+
+
+class CrossingRecord(NamedTuple):
+    """One closed-loop run of N steps (N <= num_steps: it stops early), A vessels, horizon T.
+
+    states: [N + 1, A*6] the joint plant state.  controls: [N, A*4] the applied thrusts.
+    planned_states: [N, A, T + 1, A*6] each planner's new joint plan rolled out (its own plan and
+      its prediction of the others), or None unless recorded.
+    estimated_goals: [N, A, A, 2] planner a's goals for every vessel (its own: the true one).
+    priority: [N, A, A] the right-of-way flags (held, ``ia_mppi.hold_right_of_way``) at each step.  shares: [N, A, P] weight share of each
+    proposal per planner.  eta: [N, A].  fallback: [N, A] bool.
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+    planned_states: np.ndarray | None
+    estimated_goals: np.ndarray
+    priority: np.ndarray
+    shares: np.ndarray
+    eta: np.ndarray
+    fallback: np.ndarray
+
+
+# ---------------------------------------------------------------------- geometry of the metrics
+def _interpolate(states: np.ndarray, substeps: int) -> np.ndarray:
+    """[N + 1, A, 3] poses -> [N * substeps + 1, A, 3], linear in x, y and psi."""
+    n = states.shape[0] - 1
+    frac = (np.arange(substeps) / substeps)[None, :, None, None]
+    mid = states[:-1, None] + frac * (states[1:, None] - states[:-1, None])
+    return np.concatenate([mid.reshape(n * substeps, *states.shape[1:]), states[-1:]])
+
+
+def hulls_overlap(pose_a: np.ndarray, pose_b: np.ndarray, length: float = roboat.LENGTH,
+                  width: float = roboat.WIDTH) -> np.ndarray:
+    """Whether two rectangular hulls overlap (separating-axis test). pose_*: [..., 3] (x, y, psi)."""
+    pose_a, pose_b = np.asarray(pose_a, np.float64), np.asarray(pose_b, np.float64)
+    d = pose_b[..., :2] - pose_a[..., :2]
+    axes = []
+    for pose in (pose_a, pose_b):
+        c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+        axes.append((np.stack([c, s], -1), np.stack([-s, c], -1)))
+    (fa, la), (fb, lb) = axes
+    separated = np.zeros(d.shape[:-1], bool)
+    for n in (fa, la, fb, lb):
+        def radius(f, l):
+            return 0.5 * length * np.abs(np.sum(f * n, -1)) + 0.5 * width * np.abs(np.sum(l * n, -1))
+        separated |= np.abs(np.sum(d * n, -1)) > radius(fa, la) + radius(fb, lb)
+    return ~separated
+
+
+def path_length(positions: np.ndarray) -> float:
+    """Length of a polyline [L, 2]."""
+    return float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+
+
+def crossing_events(positions: np.ndarray, crosser: int, owner: int, track_start: np.ndarray, track_end: np.ndarray):
+    """When vessel ``crosser`` crosses ``owner``'s track (the line track_start -> track_end).
+
+    positions: [L, A, 2] (one per instant). Returns a list of (instant index as a float, the owner's
+    along-track position minus the crossing point's [m] (negative: owner not there yet), the vessels'
+    distance [m]) for every crossing, linearly interpolated between instants."""
+    direction = (track_end - track_start) / np.linalg.norm(track_end - track_start)
+    normal = np.array([-direction[1], direction[0]])
+    side = (positions[:, crosser] - track_start) @ normal
+    events = []
+    positive = side > 0  # a point exactly on the line counts as the negative side
+    for k in np.flatnonzero(positive[:-1] != positive[1:]):
+        frac = side[k] / (side[k] - side[k + 1])
+        p = positions[k] + frac * (positions[k + 1] - positions[k])  # [A, 2]
+        point = (p[crosser] - track_start) @ direction
+        owner_along = (p[owner] - track_start) @ direction
+        events.append((k + frac, float(owner_along - point), float(np.linalg.norm(p[crosser] - p[owner]))))
+    return events
+
+
+# ---------------------------------------------------------------------- the scenario
+@dataclasses.dataclass(frozen=True)
+class CrossingScenario:
+    """The crossing experiment as a campaign scenario."""
+
+    num_steps: int = NUM_STEPS
+    horizon: int = 100
+    eta_min: float = 5.0
+    eta_max: float = 10.0
+    temperature: float = 10.0
+    coriolis: bool = False
+    chunk: int = CHUNK
+    name: str = "crossing"
+    methods: tuple[str, ...] = ("biased", "classic")
+
+    @property
+    def model(self) -> roboat.RoboatParams:
+        """The vessel model of the planners and of the simulated plant."""
+        return roboat.NOMINAL if self.coriolis else roboat.WITHOUT_CORIOLIS
+
+    # ------------------------------------------------------------------ recipes
+    def uses_samples(self, method: str) -> bool:
+        return method in self.methods
+
+    @functools.cache
+    def ancillary(self):
+        return vessels.vessel_ancillaries(NUM_AGENTS)
+
+    def controller(self, method: str, num_samples: int, **overrides) -> Controller:
+        if method not in self.methods:
+            raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
+        anc = self.ancillary() if method == "biased" else ()
+        return ia_mppi.make_controller(NUM_AGENTS, num_samples, anc, horizon=self.horizon,
+                                       eta=(self.eta_min, self.eta_max), temperature=self.temperature,
+                                       model=self.model, **overrides)
+
+    def describe(self, method: str, num_samples: int | None) -> dict:
+        return {
+            "num_steps": self.num_steps, "dt": roboat.DT, "starts": NOMINAL_STARTS.tolist(), "goals": GOALS.tolist(),
+            "jitter": {"along": START_ALONG, "lateral": START_LATERAL, "heading": START_HEADING},
+            "horizon": self.horizon, "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)),
+            "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
+            "sampling": "single joint stage",
+            "ancillary": [a.name for a in self.ancillary()] if method == "biased" else [],
+            "weights": ia_mppi.CostWeights()._asdict(), "geometry": ia_mppi.RuleGeometry()._asdict(),
+            "coriolis": self.coriolis, "arrival_radius": ARRIVAL_RADIUS, "hull": [roboat.LENGTH, roboat.WIDTH],
+        }
+
+    def start(self, seed: int) -> np.ndarray:
+        """The joint start state [A*6] of one seed (at rest; the same for every method)."""
+        rng = np.random.default_rng([seed, 0])
+        x0 = np.zeros((NUM_AGENTS, roboat.STATE_DIM))
+        for a, (px, py, psi) in enumerate(NOMINAL_STARTS):
+            along, lateral = rng.uniform(*START_ALONG), rng.uniform(*START_LATERAL)
+            h = np.array([np.cos(psi), np.sin(psi)])
+            x0[a, :2] = np.array([px, py]) + along * h + lateral * np.array([-h[1], h[0]])
+            x0[a, 2] = psi + rng.uniform(*START_HEADING)
+        return x0.reshape(-1).astype(np.float32)
+
+    # ------------------------------------------------------------------ episodes
+    def chunk_fn(self, ctrl: Controller, record_plans: bool = False):
+        """A jitted ``carry -> (carry, outputs)`` running ``chunk`` closed-loop steps; carry = (controller
+        states [A], joint state [A*6], held right-of-way flags [A, A])."""
+        goals = jnp.asarray(GOALS, jnp.float32)
+        dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
+
+        def body(carry, _):
+            cstates, x, held = carry
+            held = ia_mppi.hold_right_of_way(held, x)
+            u, cstates, infos, params = ia_mppi.plan_all(ctrl, cstates, x, goals, priority=held)
+            x_next = dyn(x, u, None)
+            out = (x_next, u, infos.planned_states if record_plans else None, params.goals, held,
+                   infos.shares, infos.eta, infos.fallback)
+            return (cstates, x_next, held), out
+
+        def run(carry):
+            """carry: (cstates, x [A*6], held right of way [A, A])."""
+            return jax.lax.scan(body, carry, None, length=self.chunk)
+
+        return jax.jit(run)
+
+    def episode_fn(self, method: str, num_samples: int, record_plans: bool = False):
+        """(controller, ``seed -> CrossingRecord``); compiles once, reused for every seed."""
+        ctrl = self.controller(method, num_samples)
+        chunk = self.chunk_fn(ctrl, record_plans)
+
+        def run(seed: int) -> CrossingRecord:
+            key = jax.random.key(seed)
+            cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, 1 + a)))(jnp.arange(NUM_AGENTS))
+            x = jnp.asarray(self.start(seed))
+            carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
+            parts = []
+            states = [np.asarray(x)[None]]
+            done = 0
+            while done < self.num_steps:
+                carry, out = chunk(carry)
+                out = jax.tree.map(np.asarray, out)
+                parts.append(out)
+                states.append(out[0])
+                done += self.chunk
+                if self._finished(np.concatenate(states)):
+                    break
+            cat = [None if parts[0][i] is None else np.concatenate([p[i] for p in parts]) for i in range(8)]
+            n = min(done, self.num_steps)
+            cat = [None if c is None else c[:n] for c in cat]
+            return CrossingRecord(states=np.concatenate(states)[: n + 1], controls=cat[1], planned_states=cat[2],
+                                  estimated_goals=cat[3], priority=cat[4], shares=cat[5], eta=cat[6],
+                                  fallback=cat[7])
+
+        return ctrl, run
+
+    def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> float:
+        """Wall seconds of one closed-loop step (both planners), timed over ``steps`` steps after
+        compiling (for the CLI's duration estimate)."""
+        import time
+
+        ctrl = self.controller(method, num_samples)
+        fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl)
+        key = jax.random.key(0)
+        cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, a)))(jnp.arange(NUM_AGENTS))
+        x = jnp.asarray(self.start(0))
+        carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
+        jax.block_until_ready(fn(carry))
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(carry))
+        return (time.perf_counter() - t0) / steps
+
+    def make_runner(self, method: str, num_samples: int | None):
+        _, run = self.episode_fn(method, num_samples)
+
+        def runner(seed: int) -> dict:
+            rec = run(seed)
+            return self.metrics(rec.states, int(rec.fallback.sum()))
+
+        return runner
+
+    # ------------------------------------------------------------------ metrics
+    @staticmethod
+    def _poses(states: np.ndarray) -> np.ndarray:
+        s = np.asarray(states, np.float64).reshape(len(states), NUM_AGENTS, roboat.STATE_DIM)
+        return s[:, :, :3]
+
+    def _finished(self, states: np.ndarray) -> bool:
+        poses = self._poses(states)
+        dist = np.linalg.norm(poses[:, :, :2] - GOALS[None], axis=2)
+        if np.all((dist < ARRIVAL_RADIUS).any(axis=0)):
+            return True
+        if not np.all(np.isfinite(poses)):
+            return True
+        return bool(hulls_overlap(poses[:, 0], poses[:, 1]).any())
+
+    def metrics(self, states: np.ndarray, fallbacks: int = 0) -> dict:
+        """The run's metrics (module docstring) from joint states [N + 1, A*6]."""
+        states = np.asarray(states, np.float64)
+        n = len(states) - 1
+        poses = self._poses(states)
+        finite = bool(np.all(np.isfinite(poses)))
+        if not finite:
+            last = int(np.argmax(~np.isfinite(poses).all(axis=(1, 2))))
+            poses = poses[:max(last, 1)]
+        fine = _interpolate(poses, SUBSTEPS)
+        collision = (not finite) or bool(hulls_overlap(fine[:, 0], fine[:, 1]).any())
+        min_distance = float(np.linalg.norm(fine[:, 0, :2] - fine[:, 1, :2], axis=1).min())
+
+        starts = poses[0, :, :2]
+        gw = crossing_events(fine[:, :, :2], GIVE_WAY, STAND_ON, starts[STAND_ON], GOALS[STAND_ON])
+        so = crossing_events(fine[:, :, :2], STAND_ON, GIVE_WAY, starts[GIVE_WAY], GOALS[GIVE_WAY])
+        give_way_violation = any(-AHEAD < gap < 0.0 for _, gap, _ in gw)
+        first_gw = gw[0][0] if gw else math.inf
+        first_so = so[0][0] if so else math.inf
+        head_on = self._head_on(states[: len(poses)])
+        dist_goal = np.linalg.norm(poses[:, :, :2] - GOALS[None], axis=2)  # [N + 1, A]
+        reached = (dist_goal < ARRIVAL_RADIUS).any(axis=0)
+        arrived = bool(reached.all())
+        if arrived:
+            first = np.argmax(dist_goal < ARRIVAL_RADIUS, axis=0)  # [A]
+            time_to_arrival = float(first.max() * roboat.DT)
+            distance = float(np.mean([path_length(poses[: first[a] + 1, a, :2]) for a in range(NUM_AGENTS)]))
+        else:
+            time_to_arrival = distance = math.nan
+        return {
+            "collision": collision,
+            "min_distance": min_distance,
+            "give_way_violation": bool(give_way_violation),
+            "head_on_violation": bool(head_on),
+            "rule_violation": bool(give_way_violation or head_on),
+            "arrived": arrived,
+            "success": bool(arrived and not collision),
+            "time_to_arrival": time_to_arrival,
+            "distance_travelled": distance,
+            "stand_on_first": bool(first_so < first_gw),
+            "fallbacks": int(fallbacks),
+            "steps": int(n),
+        }
+
+    @staticmethod
+    def _head_on(states: np.ndarray) -> bool:
+        x = jnp.asarray(states, jnp.float32)
+
+        def flags(xk):
+            vs = ia_mppi.split(xk, NUM_AGENTS)
+            return jnp.stack([ia_mppi.head_on_flags(vs[i], vs[j]) for i in range(NUM_AGENTS)
+                              for j in range(NUM_AGENTS) if i != j])
+
+        return bool(np.asarray(jax.vmap(flags)(x)).any())

@@ -1,0 +1,336 @@
+"""Interaction-aware MPPI (IA-MPPI, Streichenberg et al. 2023) for A vessels, as used in the paper's
+Sec. V: the cost terms, the goal estimation and the decentralised planner.
+
+Decentralised and communication-free: every vessel runs its own planner over the **joint** state
+x [A*6] of all vessels (``models.roboat``, vessel-major), plans inputs [T, A*4] for all of them, and
+applies only its own first input. What it knows of the others is their observed pose and velocity;
+their goals are estimated with constant velocity (``estimate_goals``). All planners are one
+``Controller`` evaluated with different ``PlannerParams`` (``plan_all`` vmaps over the ego vessel).
+
+Sampling scheme: a **single joint stage**: the K samples are joint input sequences [T, A*4]
+(Gaussian around the previous joint plan, Sigma_s per vessel, plus one joint sample per ancillary
+controller), rolled out jointly and charged with the full joint cost below. The IA-MPPI paper's two
+stages (per-agent rollouts, discard map collisions, combine survivors) are not implemented.
+
+Cost (``running_cost``) on every predicted joint state, a sum of named, weighted terms
+(``CostWeights``; unweighted values from ``cost_terms``). Per vessel i (position p, heading psi,
+body velocity (u, v), yaw rate r, goal g from ``PlannerParams.goals``, d = ||p - g||):
+  goal       d
+  backward   relu(-u)
+  velocity   u^2 + v^2
+  yaw_rate   r^2
+  speed      (u - v_ref)^2,  v_ref = V_CRUISE min(1, d / SLOW_RADIUS)   [S: the re-implementation
+             penalises (||(u, v)|| - v_ref)^2 with a constant v_ref = 0.3 m/s (a lab setup); with
+             the total speed, sway made up for missing surge and the planned vessels crabbed
+             sideways at ~1 m/s; a constant v_ref makes them circle their goals; 1.8 m/s suits the
+             quarter-scale boat's 2 m/s top speed]
+  sway       v^2  [S: added, with the change above: a vessel moves ahead, not sideways]
+  heading    2 (1 - cos(bearing(g - p) - psi)) if d > 0.5 m (= wrap(.)^2 to second order, bounded,
+             no atan2 in the rollout)
+Between vessels (p_ij = p_j - p_i, all with the geometry in ``RuleGeometry``):
+  collision  [||p_ij|| < collision_radius], each unordered pair
+  head_on    ordered pairs (i, j): j within head_on_range in i's right-side cone (within cone of
+             i's starboard beam), headings opposite within cone, both moving (> moving_speed)
+             -> keep right: pass port to port
+  give_way   ordered pairs with priority[i, j] = 1 (j has the right of way over i, decided at the
+             plan's start by ``right_of_way``): i crosses j's path ahead of j. In the frame of j's
+             course at the plan's start (PlannerParams.course), centred on j's predicted position:
+             i is ahead (0 < along < give_way_ahead) and on the other side of j's path than it was
+             at the plan's start (lateral sign flipped). Waiting on its own side, or passing
+             behind j, costs nothing. [S: the re-implementation charges "crossing ahead of j's
+             constant-velocity path"; a plain box ahead of j, tried first, let the give-way vessel
+             escape the box forwards, along j's course, and the two then sailed side by side]
+  stand_on   wrap(psi_j - course_j)^2 for every j with the right of way over someone: the stand-on
+             vessel keeps its course
+  obstacle   sum_i obstacle(p_i) for a user hook ``obstacle(p [2]) -> cost`` (None: open water)
+Weights (``CostWeights``): the per-vessel ones are the authors' PyTorch re-implementation's
+[C] (2, 1, 0.05, 0.01, 5, 1), plus sway 2 [S]. The interaction weights are re-tuned [S] for our 17 m crossing: the
+re-implementation's 100 (collision) and 20 (rules) per step are smaller than what two seconds of
+delay cost in the goal term summed over a 100-step horizon (~2 x 1.8 m/s x 2.5 s x 80 steps ~ 700),
+so the rules would be ignored; here collision 1000, head-on and give-way 100 per step, stand-on 5.
+
+Ranges [S]: the re-implementation's 2 m (head-on) and 5 m (right of way) were set for a lab arena at
+v_ref = 0.3 m/s, 17 s of warning; at our 1.8 m/s, 5 m leave under 3 s, too late for the planners
+to settle who goes first. Here 4 m and 10 m (RuleGeometry).
+
+Right of way (``right_of_way``, at the plan's start, from the observed joint state): j has priority
+over i if ||p_ij|| < row_range, j is in front-right of i (in i's body frame x > 0, y < 0), they
+cross roughly perpendicular (j heads within cone of i's port side: |wrap(psi_j - psi_i - pi/2)| <
+cone) and j moves (> moving_speed). Closed loops hold the flag (``hold_right_of_way``) until j has
+crossed i's course line. [S] The notes also require i to move; we drop that: otherwise
+the rule switches off as soon as the give-way vessel has stopped to give way, and it sets off again.
+
+Goal estimation (``estimate_goals``): the ego vessel uses its true local goal; any other j is
+expected at g_j = p_j + v_j T DT (world velocity, constant over the horizon), clipped to within
+goal_clip = 3 m of p_j [C]. A vessel at rest is therefore expected to stay where it is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi import numerics
+from biased_mppi.core import Controller, EtaBand, MPPIConfig
+from biased_mppi.models import roboat
+
+__all__ = [
+    "CostWeights", "RuleGeometry", "PlannerParams", "TERMS", "split", "estimate_goals", "right_of_way",
+    "head_on_flags", "hold_right_of_way", "cost_terms", "running_cost", "noise_cov", "make_controller", "planner_params", "plan_all",
+    "V_CRUISE", "SLOW_RADIUS",
+]
+
+V_CRUISE = 1.8  # m/s
+SLOW_RADIUS = 3.0  # m, the speed reference ramps down to 0 inside it
+TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "collision", "head_on", "give_way",
+         "stand_on", "obstacle")
+
+
+class CostWeights(NamedTuple):
+    """Weight of each named term (module docstring)."""
+
+    goal: float = 2.0
+    backward: float = 1.0
+    velocity: float = 0.05
+    yaw_rate: float = 0.01
+    speed: float = 5.0
+    sway: float = 2.0
+    heading: float = 1.0
+    collision: float = 1000.0
+    head_on: float = 100.0
+    give_way: float = 100.0
+    stand_on: float = 5.0
+    obstacle: float = 1000.0
+
+
+class RuleGeometry(NamedTuple):
+    """Distances [m], speeds [m/s] and angles [rad] of the interaction terms and goal estimation."""
+
+    collision_radius: float = 1.5  # centre distance charged as a collision (hulls touch below ~1.0 m)
+    head_on_range: float = 4.0
+    row_range: float = 10.0
+    give_way_ahead: float = 6.0
+    moving_speed: float = 0.05
+    cone: float = float(np.pi / 4)
+    goal_clip: float = 10.0
+    heading_deadband: float = 0.5
+
+
+class PlannerParams(NamedTuple):
+    """What one vessel's planner knows at the plan's start (``Controller.step``'s params).
+
+    goals: [A, 2] the ego's true local goal and the others' estimated goals.
+    priority: [A, A] 1.0 where j has the right of way over i (row i, column j), else 0.
+    course: [A] every vessel's heading at the plan's start.
+    positions: [A, 2] every vessel's position at the plan's start.
+    ego: [] int32, the planning vessel.
+    """
+
+    goals: jax.Array
+    priority: jax.Array
+    course: jax.Array
+    positions: jax.Array
+    ego: jax.Array
+
+
+class _Vessel(NamedTuple):
+    x: jax.Array
+    y: jax.Array
+    psi: jax.Array
+    u: jax.Array
+    v: jax.Array
+    r: jax.Array
+    cos: jax.Array
+    sin: jax.Array
+
+
+def split(x, num_agents: int) -> list[_Vessel]:
+    """The joint state [A*6] as A vessels (with cos/sin of the heading)."""
+    out = []
+    for a in range(int(num_agents)):
+        s = x[roboat.STATE_DIM * a: roboat.STATE_DIM * (a + 1)]
+        out.append(_Vessel(s[0], s[1], s[2], s[3], s[4], s[5], numerics.cos(s[2]), numerics.sin(s[2])))
+    return out
+
+
+def _world_velocity(s: _Vessel):
+    return s.u * s.cos - s.v * s.sin, s.u * s.sin + s.v * s.cos
+
+
+def estimate_goals(x, true_goals, ego, horizon: int, dt: float = roboat.DT, clip: float = 3.0):
+    """[A, 2]: the ego's true goal (true_goals [A, 2]), constant-velocity goals for the others from
+    the joint state x [A*6]: p_j + v_j horizon dt, at most ``clip`` metres from p_j."""
+    s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
+    c, sn = jnp.cos(s[:, 2]), jnp.sin(s[:, 2])
+    vel = jnp.stack([s[:, 3] * c - s[:, 4] * sn, s[:, 3] * sn + s[:, 4] * c], axis=1)
+    step = vel * (horizon * dt)
+    length = jnp.sqrt(jnp.sum(step**2, axis=1, keepdims=True))
+    step = step * jnp.minimum(1.0, clip / jnp.maximum(length, 1e-9))
+    estimated = s[:, :2] + step
+    is_ego = jnp.arange(s.shape[0]) == ego
+    return jnp.where(is_ego[:, None], jnp.asarray(true_goals, estimated.dtype), estimated)
+
+
+def right_of_way(x, geometry: RuleGeometry = RuleGeometry()):
+    """[A, A]: 1.0 where j has the right of way over i (module docstring), from the joint state [A*6]."""
+    s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
+    a = s.shape[0]
+    c, sn = jnp.cos(s[:, 2]), jnp.sin(s[:, 2])
+    dx = s[None, :, 0] - s[:, None, 0]  # [i, j]: p_j - p_i
+    dy = s[None, :, 1] - s[:, None, 1]
+    fwd = c[:, None] * dx + sn[:, None] * dy  # in i's body frame
+    left = -sn[:, None] * dx + c[:, None] * dy
+    dist = jnp.sqrt(dx**2 + dy**2)
+    # j heads towards i's port side: cos(psi_j - psi_i - pi/2) = sin(psi_j - psi_i) > cos(cone)
+    crossing = (sn[None, :] * c[:, None] - c[None, :] * sn[:, None]) > np.cos(geometry.cone)
+    moving = jnp.sqrt(s[:, 3] ** 2 + s[:, 4] ** 2) > geometry.moving_speed
+    flags = (dist < geometry.row_range) & (fwd > 0) & (left < 0) & crossing & moving[None, :]
+    return jnp.where(jnp.eye(a, dtype=bool), 0.0, flags.astype(s.dtype))
+
+
+def head_on_flags(si: _Vessel, sj: _Vessel, geometry: RuleGeometry = RuleGeometry()):
+    """The head-on rule's condition for (i, j): j on i's starboard side in a head-on encounter."""
+    dx, dy = sj.x - si.x, sj.y - si.y
+    dist2 = dx**2 + dy**2
+    starboard = si.sin * dx - si.cos * dy  # component of p_ij along i's starboard beam (-y body)
+    cone = np.cos(geometry.cone)
+    in_cone = (starboard > 0) & (starboard**2 > cone**2 * dist2)
+    opposite = (si.cos * sj.cos + si.sin * sj.sin) < -cone
+    vi2, vj2 = si.u**2 + si.v**2, sj.u**2 + sj.v**2
+    moving = (vi2 > geometry.moving_speed**2) & (vj2 > geometry.moving_speed**2)
+    return in_cone & opposite & moving & (dist2 < geometry.head_on_range**2)
+
+
+def cost_terms(x, params: PlannerParams, num_agents: int, geometry: RuleGeometry = RuleGeometry(),
+               obstacle: Callable | None = None) -> dict:
+    """The unweighted terms (``TERMS``) on one joint state x [A*6], summed over vessels / pairs."""
+    vessels = split(x, num_agents)
+    goals = params.goals
+    dtype = x.dtype
+    zero = jnp.zeros((), dtype)
+    t = {name: zero for name in TERMS}
+    for i, s in enumerate(vessels):
+        gx, gy = goals[i, 0] - s.x, goals[i, 1] - s.y
+        dist = jnp.sqrt(gx**2 + gy**2 + 1e-12)
+        speed2 = s.u**2 + s.v**2
+        v_ref = V_CRUISE * jnp.minimum(1.0, dist / SLOW_RADIUS)
+        cos_err = (s.cos * gx + s.sin * gy) / dist
+        t["goal"] = t["goal"] + dist
+        t["backward"] = t["backward"] + jnp.maximum(-s.u, 0.0)
+        t["velocity"] = t["velocity"] + speed2
+        t["yaw_rate"] = t["yaw_rate"] + s.r**2
+        t["speed"] = t["speed"] + (s.u - v_ref) ** 2
+        t["sway"] = t["sway"] + s.v**2
+        t["heading"] = t["heading"] + jnp.where(dist > geometry.heading_deadband, 2.0 * (1.0 - cos_err), 0.0)
+        if obstacle is not None:
+            t["obstacle"] = t["obstacle"] + obstacle(jnp.stack([s.x, s.y]))
+    course_cos, course_sin = jnp.cos(params.course), jnp.sin(params.course)
+    rel0 = params.positions[:, None, :] - params.positions[None, :, :]  # [i, j]: p_i - p_j at the start
+    lateral0 = -course_sin[None, :] * rel0[..., 0] + course_cos[None, :] * rel0[..., 1]
+    for i, si in enumerate(vessels):
+        for j, sj in enumerate(vessels):
+            if i == j:
+                continue
+            if i < j:
+                d2 = (sj.x - si.x) ** 2 + (sj.y - si.y) ** 2
+                t["collision"] = t["collision"] + (d2 < geometry.collision_radius**2).astype(dtype)
+            t["head_on"] = t["head_on"] + head_on_flags(si, sj, geometry).astype(dtype)
+            # i crosses j's path ahead of j (j's course at the plan's start)
+            dx, dy = si.x - sj.x, si.y - sj.y
+            along = course_cos[j] * dx + course_sin[j] * dy
+            lateral = -course_sin[j] * dx + course_cos[j] * dy
+            side0 = lateral0[i, j]
+            crossed = (along > 0) & (along < geometry.give_way_ahead) & (lateral * side0 < 0)
+            t["give_way"] = t["give_way"] + params.priority[i, j] * crossed.astype(dtype)
+    stand_on = jnp.max(params.priority, axis=0)  # [A]: j has the right of way over someone
+    for j, sj in enumerate(vessels):
+        t["stand_on"] = t["stand_on"] + stand_on[j] * numerics.wrap_angle(sj.psi - params.course[j]) ** 2
+    return t
+
+
+def running_cost(num_agents: int, weights: CostWeights = CostWeights(), geometry: RuleGeometry = RuleGeometry(),
+                 obstacle: Callable | None = None):
+    """``c(x_next [A*6], u [A*4], t, params: PlannerParams) -> []``: the weighted sum of the terms."""
+    w = weights._asdict()
+
+    def cost(x, u, t, params):
+        del u, t
+        terms = cost_terms(x, params, num_agents, geometry, obstacle)
+        return sum(w[name] * value for name, value in terms.items() if w[name] != 0.0)
+
+    return cost
+
+
+def noise_cov(num_agents: int, per_vessel=(6.0, 6.0, 0.12, 0.12)) -> np.ndarray:
+    """Sigma_s [A*4] diagonal: the paper's diag(6, 6, 0.12, 0.12) for every vessel."""
+    return np.tile(np.asarray(per_vessel, np.float64), int(num_agents))
+
+
+def make_controller(num_agents: int, num_samples: int, ancillary=(), horizon: int = 100,
+                    eta=(5.0, 10.0), temperature: float = 0.1, weights: CostWeights = CostWeights(),
+                    geometry: RuleGeometry = RuleGeometry(), obstacle: Callable | None = None,
+                    model: roboat.RoboatParams = roboat.WITHOUT_CORIOLIS, **overrides) -> Controller:
+    """One IA-MPPI planner over the joint state of ``num_agents`` vessels (paper weighting, eta band);
+    ``model``: the vessel parameters of the planner's model (see ``models.roboat`` on Coriolis)."""
+    lo, hi = roboat.joint_bounds(num_agents)
+    cfg = MPPIConfig(
+        horizon=horizon, num_samples=num_samples, state_dim=roboat.STATE_DIM * num_agents,
+        control_dim=roboat.INPUT_DIM * num_agents, noise_cov=noise_cov(num_agents), lower=lo, upper=hi,
+        temperature=temperature, temperature_rule=EtaBand(*eta), **overrides,
+    )
+    cost = running_cost(num_agents, weights, geometry, obstacle)
+    return Controller(cfg, roboat.joint_dynamics(num_agents, model), cost, ancillary=tuple(ancillary))
+
+
+def hold_right_of_way(held, x, geometry: RuleGeometry = RuleGeometry()):
+    """[A, A]: the right of way, kept once established. ``held`` [A, A] is the previous step's
+    (zeros at the start). A held flag (i gives way to j) stays until j is no longer on i's starboard
+    side (it has crossed i's course line) or is out of range; ``right_of_way`` can set it anew.
+    [S] Without it the flag dropped as soon as the waiting give-way vessel had the stand-on vessel
+    abeam (no longer in its front-right quadrant), and the give-way vessel then set off across its
+    bow. Each vessel can keep this from its own observations: still communication-free."""
+    s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
+    c, sn = jnp.cos(s[:, 2]), jnp.sin(s[:, 2])
+    dx = s[None, :, 0] - s[:, None, 0]
+    dy = s[None, :, 1] - s[:, None, 1]
+    left = -sn[:, None] * dx + c[:, None] * dy  # j in i's body frame
+    near = dx**2 + dy**2 < geometry.row_range**2
+    keep = jnp.asarray(held, s.dtype) * ((left < 0) & near).astype(s.dtype)
+    return jnp.maximum(keep, right_of_way(x, geometry))
+
+
+def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = RuleGeometry(),
+                   priority=None) -> PlannerParams:
+    """The params of vessel ``ego``'s planner at the plan's start, from the observed joint state x
+    (``priority``: the right-of-way flags to use, default ``right_of_way(x)``)."""
+    s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
+    return PlannerParams(
+        goals=estimate_goals(x, true_goals, ego, horizon, clip=geometry.goal_clip),
+        priority=right_of_way(x, geometry) if priority is None else jnp.asarray(priority, s.dtype),
+        course=s[:, 2], positions=s[:, :2], ego=jnp.asarray(ego, jnp.int32),
+    )
+
+
+def plan_all(ctrl: Controller, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(), priority=None):
+    """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
+    leading [A] axis) and applies only its own first input (``priority``: as in ``planner_params``,
+    e.g. from ``hold_right_of_way``).
+
+    Returns (applied inputs [A*4], next cstates, infos with a leading [A] axis, params [A] (each
+    planner's ``PlannerParams``, e.g. its estimated goals [A, A, 2]))."""
+    a = x.shape[0] // roboat.STATE_DIM
+    horizon = ctrl.config.horizon
+
+    def one(cstate, ego):
+        params = planner_params(x, true_goals, ego, horizon, geometry, priority)
+        u, cstate, info = ctrl.step(cstate, x, params)
+        return u, cstate, info, params
+
+    u_all, cstates, infos, params = jax.vmap(one)(cstates, jnp.arange(a))
+    u_all = u_all.reshape(a, a, roboat.INPUT_DIM)
+    applied = u_all[jnp.arange(a), jnp.arange(a)].reshape(a * roboat.INPUT_DIM)
+    return applied, cstates, infos, params
