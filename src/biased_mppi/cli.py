@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Biased-MPPI: sampling-based MPC in JAX.")
@@ -231,6 +232,173 @@ def thrown_box(
 
     with console.status("rendering the table, Fig. 8 and the animations..."):
         written = render(out, rows, ThrownBoxScenario(), frames=frames)
+    from rich.markdown import Markdown
+
+    console.print(Markdown((out / "table.md").read_text()))
+    for name, path in written.items():
+        console.print(f"{name}: [bold]{path}[/bold]")
+
+
+def _make_executor(kind: str, jobs: int | None, address: str | None):
+    """The campaign executor asked for on the command line; one clear line if it cannot run."""
+    from biased_mppi.experiments.executors import ExecutorUnavailable, make_executor
+
+    try:
+        return make_executor(kind, jobs=jobs if kind == "ray" else (jobs or max(1, os.cpu_count() or 1)),
+                             address=address)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+    except ExecutorUnavailable as e:
+        console.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(2) from None
+
+
+@app.command()
+def reproduce(
+    quick: bool = typer.Option(False, "--quick", help="Fewer runs per cell and fewer K: about 10 minutes on 2 idle "
+                                                      "cores (the default)."),
+    full: bool = typer.Option(False, "--full", help="The paper's sizes (pendulum 50 runs x 5 K, thrown box 10)."),
+    tiny: bool = typer.Option(False, "--tiny", hidden=True, help="For tests: 1 run per cell, smallest K, short "
+                                                                 "episodes."),
+    out: Path = typer.Option(Path("results/reproduction"), help="Folder: one sub-folder per experiment, "
+                                                                "report.md, report.html (resumed if it exists)."),
+    executor: str = typer.Option("local", help="local (worker processes) or ray (needs biased-mppi[cluster])."),
+    address: str | None = typer.Option(None, help="Ray cluster address (auto, HOST:6379, ray://HOST:10001); "
+                                                  "without it a local Ray instance is started."),
+    jobs: int | None = typer.Option(None, min=1, help="Local: worker processes (default: all cores). Ray: actors "
+                                                      "(default: the cluster's CPUs)."),
+):
+    """Every implemented experiment of the paper, then DIR/report.md and a self-contained DIR/report.html."""
+    if quick + full + tiny > 1:
+        raise typer.BadParameter("choose one of --quick, --full (and --tiny)")
+    preset = "full" if full else "tiny" if tiny else "quick"
+    out = _out_dir(out)
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    from biased_mppi.experiments.campaign import CampaignInterrupted
+    from biased_mppi.reports.reproduce import Listener, ReproductionError, reproduce as run_reproduction
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("left"), TimeRemainingColumn())
+    progress = Progress(*columns, console=console)
+
+    class Bars(Listener):
+        def planned(self, items):
+            total = sum(len(i.specs) for i in items)
+            pending = {i.name: i.pending for i in items}
+            self.n = len(items)
+            console.print(f"{preset} reproduction into {out}: {self.n} experiments, {total} runs, "
+                          f"{sum(pending.values())} to run on {ex.describe()}")
+            for i in items:
+                console.print(f"  {i.name}: {len(i.specs)} runs ({len(i.specs) - pending[i.name]} done), "
+                              f"{i.preset.runs} per method and K, K = {', '.join(map(str, i.preset.samples))}")
+            self.all = progress.add_task("all runs", total=sum(pending.values()))
+            self.base = 0
+
+        def started(self, item, index):
+            self.task = progress.add_task(f"[{index + 1}/{self.n}] {item.name}", total=item.pending)
+
+        def row(self, item, row, done, total):
+            progress.update(self.task, completed=done)
+            progress.update(self.all, completed=self.base + done)
+
+        def rendering(self, item):
+            self.base += progress.tasks[self.task].total or 0
+            progress.update(self.task, description=f"{item.name}: rendering the table and figures")
+
+        def finished(self, item, written):
+            progress.update(self.task, description=f"{item.name}: done ({len(written)} files)")
+
+    ex = _make_executor(executor, jobs, address)
+    try:
+        with progress:
+            report_md = run_reproduction(out, preset, executor=ex, listener=Bars())
+    except CampaignInterrupted as e:
+        console.print(f"[yellow]{escape(str(e))}; the finished runs are saved: run the same command to "
+                      "resume[/yellow]")
+        raise typer.Exit(130) from None
+    except ReproductionError as e:
+        console.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(2) from None
+    finally:
+        ex.close()
+    console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")
+
+
+@app.command()
+def report(
+    folder: Path = typer.Argument(..., metavar="DIR", help="An experiment's results folder or a reproduction folder."),
+    replay: bool = typer.Option(False, "--replay", help="Re-run the few episodes a figure replays when their saved "
+                                                        "data are missing (otherwise nothing is simulated)."),
+):
+    """Re-render tables, figures and DIR/report.md + report.html from the results files alone."""
+    from biased_mppi.reports.reproduce import ReproductionError, render_folder
+
+    try:
+        with console.status("rendering...") as status:
+            report_md, written = render_folder(folder, replay=replay,
+                                               on_render=lambda name: status.update(f"rendering {name}..."))
+    except ReproductionError as e:
+        console.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(2) from None
+    for name, files in written.items():
+        console.print(f"{name}: " + ", ".join(p.name for p in files.values()))
+    console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+@app.command("crossing")
+def crossing(
+    runs: int = typer.Option(50, min=1, help="Runs (seeds: start jitter and sampling noise) per method and K; "
+                                             "the paper ran 50."),
+    samples: str = typer.Option("50,200,500,1000,2000", help="Comma-separated K values (the paper's)."),
+    methods: str = typer.Option("biased,classic", help="Comma-separated methods: biased (Biased-IA-MPPI), "
+                                                       "classic (IA-MPPI)."),
+    out: Path = typer.Option(Path("results/crossing"), help="Results folder (created; resumed if it exists)."),
+    jobs: int = typer.Option(max(1, os.cpu_count() or 1), min=1, help="Worker processes."),
+    frames: int = typer.Option(50, min=2, help="Frames per animation (GIF)."),
+    estimate: bool = typer.Option(True, help="Time a few steps at the smallest and largest K first and print the "
+                                             "campaign's estimated duration."),
+):
+    """The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure and
+    one GIF per method."""
+    ks = _parse_ints(samples, "--samples")
+    method_list = [m.strip() for m in methods.split(",") if m.strip()]
+    out = _out_dir(out)
+    from biased_mppi.scenarios.crossing import TYPICAL_STEPS, CrossingScenario
+
+    scenario = CrossingScenario()
+    unknown = [m for m in method_list if m not in scenario.methods]
+    if unknown:
+        raise typer.BadParameter(f"unknown method(s) {unknown}; choose from {list(scenario.methods)}")
+    if estimate:
+        with console.status("timing a few closed-loop steps to estimate the duration..."):
+            probe = sorted({min(ks), max(ks)})
+            per_step = {k: scenario.step_seconds("biased", k) for k in probe}
+        if len(probe) == 1:
+            at = lambda k: per_step[probe[0]] * k / probe[0]  # noqa: E731
+        else:
+            slope = (per_step[probe[1]] - per_step[probe[0]]) / (probe[1] - probe[0])
+            at = lambda k: per_step[probe[0]] + slope * (k - probe[0])  # noqa: E731
+        workers = max(1, min(jobs, os.cpu_count() or 1))
+        total = sum(runs * TYPICAL_STEPS * at(k) for k in ks) * len(method_list) / workers
+        timed = ", ".join(f"K={k}: {1e3 * v:.0f} ms" for k, v in per_step.items())
+        console.print(f"one closed-loop step (both planners) takes {timed}; with ~{TYPICAL_STEPS} steps per run the "
+                      f"campaign should take about {_duration(total)} on {jobs} worker(s) (plus compilation; runs "
+                      "already in the results file are skipped)")
+    rows = _run_campaign_cli("crossing", {}, method_list, ks, runs, out, jobs)
+    from biased_mppi.reports.crossing import render
+
+    with console.status("rendering Table I, the crossing figure and the animations..."):
+        written = render(out, rows, scenario, frames=frames)
     from rich.markdown import Markdown
 
     console.print(Markdown((out / "table.md").read_text()))

@@ -2,8 +2,9 @@
 
 A *scenario* object (see ``Scenario``) knows its methods and builds, for one (method, K), a runner
 ``seed -> metrics`` that compiles once and is reused for every seed. Workers are separate processes
-(``spawn``: JAX is not fork-safe), each single-threaded for XLA; they cache their runners, and runs
-are submitted grouped by (method, K) so that each worker compiles each group at most once.
+(``spawn``: JAX is not fork-safe) or Ray actors (``executors``), each single-threaded for XLA; they
+cache their runners, and runs are submitted grouped by (method, K) so that each worker compiles each
+group at most once.
 
 Only the parent writes results: every finished run is appended to the ``ResultsStore`` at once,
 so Ctrl-C, a kill or a crash loses at most the runs in flight; re-running the same command skips the
@@ -12,9 +13,7 @@ finished ones.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import importlib
-import multiprocessing
 import os
 import resource
 import time
@@ -28,6 +27,7 @@ __all__ = ["Scenario", "RunSpec", "grid", "run_campaign", "resolve_scenario", "S
 SCENARIOS = {
     "pendulum": "biased_mppi.scenarios.qube:QubeScenario",
     "thrown-box": "biased_mppi.scenarios.thrown_box:ThrownBoxScenario",
+    "crossing": "biased_mppi.scenarios.crossing:CrossingScenario",
 }
 
 
@@ -117,46 +117,33 @@ def run_campaign(
     store: ResultsStore,
     jobs: int = 1,
     on_row: Callable[[dict, int, int], None] | None = None,
+    executor: Any = None,
 ) -> list[dict]:
     """Run every spec not yet in ``store``; returns the rows written now.
 
-    jobs: worker processes (1 runs in this process). on_row(row, done, total) is called after each
-    row is on disk (the CLI's progress bar).
+    jobs: worker processes of the default local executor (1 runs in this process). executor: an
+    ``executors.Executor`` (e.g. ``RayExecutor``) instead; the caller closes it. on_row(row, done,
+    total) is called after each row is on disk (the CLI's progress bar).
     """
     pending = [s for s in specs if not store.done(run_key(s._asdict()))]
     written: list[dict] = []
     total = len(pending)
     if not pending:
         return written
-    if jobs <= 1:
-        _init_worker(scenario_name, options)
-        try:
-            for spec in pending:
-                row = _run_one(spec)
-                store.append(row)
-                written.append(row)
-                if on_row:
-                    on_row(row, len(written), total)
-        except KeyboardInterrupt:
-            raise CampaignInterrupted(f"interrupted after {len(written)} of {total} runs") from None
-        return written
+    if executor is None:
+        from biased_mppi.experiments.executors import LocalExecutor
 
-    ctx = multiprocessing.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                                  initargs=(scenario_name, options))
+        executor = LocalExecutor(jobs)
+    rows = executor.rows(scenario_name, options, pending)
     try:
-        futures = [pool.submit(_run_one, spec) for spec in pending]  # already grouped by (method, K)
-        for fut in cf.as_completed(futures):
-            row = fut.result()
+        for row in rows:
             store.append(row)
             written.append(row)
             if on_row:
                 on_row(row, len(written), total)
     except KeyboardInterrupt:
-        pool.shutdown(wait=False, cancel_futures=True)
+        rows.close()  # stops the workers; the finished runs are on disk
         raise CampaignInterrupted(f"interrupted after {len(written)} of {total} runs") from None
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+    finally:
+        rows.close()
     return written

@@ -8,7 +8,8 @@ fig8.png (the paper's Fig. 8) and the GIFs replay one seed with every method: th
 MPPI collides and Biased-MPPI does not, else the lowest seed where MPPI collides, else the first one.
 Fig. 8 shows, for each method, the 50 lowest-cost sampled trajectories of the control step at which
 the box lands (its first estimate at rest on the path), coloured by cost. The replay re-runs the
-episodes (a few seconds; the runs are deterministic given the seed) and records that step's samples.
+episodes (a few seconds; the runs are deterministic given the seed) and records that step's samples;
+its data are saved next to the figures (replay_<method>.npz) so that re-rendering needs no simulation.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from biased_mppi.scenarios.thrown_box import (
     box_state, clearances,
 )
 
-__all__ = ["render", "collision_table", "choose_seed", "replay"]
+__all__ = ["render", "collision_table", "choose_seed", "replay", "save_replay", "load_replay"]
 
 PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
 METHOD_ORDER = ("biased", "classic")
@@ -118,9 +119,37 @@ def replay(scenario: ThrownBoxScenario, method: str, num_samples: int, seed: int
     )
 
 
+def save_replay(path: Path, data: dict) -> None:
+    """``replay``'s data as an .npz (no pickles: a missing braking sample is -1, its share NaN)."""
+    data = dict(data, braking=-1 if data["braking"] is None else data["braking"],
+                share=math.nan if data["share"] is None else data["share"])
+    np.savez(path, **data)
+
+
+def load_replay(path: Path, seed: int, num_samples: int) -> dict | None:
+    """The saved replay of (seed, K), or None if there is none (or it is of another seed or K)."""
+    if not Path(path).exists():
+        return None
+    with np.load(path, allow_pickle=False) as f:
+        data = {k: f[k] for k in f.files}
+    if int(data["seed"]) != seed or int(data["K"]) != num_samples:
+        return None
+    for key in ("seed", "K", "step", "throw_step", "braking"):
+        data[key] = int(data[key])
+    for key in ("time", "dt", "share"):
+        data[key] = float(data[key])
+    data.update(method=str(data["method"]), collided=bool(data["collided"]),
+                braking=None if data["braking"] < 0 else data["braking"],
+                share=None if math.isnan(data["share"]) else data["share"])
+    return data
+
+
 def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = None, replay_runs: bool = True,
            frames: int = 60) -> dict[str, Path]:
-    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+    """Write the table and figures of ``rows`` into ``out``; returns what was written.
+
+    replay_runs: re-run the replayed episodes whose saved data (replay_<method>.npz) are missing;
+    False renders from saved data only and skips the figures when they are missing."""
     from biased_mppi.plotting.thrown_box import METHOD_TITLES, animate_run, fig8
 
     out = Path(out)
@@ -138,13 +167,18 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
                                   + summary + "\n")
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
-    if not (replay_runs and methods):
+    if not methods:
         return written
     seed = choose_seed(rows)
     runs = {}
     for m in methods:
-        ks = sorted({r["K"] for r in rows if r["method"] == m})
-        runs[m] = replay(scenario, m, ks[-1], seed)
+        k = sorted({r["K"] for r in rows if r["method"] == m})[-1]
+        runs[m] = load_replay(out / f"replay_{m}.npz", seed, k)
+        if runs[m] is None:
+            if not replay_runs:
+                return written
+            runs[m] = replay(scenario, m, k, seed)
+            save_replay(out / f"replay_{m}.npz", runs[m])
     panels = []
     for m in methods:
         r = runs[m]

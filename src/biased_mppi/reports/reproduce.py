@@ -1,0 +1,370 @@
+"""Reproduce the paper: every implemented experiment into ``DIR/<experiment>/``, then one report.
+
+``reproduce(out, preset)`` runs each experiment of ``registry.EXPERIMENTS`` with the preset's grid
+into its own folder (the same ``results.jsonl``, resumption and figures as the single commands),
+renders its table and figures, and writes ``DIR/report.md`` and the self-contained
+``DIR/report.html``. Re-running continues where it stopped. ``DIR/reproduction.json`` records the
+preset, the executor and the time each invocation took.
+
+``render_folder(dir)`` re-renders tables, figures and the report from the results files (and the
+replay data saved beside the figures) alone: ``dir`` is one experiment's folder or a reproduction's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import importlib.metadata
+import json
+import os
+import platform
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from biased_mppi.experiments.campaign import RunSpec, grid, resolve_scenario, run_campaign
+from biased_mppi.experiments.executors import Executor, LocalExecutor
+from biased_mppi.experiments.store import FORMAT, ResultsError, ResultsStore, run_key
+from biased_mppi.reports.html import markdown_to_html
+from biased_mppi.reports.registry import EXPERIMENTS, PAPER, PRESETS, Experiment, Preset, not_implemented
+
+__all__ = ["reproduce", "render_folder", "write_report", "plan", "PlanItem", "Listener", "ReproductionError",
+           "machine_info", "MANIFEST"]
+
+MANIFEST = "reproduction.json"
+RESULTS = "results.jsonl"
+
+
+class ReproductionError(RuntimeError):
+    """A folder cannot be used as asked (other settings, not a results folder, ...)."""
+
+
+@dataclasses.dataclass
+class PlanItem:
+    """One experiment of a reproduction: its grid, its store and what is left to run."""
+
+    experiment: Experiment
+    preset: Preset
+    folder: Path
+    specs: list[RunSpec]
+    store: ResultsStore
+
+    @property
+    def name(self) -> str:
+        return self.experiment.name
+
+    @property
+    def pending(self) -> int:
+        return sum(not self.store.done(run_key(s._asdict())) for s in self.specs)
+
+    def rows(self) -> list[dict]:
+        keys = {tuple(s) for s in self.specs}
+        return [r for r in self.store.rows if run_key(r) in keys]
+
+
+class Listener:
+    """Progress hooks of ``reproduce`` (no-ops; the CLI draws progress bars)."""
+
+    def planned(self, items: Sequence[PlanItem]) -> None: ...
+
+    def started(self, item: PlanItem, index: int) -> None: ...
+
+    def row(self, item: PlanItem, row: dict, done: int, total: int) -> None: ...
+
+    def rendering(self, item: PlanItem) -> None: ...
+
+    def finished(self, item: PlanItem, written: dict[str, Path]) -> None: ...
+
+
+# ---------------------------------------------------------------------- files
+def _read_header(path: Path) -> dict:
+    with open(path, "rb") as f:
+        first = f.readline().decode("utf-8", errors="replace")
+    try:
+        header = json.loads(first)
+    except json.JSONDecodeError:
+        header = None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise ReproductionError(f"{path}: not a {FORMAT} file")
+    return header
+
+
+def _load_manifest(out: Path) -> dict:
+    path = out / MANIFEST
+    if path.is_file():
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError:
+            pass
+    return {"format": "biased-mppi-reproduction", "experiments": {}, "sessions": []}
+
+
+def _save_manifest(out: Path, manifest: dict) -> None:
+    tmp = out / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, out / MANIFEST)
+
+
+def machine_info() -> dict:
+    """Versions and the machine, for the report."""
+    from biased_mppi import __version__
+
+    def version(name):
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return None
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"biased_mppi": __version__, "jax": version("jax"), "jaxlib": version("jaxlib"),
+            "numpy": version("numpy"), "python": platform.python_version(), "platform": platform.platform(),
+            "cpu": cpu, "cpu_count": os.cpu_count()}
+
+
+# ---------------------------------------------------------------------- running
+def plan(out: Path, preset: str = "quick") -> list[PlanItem]:
+    """Every implemented experiment's grid and results store under ``out`` (created or resumed)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose from {list(PRESETS)}")
+    items = []
+    for paper in PAPER:
+        experiment = EXPERIMENTS.get(paper.name)
+        if experiment is None:
+            continue
+        p = experiment.presets[preset]
+        folder = Path(out) / experiment.name
+        path = folder / RESULTS
+        if path.is_file() and path.stat().st_size > 0:
+            options = _read_header(path).get("options", {})
+            if options != json.loads(json.dumps(p.options)):
+                raise ReproductionError(
+                    f"{path} holds runs made with options {options}; the {preset} preset uses {p.options}: "
+                    "choose another --out")
+        try:
+            store = ResultsStore(path, experiment.name, meta={"options": p.options})
+        except ResultsError as e:
+            raise ReproductionError(str(e)) from None
+        specs = grid(resolve_scenario(experiment.name, p.options), experiment.methods, p.samples, range(p.runs))
+        items.append(PlanItem(experiment, p, folder, specs, store))
+    return items
+
+
+def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None = None,
+              listener: Listener | None = None) -> Path:
+    """Run, render and report every implemented experiment; returns the path of report.md.
+
+    executor: default ``LocalExecutor(1)``; a local executor's jobs are capped per experiment
+    (``Experiment.local_jobs``); any other executor (Ray) runs every experiment. The caller closes it.
+    Raises ``CampaignInterrupted`` on Ctrl-C with every finished run on disk.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    listener = listener or Listener()
+    executor = executor or LocalExecutor(1)
+    items = plan(out, preset)
+    manifest = _load_manifest(out)
+    manifest.update(preset=preset, executor=executor.describe(), machine=machine_info())
+    session = {"started": datetime.datetime.now().isoformat(timespec="seconds"), "preset": preset,
+               "executor": executor.describe(), "runs": 0, "seconds": 0.0}
+    manifest.setdefault("sessions", []).append(session)
+    _save_manifest(out, manifest)
+    listener.planned(items)
+    t_start = time.perf_counter()
+    for index, item in enumerate(items):
+        listener.started(item, index)
+        entry = manifest["experiments"].setdefault(item.name, {})
+        entry.update(preset=preset, runs=item.preset.runs, samples=list(item.preset.samples),
+                     methods=list(item.experiment.methods), options=item.preset.options,
+                     render=item.preset.render)
+        ex = executor
+        if isinstance(executor, LocalExecutor) and item.experiment.local_jobs:
+            ex = LocalExecutor(min(executor.jobs, item.experiment.local_jobs))
+        t0 = time.perf_counter()
+        try:
+            written = run_campaign(item.name, item.preset.options, item.specs, item.store, executor=ex,
+                                   on_row=lambda row, n, total, item=item: listener.row(item, row, n, total))
+        finally:
+            session["seconds"] = round(time.perf_counter() - t_start, 1)
+            _save_manifest(out, manifest)
+        session["runs"] += len(written)
+        entry["campaign_seconds"] = round(time.perf_counter() - t0, 1)
+        listener.rendering(item)
+        t0 = time.perf_counter()
+        files = item.experiment.render(item.folder, item.rows(), item.preset.options, replay=True,
+                                       **item.preset.render)
+        entry["render_seconds"] = round(time.perf_counter() - t0, 1)
+        session["seconds"] = round(time.perf_counter() - t_start, 1)
+        _save_manifest(out, manifest)
+        listener.finished(item, files)
+    report = write_report(out, [(item.experiment, item.folder, item.rows()) for item in items], manifest)
+    session["seconds"] = round(time.perf_counter() - t_start, 1)
+    _save_manifest(out, manifest)
+    return report
+
+
+# ---------------------------------------------------------------------- re-rendering
+def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], list[str]]:
+    """(experiment, folder, rows) of every results folder at or under ``folder``; unknown names."""
+    candidates = [folder] if (folder / RESULTS).is_file() else sorted(
+        p for p in folder.iterdir() if p.is_dir() and (p / RESULTS).is_file()) if folder.is_dir() else []
+    if not candidates:
+        raise ReproductionError(f"{folder}: no {RESULTS} there or in its sub-folders")
+    sections, unknown = [], []
+    for sub in candidates:
+        name = _read_header(sub / RESULTS).get("experiment")
+        if name not in EXPERIMENTS:
+            unknown.append(f"{sub.name} ({name})")
+            continue
+        try:
+            rows = ResultsStore(sub / RESULTS, name).rows
+        except ResultsError as e:
+            raise ReproductionError(str(e)) from None
+        sections.append((EXPERIMENTS[name], sub, rows))
+    order = [p.name for p in PAPER]
+    sections.sort(key=lambda s: order.index(s[0].name))
+    return sections, unknown
+
+
+def render_folder(folder: str | Path, replay: bool = False, on_render=None) -> tuple[Path, dict[str, dict]]:
+    """Re-render every experiment's table and figures at or under ``folder`` and write the report.
+
+    replay: re-run the few episodes a figure replays when their saved data are missing (otherwise
+    that figure is left as it is). Returns (report.md, {experiment: {name: path written}}).
+    """
+    folder = Path(folder)
+    sections, unknown = _sections(folder)
+    manifest = _load_manifest(folder)
+    written = {}
+    for experiment, sub, rows in sections:
+        if on_render:
+            on_render(experiment.name)
+        options = _read_header(sub / RESULTS).get("options", {})
+        render_options = manifest.get("experiments", {}).get(experiment.name, {}).get("render", {})
+        written[experiment.name] = experiment.render(sub, rows, options, replay=replay, **render_options)
+    return write_report(folder, sections, manifest, unknown=unknown), written
+
+
+# ---------------------------------------------------------------------- the report
+def _span(values: Sequence[int]) -> str:
+    values = sorted(values)
+    if not values:
+        return "-"
+    if values == list(range(values[0], values[-1] + 1)) and len(values) > 2:
+        return f"{values[0]}-{values[-1]}"
+    return ", ".join(map(str, values))
+
+
+def _config_line(config: dict) -> str:
+    skip = {"K", "x0"}
+    return ", ".join(f"{k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in config.items()
+                     if k not in skip)
+
+
+def _table_body(folder: Path) -> str:
+    path = folder / "table.md"
+    if not path.is_file():
+        return "*table.md is missing.*"
+    lines = path.read_text().splitlines()
+    if lines and lines[0].startswith("# "):
+        lines = lines[1:]
+    return "\n".join(("###" + ln[1:]) if ln.startswith("#") else ln for ln in lines).strip()
+
+
+def _full_size(experiment: Experiment) -> int:
+    p = experiment.presets["full"]
+    return len(grid(resolve_scenario(experiment.name, p.options), experiment.methods, p.samples, range(p.runs)))
+
+
+def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict]]], manifest: dict | None = None,
+                 unknown: Sequence[str] = ()) -> Path:
+    """DIR/report.md and DIR/report.html from the rendered folders; returns report.md."""
+    out = Path(out)
+    manifest = manifest or {}
+    info = machine_info()
+    preset = manifest.get("preset")
+    total = sum(len(rows) for _, _, rows in sections)
+    full = sum(_full_size(e) for e, _, _ in sections)
+    versions = sorted({str(r.get("version")) for _, _, rows in sections for r in rows})
+    md = ["# Biased-MPPI: reproduction of the paper's experiments", ""]
+    if preset == "quick":
+        md += [f"**Quick run**: {total} runs, fewer runs per cell and fewer K than the paper (the paper-size "
+               f"grid, `biased-mppi reproduce --full`, has {full}). Treat the numbers as indicative.", ""]
+    elif preset == "tiny":
+        md += [f"**Tiny run** (for the tests): {total} runs, one per cell, the smallest K, short episodes. "
+               "The numbers mean nothing.", ""]
+    elif preset == "full":
+        md += [f"**Full run**: {total} runs, the paper's sizes.", ""]
+    else:
+        md += [f"Rendered from the results files: {total} runs (the paper-size grid has {full}).", ""]
+    sessions = manifest.get("sessions", [])
+    executor = manifest.get("executor", "-")
+    md += ["| setting | value |", "|---|---|",
+           f"| package | biased-mppi {info['biased_mppi']} (runs made by {', '.join(versions) or '-'}) |",
+           f"| jax | jax {info['jax']}, jaxlib {info['jaxlib']}, numpy {info['numpy']}, python {info['python']} |",
+           f"| machine | {info['platform']}; {info['cpu_count']} CPUs ({info['cpu']}) |",
+           f"| executor | {executor} |",
+           f"| report written | {datetime.datetime.now().isoformat(timespec='seconds')} |"]
+    if sessions:
+        md.append(f"| time | {sum(s.get('seconds', 0) for s in sessions):.0f} s over {len(sessions)} invocation(s) "
+                  f"(the last: {sessions[-1].get('seconds', 0):.0f} s, {sessions[-1].get('runs', 0)} runs) |")
+    missing = not_implemented()
+    if missing:
+        md += ["", "**Not implemented yet**: " + "; ".join(f"{p.name} ({p.where})" for p in missing)
+               + ". The paper's numbers are listed at the end; there is nothing of ours to compare."]
+    if unknown:
+        md += ["", "Results without a renderer (skipped): " + ", ".join(unknown) + "."]
+    here = {e.name: (e, f, rows) for e, f, rows in sections}
+    number = 0
+    for paper in PAPER:
+        if paper.name not in here:
+            continue
+        experiment, folder, rows = here[paper.name]
+        number += 1
+        rel = "" if folder.resolve() == out.resolve() else os.path.relpath(folder, out) + "/"
+        seeds = sorted({int(r["seed"]) for r in rows})
+        per_cell: dict[tuple, int] = {}
+        for r in rows:
+            per_cell[(r["method"], r["K"])] = per_cell.get((r["method"], r["K"]), 0) + 1
+        counts = sorted(set(per_cell.values())) or [0]
+        cells = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+        ks = sorted({r["K"] for r in rows if r["K"] is not None})
+        methods = [m for m in experiment.methods if any(r["method"] == m for r in rows)]
+        options = _read_header(folder / RESULTS).get("options", {})
+        md += ["", f"## {number}. {paper.title} (paper {paper.where})", "",
+               f"**Paper**: {paper.paper_numbers}", "", experiment.compare(rows) if rows else "No runs yet.", "",
+               "### Settings", "",
+               f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
+               "randomness, the same for every method and K)",
+               f"- methods: {', '.join(methods)}; K = {', '.join(map(str, ks)) or '-'}",
+               f"- scenario options: `{json.dumps(options)}`; results: `{rel}{RESULTS}`"]
+        configs = {m: next((r.get("config") or {} for r in rows if r["method"] == m), {}) for m in methods}
+        common = {k: v for k, v in next(iter(configs.values()), {}).items()
+                  if all(c.get(k, object()) == v for c in configs.values())} if len(configs) > 1 else {}
+        if common:
+            md.append(f"- every method: `{_config_line(common)}`")
+        for m, config in configs.items():
+            own = {k: v for k, v in config.items() if k not in common}
+            if own:
+                md.append(f"- {m}: `{_config_line(own)}`")
+        md += ["", "### Our table", "", _table_body(folder), "", "### Figures", ""]
+        for name, caption in experiment.figures:
+            if (folder / name).is_file():
+                md += [f"![{caption}]({rel}{name})", "", f"*{caption}*", ""]
+            else:
+                md += [f"*{name} was not rendered (no saved replay data: run `biased-mppi report --replay`).*", ""]
+    if missing:
+        md += ["", "## Not implemented yet", ""]
+        for p in missing:
+            md += [f"### {p.title} (paper {p.where})", "", f"**Paper**: {p.paper_numbers}", "",
+                   "Not implemented in this package yet: no runs, no table.", ""]
+    text = "\n".join(md).rstrip() + "\n"
+    (out / "report.md").write_text(text)
+    (out / "report.html").write_text(markdown_to_html(text, base=out, title="Biased-MPPI reproduction"))
+    return out / "report.md"

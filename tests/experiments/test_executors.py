@@ -1,0 +1,82 @@
+"""Executors: Ray gives the local executor's rows and shares its results files; Ray only when asked."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from biased_mppi.experiments import ResultsStore, grid, run_campaign
+from biased_mppi.experiments.campaign import resolve_scenario
+from biased_mppi.experiments.executors import RAY_HINT, ExecutorUnavailable, LocalExecutor, make_executor
+
+HERE = Path(__file__).resolve().parent
+TOY = "toy_scenario:ToyScenario"
+
+
+def strip(rows):
+    return sorted(({k: v for k, v in r.items() if k not in ("wall_s", "peak_rss_mb")} for r in rows),
+                  key=lambda r: (r["method"], str(r["K"]), r["seed"]))
+
+
+def toy_specs(runs=3):
+    return grid(resolve_scenario(TOY), ["good", "bad", "fixed"], [10, 20], range(runs))
+
+
+def test_ray_executor_gives_the_local_rows_and_resumes_a_local_campaign(tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install biased-mppi[cluster] or [test])")
+    from biased_mppi.experiments.executors import RayExecutor
+
+    specs = toy_specs()
+    local = run_campaign(TOY, {}, specs, ResultsStore(tmp_path / "local.jsonl", "toy"), executor=LocalExecutor(1))
+    # The toy scenario lives in tests/: the actors find it through the job's PYTHONPATH.
+    ray_executor = RayExecutor(jobs=2, runtime_env={"env_vars": {"PYTHONPATH": str(HERE)}})
+    try:
+        seen = []
+        remote = run_campaign(TOY, {}, specs, ResultsStore(tmp_path / "ray.jsonl", "toy"), executor=ray_executor,
+                              on_row=lambda row, n, total: seen.append((n, total)))
+        assert strip(remote) == strip(local)
+        assert seen == [(n, len(specs)) for n in range(1, len(specs) + 1)]
+        assert len({r["config"]["delay"] for r in remote}) == 1
+        # Resumption across executors: the first 5 runs locally, the rest on Ray, one results file.
+        path = tmp_path / "mixed.jsonl"
+        run_campaign(TOY, {}, specs[:5], ResultsStore(path, "toy"), jobs=1)
+        rest = run_campaign(TOY, {}, specs, ResultsStore(path, "toy"), executor=ray_executor)
+        assert len(rest) == len(specs) - 5
+        rows = ResultsStore(path, "toy").rows
+        assert strip(rows) == strip(local)
+    finally:
+        ray_executor.close()
+    import ray
+
+    assert not ray.is_initialized()  # the executor stops the local instance it started
+
+
+def test_ray_is_imported_only_when_asked_for(tmp_path):
+    code = f"""
+import sys
+sys.path.insert(0, {str(HERE)!r})
+import biased_mppi.cli
+from biased_mppi.experiments import ResultsStore, grid, run_campaign
+from biased_mppi.experiments.campaign import resolve_scenario
+from biased_mppi.reports import reproduce, registry
+specs = grid(resolve_scenario({TOY!r}), ["good"], [10], range(2))
+run_campaign({TOY!r}, {{}}, specs, ResultsStore({str(tmp_path / 'r.jsonl')!r}, "toy"), jobs=2)
+assert "ray" not in sys.modules, "ray was imported"
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+
+
+def test_missing_ray_gives_one_clear_line(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(ExecutorUnavailable, match=r"pip install biased-mppi\[cluster\]"):
+        make_executor("ray")
+    from typer.testing import CliRunner
+
+    from biased_mppi.cli import app
+
+    res = CliRunner().invoke(app, ["reproduce", "--tiny", "--executor", "ray", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and RAY_HINT in " ".join(res.output.split()) and "Traceback" not in res.output
+    with pytest.raises(ValueError, match="unknown executor"):
+        make_executor("dask")

@@ -1,0 +1,141 @@
+"""`biased-mppi reproduce` and `report`: a tiny reproduction end to end, resumption, re-rendering from the
+results files alone, and the report's Markdown -> HTML converter."""
+
+import json
+import re
+
+import pytest
+from typer.testing import CliRunner
+
+from biased_mppi.cli import app
+from biased_mppi.reports.html import markdown_to_html
+from biased_mppi.reports.registry import EXPERIMENTS, not_implemented
+
+runner = CliRunner()
+
+TABLES_AND_FIGURES = {
+    "pendulum": ["table.md", "boxplots.png", "influence.png"],
+    "thrown-box": ["table.md", "fig8.png", "run_biased.gif", "run_classic.gif"],
+    "crossing": ["table.md", "crossing.png", "run_biased.gif", "run_classic.gif"],
+}
+SAVES_REPLAY_DATA = ("pendulum", "thrown-box")  # their figures re-render without any simulation
+RENDERED = [(name, f) for name, files in TABLES_AND_FIGURES.items() for f in files]
+
+
+def flat(output: str) -> str:
+    return " ".join(output.replace("│", " ").split())
+
+
+def rows_of(path):
+    return [json.loads(line) for line in path.read_text().splitlines()[1:]]
+
+
+def forbid_simulation(monkeypatch):
+    """Any episode or campaign run raises."""
+    from biased_mppi.experiments import campaign
+    from biased_mppi.scenarios.crossing import CrossingScenario
+    from biased_mppi.scenarios.qube import QubeScenario
+    from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+
+    def boom(*args, **kwargs):
+        raise AssertionError("an episode was run")
+
+    for cls in (QubeScenario, ThrownBoxScenario, CrossingScenario):
+        monkeypatch.setattr(cls, "episode_fn", boom)
+        monkeypatch.setattr(cls, "make_runner", boom)
+    monkeypatch.setattr(campaign, "_run_one", boom)
+
+
+def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_path, monkeypatch):
+    out = tmp_path / "repro"
+    args = ["reproduce", "--tiny", "--jobs", "1", "--out", str(out)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert set(TABLES_AND_FIGURES) <= set(EXPERIMENTS)  # every implemented experiment is checked here
+    for name, f in RENDERED:
+        assert (out / name / f).is_file() and (out / name / f).stat().st_size > 500, (name, f)
+    md = (out / "report.md").read_text()
+    total = sum(len(rows_of(out / name / "results.jsonl")) for name in TABLES_AND_FIGURES)
+    assert "Tiny run" in md and f"{total} runs" in md
+    assert "6/10" in md and "0/10" in md  # the paper's numbers beside ours
+    assert "Not implemented yet" in md and "Table II" in md and "canal" in md
+    for p in not_implemented():
+        assert p.where in md
+    assert "jax " in md and "CPUs" in md and "seeds 0" in md
+    for name, f in RENDERED:
+        if not f.endswith(".md"):
+            assert f"]({name}/{f})" in md
+    html = (out / "report.html").read_text()
+    for ext in ("png", "gif"):
+        assert html.count(f"data:image/{ext};base64,") == sum(f.endswith(ext) for _, f in RENDERED)
+    assert "<table>" in html and 'src="pendulum/' not in html  # self-contained
+
+    # Interrupted: the thrown-box file lost its last run mid-write (a kill); re-running redoes only that one.
+    results = out / "thrown-box" / "results.jsonl"
+    lines = results.read_text().splitlines(keepends=True)
+    kept = json.loads(lines[1])
+    results.write_text("".join(lines[:2]) + lines[2][: len(lines[2]) // 2])
+    pendulum_before = (out / "pendulum" / "results.jsonl").read_text()
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "1 to run" in flat(res.output)
+    rows = rows_of(results)
+    assert len(rows) == 2 and {(r["method"], r["seed"]) for r in rows} == {("biased", 0), ("classic", 0)}
+    assert rows[0] == kept  # the finished run was kept, not redone
+    assert (out / "pendulum" / "results.jsonl").read_text() == pendulum_before
+    assert len(json.loads((out / "reproduction.json").read_text())["sessions"]) == 2
+
+    # Other settings in the same folder: refused before anything runs.
+    res = runner.invoke(app, ["reproduce", "--quick", "--out", str(out)])
+    assert res.exit_code == 2 and "choose another --out" in flat(res.output)
+
+    # Re-render from the saved results only: delete every table, figure and the report; nothing may run.
+    for name, f in RENDERED:
+        (out / name / f).unlink()
+    (out / "report.md").unlink()
+    (out / "report.html").unlink()
+    forbid_simulation(monkeypatch)
+    res = runner.invoke(app, ["report", str(out)])
+    assert res.exit_code == 0, res.output
+    md = (out / "report.md").read_text()
+    for name, f in RENDERED:
+        if f == "table.md" or name in SAVES_REPLAY_DATA:
+            assert (out / name / f).is_file(), (name, f)
+        else:  # no saved replay data: left alone, and the report says how to get it back
+            assert (out / name / f).is_file() or f"{f} was not rendered" in md, (name, f)
+    assert "Tiny run" in md and (out / "report.html").is_file()
+    # One experiment's folder works too.
+    res = runner.invoke(app, ["report", str(out / "pendulum")])
+    assert res.exit_code == 0, res.output
+    assert "## 1. Rotary" in (out / "pendulum" / "report.md").read_text()
+
+
+def test_report_of_a_folder_without_results_is_one_line(tmp_path):
+    res = runner.invoke(app, ["report", str(tmp_path)])
+    assert res.exit_code == 2 and "no results.jsonl" in flat(res.output) and "Traceback" not in res.output
+    res = runner.invoke(app, ["reproduce", "--quick", "--full", "--out", str(tmp_path)])
+    assert res.exit_code != 0 and "choose one of" in flat(res.output)
+
+
+def test_markdown_to_html_tables_images_and_escaping(tmp_path):
+    from PIL import Image
+
+    Image.new("RGB", (4, 3), "red").save(tmp_path / "a.png")
+    text = ("# Title <x>\n\nSome **bold** and `a<b` text\ncontinued.\n\n| k | v |\n|---|---|\n| 1 | *two* |\n\n"
+            "- one\n- two\n\n![an image](a.png)\n\n![gone](missing.png)\n")
+    page = markdown_to_html(text, base=tmp_path, title="t")
+    assert "<h1>Title &lt;x&gt;</h1>" in page
+    assert "<p>Some <strong>bold</strong> and <code>a&lt;b</code> text continued.</p>" in page
+    assert "<thead><tr><th>k</th><th>v</th></tr></thead><tbody><tr><td>1</td><td><em>two</em></td></tr>" in page
+    assert "<ul><li>one</li><li>two</li></ul>" in page
+    assert re.search(r'<img alt="an image" src="data:image/png;base64,[A-Za-z0-9+/=]+">', page)
+    assert "missing image: missing.png" in page
+
+
+@pytest.mark.parametrize("preset", ["tiny", "quick", "full"])
+def test_presets_are_nested_in_size(preset):
+    for experiment in EXPERIMENTS.values():
+        p, full = experiment.presets[preset], experiment.presets["full"]
+        assert p.runs <= full.runs and min(p.samples) >= 1
+        if preset == "quick":
+            assert set(p.samples) <= set(full.samples) and p.options == full.options  # --full resumes --quick
