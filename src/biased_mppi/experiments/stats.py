@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["group_rows", "summarize", "markdown_table", "mann_whitney_less"]
+__all__ = ["group_rows", "summarize", "markdown_table", "mann_whitney_less", "contrast_seed"]
 
 
 def group_rows(rows: Sequence[dict]) -> dict[tuple, list[dict]]:
@@ -16,6 +16,20 @@ def group_rows(rows: Sequence[dict]) -> dict[tuple, list[dict]]:
     for r in rows:
         groups.setdefault((r["method"], r["K"]), []).append(r)
     return groups
+
+
+def contrast_seed(rows: Sequence[dict], failed, method: str = "biased", baseline: str = "classic") -> int:
+    """The seed to show in a figure: the lowest where ``baseline`` fails and ``method`` does not; else
+    the lowest where ``baseline`` fails; else the lowest seed. ``failed(row) -> bool``."""
+    by_seed: dict[int, dict[str, bool]] = {}
+    for r in rows:
+        by_seed.setdefault(int(r["seed"]), {})[r["method"]] = bool(failed(r))
+    seeds = sorted(by_seed)
+    for want in (lambda d: d.get(baseline) and d.get(method) is False, lambda d: d.get(baseline)):
+        hits = [s for s in seeds if want(by_seed[s])]
+        if hits:
+            return hits[0]
+    return seeds[0]
 
 
 def mann_whitney_less(a: Sequence[float], b: Sequence[float]) -> float:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import markdown_table
+from biased_mppi.experiments.stats import contrast_seed, markdown_table
 from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario, hulls_overlap
 
 __all__ = ["render", "table_one", "choose_seed", "replay", "PAPER_TABLE_I"]
@@ -87,15 +87,8 @@ def table_one(rows: list[dict]) -> str:
 
 
 def choose_seed(rows: list[dict]) -> int:
-    bad = {}
-    for r in rows:
-        bad.setdefault(int(r["seed"]), {})[r["method"]] = bool(r["collision"] or r["rule_violation"])
-    seeds = sorted(bad)
-    for want in (lambda d: d.get("classic") and d.get("biased") is False, lambda d: d.get("classic")):
-        hits = [s for s in seeds if want(bad[s])]
-        if hits:
-            return hits[0]
-    return seeds[0]
+    """The lowest seed where classic fails and biased does not (see ``contrast_seed``)."""
+    return contrast_seed(rows, lambda r: r["collision"] or r["rule_violation"])
 
 
 def replay(scenario: CrossingScenario, method: str, num_samples: int, seed: int) -> dict:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import markdown_table
+from biased_mppi.experiments.stats import contrast_seed, markdown_table
 from biased_mppi.models import unicycle
 from biased_mppi.scenarios.thrown_box import (
     BOX_RADIUS, COST_MARGIN, GOAL, METRICS, RATE_METRICS, ROBOT_RADIUS, SUBSTEPS, BoxEstimate, ThrownBoxScenario,
@@ -73,17 +73,8 @@ def collision_table(rows: list[dict]) -> str:
 
 
 def choose_seed(rows: list[dict]) -> int:
-    """The lowest seed where classic collides and biased does not; else where classic collides; else the
-    lowest seed."""
-    by_seed: dict[int, dict[str, bool]] = {}
-    for r in rows:
-        by_seed.setdefault(int(r["seed"]), {})[r["method"]] = bool(r["collision"])
-    seeds = sorted(by_seed)
-    for want in (lambda d: d.get("classic") and d.get("biased") is False, lambda d: d.get("classic")):
-        hits = [s for s in seeds if want(by_seed[s])]
-        if hits:
-            return hits[0]
-    return seeds[0]
+    """The lowest seed where classic fails and biased does not (see ``contrast_seed``)."""
+    return contrast_seed(rows, lambda r: r["collision"])
 
 
 def replay(scenario: ThrownBoxScenario, method: str, num_samples: int, seed: int) -> dict:
