@@ -1,7 +1,6 @@
 """Campaigns: resumable results, interruption, corrupt and foreign files, summaries."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
