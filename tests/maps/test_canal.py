@@ -1,0 +1,52 @@
+"""The canal stand-in map: valid polygons, connected branches, distance field against shapely."""
+
+import json
+from importlib import resources
+
+import jax
+import numpy as np
+from shapely.geometry import LineString, Polygon
+
+from biased_mppi.maps import load_canal
+
+
+def test_map_polygons_are_closed_valid_and_the_channel_is_connected():
+    data = json.loads(resources.files("biased_mppi.maps").joinpath("data", "herengracht_standin.json").read_text())
+    for ring in [data["water"], *data["bridges"]]:
+        assert ring[0] == ring[-1], "polygons are closed"
+        assert Polygon(ring).is_valid, "no self-intersection"
+    canal = load_canal()
+    assert canal.water.is_valid and canal.water.geom_type == "Polygon"  # one connected body of water
+    x0, y0, x1, y1 = canal.bounds
+    assert (x1 - x0, y1 - y0) == (139.0, 71.0)
+    ends = canal.branch_ends
+    assert canal.in_water(np.array(list(ends.values()))).all()
+    # Every branch reaches every other along the channel centre lines, through the junction.
+    junction = (68.0, 50.0)
+    for a in ends.values():
+        assert canal.water.contains(LineString([a, junction])), a
+    # The bridges narrow the channel: 6 m between the piers, 12 m elsewhere.
+    width = lambda line: LineString(line).intersection(canal.water).length  # noqa: E731
+    np.testing.assert_allclose(width([(31, 40), (31, 60)]), 6.0)
+    np.testing.assert_allclose(width([(50, 40), (50, 60)]), 12.0)
+    np.testing.assert_allclose(width([(55, 16), (80, 16)]), 6.0)
+    # The open ends of the branches are not walls: at the west end the nearest land is the quay, 6 m away.
+    np.testing.assert_allclose(canal.signed_distance(np.array([[0.0, 50.0], [100.0, 40.0]])), [6.0, -4.0], atol=1e-9)
+
+
+def test_distance_field_agrees_with_shapely():
+    # Tolerance: bilinear interpolation on a 0.25 m grid is exact along straight walls and errs at most
+    # ~0.1 m next to corners (measured: 0.089 m max on 20,000 random points); tested at 0.15 m.
+    canal = load_canal()
+    field = canal.distance_field
+    rng = np.random.default_rng(0)
+    x0, y0, x1, y1 = canal.bounds
+    pts = np.column_stack([rng.uniform(x0, x1, 4000), rng.uniform(y0, y1, 4000)])
+    exact = canal.signed_distance(pts)
+    approx = np.asarray(jax.jit(field)(pts))
+    err = np.abs(approx - exact)
+    assert err.max() < 0.15, err.max()
+    assert np.all(np.sign(approx[np.abs(exact) > 0.2]) == np.sign(exact[np.abs(exact) > 0.2]))
+    # Batched under vmap with a leading sample axis, as a rollout would call it.
+    batched = jax.vmap(field)(pts.reshape(40, 100, 2))
+    np.testing.assert_allclose(np.asarray(batched).ravel(), approx, atol=1e-5)
