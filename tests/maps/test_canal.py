@@ -50,3 +50,33 @@ def test_distance_field_agrees_with_shapely():
     # Batched under vmap with a leading sample axis, as a rollout would call it.
     batched = jax.vmap(field)(pts.reshape(40, 100, 2))
     np.testing.assert_allclose(np.asarray(batched).ravel(), approx, atol=1e-5)
+
+
+def test_global_paths_stay_in_water_and_local_goals_follow_them():
+    from biased_mppi.maps import local_goal
+
+    canal = load_canal()
+    rng = np.random.default_rng(0)
+    # Random starts and goals near each branch's centre line, for every ordered pair of branches.
+    ends = canal.branch_ends
+    junction = np.array(canal.junction)
+    for a in ends:
+        for b in ends:
+            for _ in range(3):
+                t1, t2 = rng.uniform(0.05, 0.7, 2)
+                start = np.array(ends[a]) + t1 * (junction - np.array(ends[a])) + rng.uniform(-2, 2, 2)
+                goal = np.array(ends[b]) + t2 * (junction - np.array(ends[b])) + rng.uniform(-2, 2, 2)
+                path = canal.global_path(start, goal)
+                np.testing.assert_allclose(path[0], start)
+                np.testing.assert_allclose(path[-1], goal)
+                assert canal.in_water(path).all(), (a, b)
+                # at least 2 m from any quay except where start or goal themselves are closer
+                inner = path[len(path) // 4: -len(path) // 4 or None]
+                if len(inner):
+                    assert canal.signed_distance(inner).min() > 2.0
+                assert np.all(np.linalg.norm(np.diff(path, axis=0), axis=1) <= 0.5 + 1e-9)
+    path = canal.global_path(ends["west"], ends["south"])
+    g = np.asarray(local_goal(path, np.array([20.0, 50.5]), 5.0))
+    np.testing.assert_allclose(g, [25.0, 50.0], atol=0.6)
+    g_end = np.asarray(local_goal(path, np.array(ends["south"]) + [0.0, 0.5], 10.0))
+    np.testing.assert_allclose(g_end, ends["south"], atol=1e-5)

@@ -20,7 +20,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-__all__ = ["CanalMap", "DistanceField", "load_canal"]
+__all__ = ["CanalMap", "DistanceField", "load_canal", "local_goal", "resample"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -54,6 +54,7 @@ class CanalMap:
     water: Polygon
     bounds: tuple[float, float, float, float]
     branch_ends: dict
+    junction: tuple[float, float] = (0.0, 0.0)
     note: str = ""
 
     def in_water(self, points) -> np.ndarray:
@@ -73,6 +74,21 @@ class CanalMap:
         wet = shapely.intersects_xy(self.water, points[:, 0], points[:, 1])  # the water's edge counts as water
         return np.where(wet, shapely.distance(pts, self.land), -shapely.distance(pts, self.water))
 
+    def global_path(self, start, goal, spacing: float = 0.5) -> np.ndarray:
+        """A path [P, 2] through the water from ``start`` to ``goal`` (points in two branches, or in
+        the same one): along the branch centre lines via the junction, resampled every ``spacing`` m.
+        Each point is first projected onto its branch's centre line (start -> its centre-line foot ->
+        junction -> the goal's foot -> goal)."""
+        start, goal = np.asarray(start, float), np.asarray(goal, float)
+        jx = np.asarray(self.junction, float)
+        feet = []
+        for p in (start, goal):
+            end = np.asarray(min(self.branch_ends.values(), key=lambda e: _segment_distance(p, np.asarray(e), jx)))
+            feet.append(_project(p, end, jx))
+        same_branch = np.allclose(_unit(feet[0] - jx), _unit(feet[1] - jx))
+        corners = [start, feet[0], feet[1], goal] if same_branch else [start, feet[0], jx, feet[1], goal]
+        return resample(np.array(corners), spacing)
+
     @functools.cached_property
     def distance_field(self) -> DistanceField:
         return self.make_distance_field(0.25)
@@ -84,6 +100,43 @@ class CanalMap:
         gx, gy = np.meshgrid(xs, ys)
         values = self.signed_distance(np.column_stack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
         return DistanceField(values=values.astype(np.float32), origin=(x0, y0), resolution=resolution)
+
+
+def _unit(v):
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-9 else v
+
+
+def _project(p, a, b):
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return a + t * ab
+
+
+def _segment_distance(p, a, b) -> float:
+    return float(np.linalg.norm(p - _project(p, a, b)))
+
+
+def resample(polyline, spacing: float) -> np.ndarray:
+    """Points every ``spacing`` metres along a polyline [M, 2] (first and last kept)."""
+    seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    keep = np.concatenate([[True], seg > 1e-9])
+    polyline, s = polyline[keep], s[keep]
+    if s[-1] == 0.0:
+        return polyline[:1]
+    q = np.append(np.arange(0.0, s[-1], spacing), s[-1])
+    return np.column_stack([np.interp(q, s, polyline[:, 0]), np.interp(q, s, polyline[:, 1])])
+
+
+def local_goal(path, position, lookahead: float):
+    """The point of ``path`` [P, 2] ``lookahead`` metres beyond the path point nearest ``position`` (JAX)."""
+    path = jnp.asarray(path)
+    seg = jnp.linalg.norm(jnp.diff(path, axis=0), axis=1)
+    s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg)])
+    nearest = jnp.argmin(jnp.sum((path - position) ** 2, axis=1))
+    target = jnp.minimum(s[nearest] + lookahead, s[-1])
+    return jnp.stack([jnp.interp(target, s, path[:, 0]), jnp.interp(target, s, path[:, 1])])
 
 
 def _polygon(coords) -> Polygon:
@@ -99,4 +152,5 @@ def load_canal(name: str = "herengracht_standin") -> CanalMap:
     for pier in data.get("bridges", []):
         water = water.difference(_polygon(pier))
     return CanalMap(name=data["name"], water=water, bounds=tuple(data["bounds"]),
-                    branch_ends={k: tuple(v) for k, v in data["branch_ends"].items()}, note=data.get("note", ""))
+                    branch_ends={k: tuple(v) for k, v in data["branch_ends"].items()},
+                    junction=tuple(data["junction"]), note=data.get("note", ""))
