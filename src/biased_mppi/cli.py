@@ -148,6 +148,7 @@ def _run_campaign_cli(scenario_name: str, options: dict, methods: list[str], ks:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
+    from biased_mppi.experiments.store import run_key
     from biased_mppi.experiments.campaign import CampaignInterrupted, resolve_scenario
 
     scenario = resolve_scenario(scenario_name, options)
@@ -181,7 +182,8 @@ def _run_campaign_cli(scenario_name: str, options: dict, methods: list[str], ks:
             progress.stop()
             console.print(f"[yellow]{e}; the finished runs are saved: run the same command to resume[/yellow]")
             raise typer.Exit(130) from None
-    rows = [r for r in store.rows if tuple((r["scenario"], r["method"], r["K"], r["seed"])) in set(map(tuple, specs))]
+    wanted = set(map(tuple, specs))
+    rows = [r for r in store.rows if run_key(r) in wanted]
     peak = max((r.get("peak_rss_mb", 0) for r in rows), default=0)
     console.print(f"finished in {time.perf_counter() - t0:.0f} s; peak worker memory {peak:.0f} MB")
     return rows
