@@ -357,6 +357,26 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
+def _print_estimate(scenario, ks: list[int], num_methods: int, runs: int, jobs: int, typical_steps: int,
+                    what: str) -> None:
+    """Time a few closed-loop steps at the smallest and largest K (``scenario.step_seconds``), interpolate
+    linearly in K and print the campaign's estimated duration."""
+    with console.status("timing a few closed-loop steps to estimate the duration..."):
+        probe = sorted({min(ks), max(ks)})
+        per_step = {k: scenario.step_seconds("biased", k) for k in probe}
+    if len(probe) == 1:
+        at = lambda k: per_step[probe[0]] * k / probe[0]  # noqa: E731
+    else:
+        slope = (per_step[probe[1]] - per_step[probe[0]]) / (probe[1] - probe[0])
+        at = lambda k: per_step[probe[0]] + slope * (k - probe[0])  # noqa: E731
+    workers = max(1, min(jobs, os.cpu_count() or 1))
+    total = sum(runs * typical_steps * at(k) for k in ks) * num_methods / workers
+    timed = ", ".join(f"K={k}: {1e3 * v:.0f} ms" for k, v in per_step.items())
+    console.print(f"one closed-loop step ({what}) takes {timed}; with ~{typical_steps} steps per run the "
+                  f"campaign should take about {_duration(total)} on {jobs} worker(s) (plus compilation; runs "
+                  "already in the results file are skipped)")
+
+
 @app.command("crossing")
 def crossing(
     runs: int = typer.Option(50, min=1, help="Runs (seeds: start jitter and sampling noise) per method and K; "
@@ -382,20 +402,7 @@ def crossing(
     if unknown:
         raise typer.BadParameter(f"unknown method(s) {unknown}; choose from {list(scenario.methods)}")
     if estimate:
-        with console.status("timing a few closed-loop steps to estimate the duration..."):
-            probe = sorted({min(ks), max(ks)})
-            per_step = {k: scenario.step_seconds("biased", k) for k in probe}
-        if len(probe) == 1:
-            at = lambda k: per_step[probe[0]] * k / probe[0]  # noqa: E731
-        else:
-            slope = (per_step[probe[1]] - per_step[probe[0]]) / (probe[1] - probe[0])
-            at = lambda k: per_step[probe[0]] + slope * (k - probe[0])  # noqa: E731
-        workers = max(1, min(jobs, os.cpu_count() or 1))
-        total = sum(runs * TYPICAL_STEPS * at(k) for k in ks) * len(method_list) / workers
-        timed = ", ".join(f"K={k}: {1e3 * v:.0f} ms" for k, v in per_step.items())
-        console.print(f"one closed-loop step (both planners) takes {timed}; with ~{TYPICAL_STEPS} steps per run the "
-                      f"campaign should take about {_duration(total)} on {jobs} worker(s) (plus compilation; runs "
-                      "already in the results file are skipped)")
+        _print_estimate(scenario, ks, len(method_list), runs, jobs, TYPICAL_STEPS, "both planners")
     rows = _run_campaign_cli("crossing", {}, method_list, ks, runs, out, jobs)
     from biased_mppi.reports.crossing import render
 
@@ -406,6 +413,94 @@ def crossing(
     console.print(Markdown((out / "table.md").read_text()))
     for name, path in written.items():
         console.print(f"{name}: [bold]{path}[/bold]")
+
+
+@app.command("canal")
+def canal(
+    runs: int = typer.Option(50, min=1, help="Runs (seeds: starts, goals and sampling noise) per method and K; the "
+                                             "paper ran 50."),
+    samples: str = typer.Option("50,200,500,1000,2000", help="Comma-separated K values (the paper's)."),
+    methods: str = typer.Option("biased,classic", help="Comma-separated methods: biased (Biased-IA-MPPI), "
+                                                       "classic (IA-MPPI)."),
+    out: Path = typer.Option(Path("results/canal"), help="Results folder (created; resumed if it exists)."),
+    jobs: int = typer.Option(max(1, os.cpu_count() or 1), min=1, help="Worker processes."),
+    learned: bool = typer.Option(True, help="Give Biased-IA-MPPI the learned ancillary (the trajectory predictor "
+                                            "tracked by H-infinity); --no-learned: only the crossing's four."),
+    time_limit: float = typer.Option(120.0, min=1.0, help="Seconds per run before it counts as a deadlock."),
+    frames: int = typer.Option(60, min=2, help="Frames per animation (GIF)."),
+    estimate: bool = typer.Option(True, help="Time a few steps at the smallest and largest K first and print the "
+                                             "campaign's estimated duration."),
+):
+    """Four vessels in an urban canal (Sec. V-B): campaign, Table II beside the paper's, the travel distance / time
+    box plots, a map figure with one run's trajectories and one GIF per method."""
+    ks = _parse_ints(samples, "--samples")
+    method_list = [m.strip() for m in methods.split(",") if m.strip()]
+    out = _out_dir(out)
+    from biased_mppi.scenarios.canal import CHUNK, TYPICAL_STEPS, CanalScenario
+
+    steps = max(CHUNK, int(round(time_limit * 10 / CHUNK)) * CHUNK)
+    options = {"num_steps": steps} if steps != CanalScenario.num_steps else {}
+    if not learned:
+        options["learned"] = False
+    scenario = CanalScenario(**options)
+    unknown = [m for m in method_list if m not in scenario.methods]
+    if unknown:
+        raise typer.BadParameter(f"unknown method(s) {unknown}; choose from {list(scenario.methods)}")
+    if estimate:
+        _print_estimate(scenario, ks, len(method_list), runs, jobs, min(TYPICAL_STEPS, steps), "all four planners")
+    rows = _run_campaign_cli("canal", options, method_list, ks, runs, out, jobs)
+    from biased_mppi.reports.canal import render
+
+    with console.status("rendering Table II, the box plots, the map figure and the animations..."):
+        written = render(out, rows, scenario, frames=frames)
+    from rich.markdown import Markdown
+
+    console.print(Markdown((out / "table.md").read_text()))
+    for name, path in written.items():
+        console.print(f"{name}: [bold]{path}[/bold]")
+
+
+@app.command("train-predictor")
+def train_predictor(
+    out: Path | None = typer.Option(None, help="An .npz file, or a folder that receives vessel_predictor.npz (the "
+                                               ".json goes beside it); default: overwrite the shipped weights."),
+    trajectories: int | None = typer.Option(None, min=2, help="Simulated trajectories (default: the shipped "
+                                                               "recipe's)."),
+    steps: int | None = typer.Option(None, min=1, help="Optimiser steps (default: the shipped recipe's)."),
+    seed: int = typer.Option(0, help="Seed of the dataset, the split, the initial weights and the batches."),
+):
+    """Regenerate the vessel-trajectory dataset, train the learned trajectory predictor (the canal experiment's
+    learned ancillary, Sec. V-B) and compare it with the constant-velocity baseline on the validation split."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from biased_mppi.predictors import training
+
+    options = {k: v for k, v in (("trajectories", trajectories), ("steps", steps)) if v is not None}
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
+                  TimeElapsedColumn(), console=console) as bar:
+        tasks = {}
+
+        def progress(stage, done, total, info):
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total, info="")
+            text = f"loss {info['train']:.3f} / {info['validation']:.3f}" if stage == "training" else ""
+            bar.update(tasks[stage], completed=done, total=total, info=text)
+
+        meta = training.train(out, seed=seed, progress=progress, **options)
+    counts, times = meta["counts"], meta["time_s"]
+    table = Table(title=f"validation ({counts['validation_windows']} windows of {counts['validation_trajectories']} "
+                        f"trajectories), metres")
+    for col in ("predictor", "ADE", "FDE (10 s)", "at 1 s", "at 2 s", "at 5 s"):
+        table.add_column(col, justify="right")
+    for name, label in (("model", "learned"), ("constant_velocity", "constant velocity")):
+        e = meta["validation"][name]
+        table.add_row(label, *(f"{e[k]:.3f}" for k in ("ade", "fde", "error_1s", "error_2s", "error_5s")))
+    console.print(table)
+    console.print(f"trajectories: {counts['trajectories_kept']} kept, {counts['trajectories_dropped']} dropped; "
+                  f"windows: {counts['train_windows']} train, {counts['validation_windows']} validation; "
+                  f"dataset {times['dataset']:.1f} s, training {times['training']:.1f} s")
+    written = training.resolve_output(out)
+    console.print(f"weights: [bold]{written}[/bold]\nmetadata: [bold]{written.with_suffix('.json')}[/bold]")
 
 
 if __name__ == "__main__":

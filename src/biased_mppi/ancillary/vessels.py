@@ -16,6 +16,16 @@ controller (paper-notes Sec. 3.3 [S]). Joint state x [A*6] and input [A*4] as in
                  [u_ref, v_ref] = R(psi)^T v_world,
                  r_ref = clip(K_HEADING * wrap(bearing(g - p) - psi), +-R_MAX)   (0 within 1 m),
                tracked by the H-infinity controller.
+  track_prediction (the canal experiment's learned ancillary, paper Sec. V-B): follow the
+               trajectory that a learned model predicted for each vessel at the plan's start
+               (``PlannerParams.predicted`` [A, T + 1, 2], at the control rate, from
+               ``predictors.trajectory``). At horizon step t, with q_t the predicted position:
+                 v_world = (q_{t+1} - q_t) / DT + K_POSITION (q_{t+1} - p)   (feed-forward plus
+                            position feedback), at most V_MAX_TRACK,
+                 [u_ref, v_ref] = R(psi)^T v_world,
+                 r_ref = clip(K_HEADING * wrap(bearing(q_{t+LEAD} - p) - psi), +-R_MAX)
+                         (0 when q_{t+LEAD} is within 0.5 m: the prediction has stopped),
+               tracked by the H-infinity controller.
 """
 
 from __future__ import annotations
@@ -30,8 +40,9 @@ from biased_mppi.ancillary.hinf import velocity_tracking_policy
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
 from biased_mppi.models import roboat
 
-__all__ = ["go_slow", "go_fast", "braking", "go_to_goal", "goal_reference", "vessel_ancillaries", "GO_SLOW_THRUST",
-           "GO_FAST_THRUST", "V_GOAL", "K_HEADING", "R_MAX", "SLOW_RADIUS"]
+__all__ = ["go_slow", "go_fast", "braking", "go_to_goal", "goal_reference", "vessel_ancillaries", "track_prediction",
+           "prediction_reference", "GO_SLOW_THRUST", "GO_FAST_THRUST", "V_GOAL", "K_HEADING", "R_MAX", "SLOW_RADIUS",
+           "K_POSITION", "LEAD", "V_MAX_TRACK"]
 
 GO_SLOW_THRUST = 1.5  # N per surge thruster
 GO_FAST_THRUST = 6.0  # N per surge thruster
@@ -39,6 +50,9 @@ V_GOAL = 1.8  # m/s, go-to-goal speed
 K_HEADING = 1.0  # 1/s, yaw-rate reference per radian of bearing error
 R_MAX = 0.5  # rad/s
 SLOW_RADIUS = 3.0  # m
+K_POSITION = 0.5  # 1/s, position feedback of the prediction tracker
+LEAD = 10  # steps (1 s): the tracker aims its heading at the predicted point this far ahead
+V_MAX_TRACK = 2.0  # m/s
 
 
 def _surge(num_agents: int, thrust: float) -> np.ndarray:
@@ -96,3 +110,37 @@ def go_to_goal(num_agents: int, goals_of: Callable | None = None) -> FeedbackPol
 def vessel_ancillaries(num_agents: int, goals_of: Callable | None = None) -> tuple:
     """The paper's four: (go_slow, go_fast, braking, go_to_goal)."""
     return (go_slow(num_agents), go_fast(num_agents), braking(num_agents), go_to_goal(num_agents, goals_of))
+
+
+def prediction_reference(x, t, predicted, k_position: float = K_POSITION, lead: int = LEAD,
+                         k_heading: float = K_HEADING, r_max: float = R_MAX):
+    """The velocity reference [A, 3] at horizon step t (int32) that follows ``predicted`` [A, T + 1, 2]
+    (world positions at the control rate, row 0 at the plan's start) from the joint state x [A*6]."""
+    s = x.reshape(-1, roboat.STATE_DIM)
+    last = predicted.shape[1] - 1
+    q_now = predicted[:, jnp.minimum(t, last)]
+    q_next = predicted[:, jnp.minimum(t + 1, last)]
+    q_lead = predicted[:, jnp.minimum(t + lead, last)]
+    v_world = (q_next - q_now) / roboat.DT + k_position * (q_next - s[:, :2])
+    speed = jnp.sqrt(jnp.sum(v_world**2, axis=1, keepdims=True))
+    v_world = v_world * jnp.minimum(1.0, V_MAX_TRACK / jnp.maximum(speed, 1e-9))
+    psi = s[:, 2]
+    c, sn = numerics.cos(psi), numerics.sin(psi)
+    u_ref = c * v_world[:, 0] + sn * v_world[:, 1]
+    v_ref = -sn * v_world[:, 0] + c * v_world[:, 1]
+    delta = q_lead - s[:, :2]
+    bearing_error = numerics.wrap_angle(jnp.arctan2(delta[:, 1], delta[:, 0]) - psi)
+    far = jnp.sum(delta**2, axis=1) > 0.25
+    r_ref = jnp.where(far, jnp.clip(k_heading * bearing_error, -r_max, r_max), 0.0)
+    return jnp.stack([u_ref, v_ref, r_ref], axis=1)
+
+
+def track_prediction(num_agents: int, predicted_of: Callable | None = None) -> FeedbackPolicy:
+    """Every vessel: track its learned predicted trajectory with the H-infinity controller.
+    ``predicted_of(params) -> [A, T + 1, 2]`` (default ``params.predicted``)."""
+    predicted_of = predicted_of or (lambda params: params.predicted)
+
+    def reference(x, t, params):
+        return prediction_reference(x, t, jnp.asarray(predicted_of(params), x.dtype))
+
+    return velocity_tracking_policy(reference, int(num_agents), "learned")

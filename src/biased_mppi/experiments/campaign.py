@@ -28,6 +28,7 @@ SCENARIOS = {
     "pendulum": "biased_mppi.scenarios.qube:QubeScenario",
     "thrown-box": "biased_mppi.scenarios.thrown_box:ThrownBoxScenario",
     "crossing": "biased_mppi.scenarios.crossing:CrossingScenario",
+    "canal": "biased_mppi.scenarios.canal:CanalScenario",
 }
 
 

@@ -128,6 +128,9 @@ class PlannerParams(NamedTuple):
     course: [A] every vessel's heading at the plan's start.
     positions: [A, 2] every vessel's position at the plan's start.
     ego: [] int32, the planning vessel.
+    predicted: [A, T + 1, 2] every vessel's trajectory as predicted at the plan's start by a learned
+      model (row 0: the current positions), for the learned ancillary (``ancillary.vessels.
+      track_prediction``); None without one.
     """
 
     goals: jax.Array
@@ -135,6 +138,7 @@ class PlannerParams(NamedTuple):
     course: jax.Array
     positions: jax.Array
     ego: jax.Array
+    predicted: jax.Array | None = None
 
 
 class _Vessel(NamedTuple):
@@ -304,21 +308,25 @@ def hold_right_of_way(held, x, geometry: RuleGeometry = RuleGeometry()):
 
 
 def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = RuleGeometry(),
-                   priority=None) -> PlannerParams:
+                   priority=None, predicted=None) -> PlannerParams:
     """The params of vessel ``ego``'s planner at the plan's start, from the observed joint state x
-    (``priority``: the right-of-way flags to use, default ``right_of_way(x)``)."""
+    (``priority``: the right-of-way flags to use, default ``right_of_way(x)``; ``predicted``: the
+    learned model's predictions [A, T + 1, 2], if any)."""
     s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
     return PlannerParams(
         goals=estimate_goals(x, true_goals, ego, horizon, clip=geometry.goal_clip),
         priority=right_of_way(x, geometry) if priority is None else jnp.asarray(priority, s.dtype),
         course=s[:, 2], positions=s[:, :2], ego=jnp.asarray(ego, jnp.int32),
+        predicted=None if predicted is None else jnp.asarray(predicted, s.dtype),
     )
 
 
-def plan_all(ctrl: Controller, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(), priority=None):
+def plan_all(ctrl: Controller, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(), priority=None,
+             predicted=None):
     """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
-    leading [A] axis) and applies only its own first input (``priority``: as in ``planner_params``,
-    e.g. from ``hold_right_of_way``).
+    leading [A] axis) and applies only its own first input (``priority``, ``predicted``: as in
+    ``planner_params``; priority e.g. from ``hold_right_of_way``). ``true_goals`` [A, 2]: every
+    vessel's true (local) goal; each planner knows only its own.
 
     Returns (applied inputs [A*4], next cstates, infos with a leading [A] axis, params [A] (each
     planner's ``PlannerParams``, e.g. its estimated goals [A, A, 2]))."""
@@ -326,7 +334,7 @@ def plan_all(ctrl: Controller, cstates, x, true_goals, geometry: RuleGeometry = 
     horizon = ctrl.config.horizon
 
     def one(cstate, ego):
-        params = planner_params(x, true_goals, ego, horizon, geometry, priority)
+        params = planner_params(x, true_goals, ego, horizon, geometry, priority, predicted)
         u, cstate, info = ctrl.step(cstate, x, params)
         return u, cstate, info, params
 

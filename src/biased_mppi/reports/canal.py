@@ -1,0 +1,207 @@
+"""Render the canal experiment's folder: table.md (Table II beside the paper's), boxplots.png (the
+paper's travel distance / time figure), canal.png (the map with one run's trajectories per method)
+and run_<method>.gif.
+
+table.md: per K and method, successes, deadlocks, collisions (vessel-vessel and vessel-wall) and
+runs with a rule violation over all runs ("n/N"), each beside the paper's (of 50); then one-sided
+Fisher exact tests (Biased-IA-MPPI has fewer collisions; more successes) and, for the runs that
+succeeded with both methods at the same K and seed, the median travel distance and time.
+
+boxplots.png: the distance travelled per vessel (mean over the four) and the time until all
+arrived, per K and method, over the seeds that succeeded with **both** methods at that K.
+
+canal.png and the GIFs replay one seed with both methods at the largest K in the results: the
+lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest where IA-MPPI fails,
+else the first. The replayed records are saved in replay.npz, so that a later render (e.g.
+``biased-mppi report DIR``) draws the figures from the files alone, without simulating again.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from biased_mppi.experiments.stats import contrast_seed, markdown_table
+from biased_mppi.scenarios.canal import METRICS, RATE_METRICS, CanalScenario, vessel_hits, wall_hits
+
+__all__ = ["render", "table_two", "paired_rows", "choose_seed", "replay", "PAPER_TABLE_II"]
+
+# Paper Table II (50 runs): successes, deadlocks, collisions, runs with rule violations.
+PAPER_TABLE_II = {
+    50: {"classic": (34, 0, 16, 22), "biased": (40, 10, 0, 18)},
+    200: {"classic": (43, 1, 6, 34), "biased": (46, 1, 3, 28)},
+    500: {"classic": (47, 0, 3, 36), "biased": (49, 0, 1, 35)},
+    1000: {"classic": (45, 0, 5, 36), "biased": (50, 0, 0, 33)},
+    2000: {"classic": (47, 0, 3, 36), "biased": (49, 0, 1, 34)},
+}
+METHOD_ORDER = ("classic", "biased")
+TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
+COLUMNS = ("success", "deadlock", "collision", "rule_violation")
+
+
+def _fisher(a: tuple[int, int], b: tuple[int, int], alternative: str) -> float:
+    from scipy.stats import fisher_exact
+
+    (x, n), (y, m) = a, b
+    return float(fisher_exact([[x, n - x], [y, m - y]], alternative=alternative).pvalue)
+
+
+def paired_rows(rows: list[dict]) -> list[dict]:
+    """The rows whose (K, seed) succeeded with both methods."""
+    ok: dict[tuple, set] = {}
+    for r in rows:
+        if r["success"]:
+            ok.setdefault((r["K"], r["seed"]), set()).add(r["method"])
+    both = {key for key, methods in ok.items() if {"biased", "classic"} <= methods}
+    return [r for r in rows if (r["K"], r["seed"]) in both]
+
+
+def table_two(rows: list[dict]) -> str:
+    """Markdown Table II, ours beside the paper's, with tests and the paired travel metrics."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["K"], r["method"]), []).append(r)
+    head = ["K", "method", "successes", "(paper)", "deadlocks", "(paper)", "collisions", "(paper)",
+            "of which wall", "runs with rule violations", "(paper)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    tests = []
+    for k in sorted({key[0] for key in groups}):
+        for method in [m for m in METHOD_ORDER if (k, m) in groups]:
+            g = groups[(k, method)]
+            paper = PAPER_TABLE_II.get(k, {}).get(method)
+            cells = [str(k), TITLES.get(method, method)]
+            for i, metric in enumerate(COLUMNS):
+                cells.append(f"{sum(bool(r[metric]) for r in g)}/{len(g)}")
+                cells.append(f"{paper[i]}/50" if paper else "-")
+                if metric == "collision":
+                    cells.append(str(sum(bool(r["wall_collision"]) for r in g)))
+            lines.append("| " + " | ".join(cells) + " |")
+        if (k, "biased") in groups and (k, "classic") in groups:
+            b, c = groups[(k, "biased")], groups[(k, "classic")]
+            count = lambda g, m: (sum(bool(r[m]) for r in g), len(g))  # noqa: E731
+            tests.append(f"- K = {k}: one-sided Fisher exact tests, Biased-IA-MPPI fewer collisions: "
+                         f"p = {_fisher(count(b, 'collision'), count(c, 'collision'), 'less'):.2g}; more successes: "
+                         f"p = {_fisher(count(b, 'success'), count(c, 'success'), 'greater'):.2g}")
+    paired = paired_rows(rows)
+    travel = ["| K | runs successful with both | distance [m]: biased | classic | time [s]: biased | classic |",
+              "|---|---|---|---|---|---|"]
+    for k in sorted({r["K"] for r in paired}):
+        cells = [str(k), str(len({r['seed'] for r in paired if r['K'] == k}))]
+        for metric in METRICS[::-1]:
+            for m in ("biased", "classic"):
+                v = np.asarray([r[metric] for r in paired if r["K"] == k and r["method"] == m], float)
+                cells.append(f"{np.median(v):.1f} [{np.percentile(v, 25):.1f}, {np.percentile(v, 75):.1f}]")
+        travel.append("| " + " | ".join(cells) + " |")
+    out = lines + ([""] + tests if tests else [])
+    if paired:
+        out += ["", "Median [IQR] over the runs that succeeded with both methods (the paper's travel figure):", ""]
+        out += travel
+    return "\n".join(out)
+
+
+def choose_seed(rows: list[dict]) -> int:
+    """At the largest K: the lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest
+    where IA-MPPI fails, else the first (``contrast_seed``)."""
+    top = max(r["K"] for r in rows)
+    return contrast_seed([r for r in rows if r["K"] == top], lambda r: not r["success"])
+
+
+def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) -> dict:
+    """Re-run one episode with every planner's plan recorded (deterministic given the seed)."""
+    _, run = scenario.episode_fn(method, num_samples, record_plans=True)
+    rec, layout = run(seed)
+    metrics = scenario.metrics(rec.states, layout.goals, int(rec.fallback.sum()))
+    poses = rec.states.reshape(len(rec.states), -1, 6)[:, :, :3]
+    hits = np.flatnonzero(vessel_hits(poses) | wall_hits(scenario.canal, poses).any(axis=1))
+    return dict(method=method, seed=seed, K=num_samples, states=rec.states, planned=rec.planned_states,
+                predicted=rec.predicted, goals=layout.goals, paths=layout.paths, metrics=metrics,
+                collision_step=int(hits[0]) if hits.size else None)
+
+
+def _save_replays(path: Path, runs: list[dict]) -> None:
+    arrays, meta = {}, []
+    for i, r in enumerate(runs):
+        for name in ("states", "planned", "predicted", "goals", "paths"):
+            if r[name] is not None:
+                arrays[f"{i}_{name}"] = np.asarray(r[name], np.float32 if name in ("planned", "predicted") else None)
+        meta.append({k: r[k] for k in ("method", "seed", "K", "metrics", "collision_step")})
+    arrays["meta"] = np.asarray(json.dumps(meta))
+    np.savez_compressed(path, **arrays)
+
+
+def _load_replays(path: Path) -> list[dict]:
+    with np.load(path) as data:
+        meta = json.loads(str(data["meta"]))
+        runs = []
+        for i, m in enumerate(meta):
+            r = dict(m)
+            for name in ("states", "planned", "predicted", "goals", "paths"):
+                key = f"{i}_{name}"
+                r[name] = data[key] if key in data else None
+            runs.append(r)
+    return runs
+
+
+def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay_runs: bool = True,
+           frames: int = 60) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+    from biased_mppi.plotting.campaign import box_plots
+    from biased_mppi.plotting.canal import animate_canal, map_figure
+    from biased_mppi.plotting.vessels import METHOD_TITLES
+
+    out = Path(out)
+    scenario = scenario or CanalScenario()
+    written = {}
+    header = (
+        "# Four vessels in an urban canal (paper Sec. V-B, Table II)\n\n"
+        "Map: **our stand-in** for the paper's Herengracht section (not public): a 139 x 71 m 3-way junction with "
+        "two bridges that narrow the 12 m channel to 6 m (`maps/data/herengracht_standin.json`). Four quarter-scale "
+        "Roboats start at rest in the three branches (every branch gets one, a random one a second) and sail to goals "
+        "in other branches along global paths, following a local goal 20 m ahead; seeds set the layout and the "
+        "sampling noise, identical for both methods. Success: every vessel within 1 m of its goal, no collision. "
+        "Deadlock: the time limit (see the settings) with no collision and not all at their goals. Collision: two "
+        "0.90 m x 0.45 m hulls overlap, or a hull touches land (checked 10 times per control period). Rule "
+        "violation: a head-on meeting on the wrong side, or a vessel crossing the course of one with the right of "
+        "way less than 6 m ahead of it. Biased-IA-MPPI samples five ancillary controllers: Go-Slow, Go-Fast, "
+        "Braking, Go-to-Goal and our learned trajectory predictor tracked by the H-infinity controller "
+        "(`predictors`). The paper's numbers are from 50 runs per K on the real map with its own simulator and "
+        "predictor.\n\n"
+    )
+    summary = markdown_table(rows, METRICS, RATE_METRICS)
+    (out / "table.md").write_text(header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
+    written["table"] = out / "table.md"
+    paired = paired_rows(rows)
+    if paired:
+        box_plots(out / "boxplots.png", paired, METRICS, methods=[m for m in METHOD_ORDER if any(
+            r["method"] == m for r in paired)], labels={"distance_travelled": "distance travelled per vessel [m]",
+                                                       "time_to_arrival": "time until all arrived [s]"})
+        written["boxplots"] = out / "boxplots.png"
+    methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
+    cache = out / "replay.npz"
+    runs = None
+    if cache.exists():
+        runs = _load_replays(cache)
+        if [r["method"] for r in runs] != methods:
+            runs = None
+    if runs is None:
+        if not (replay_runs and methods):
+            return written
+        seed = choose_seed(rows)
+        k = max(r["K"] for r in rows)
+        runs = [replay(scenario, m, k, seed) for m in methods]
+        _save_replays(cache, runs)
+        written["replay"] = cache
+    seed, k = runs[0]["seed"], runs[0]["K"]
+    map_figure(out / "canal.png", scenario.canal, runs,
+               title=f"Canal, seed {seed}, K = {k}: trails with hulls every 10 s (drawn 2x), squares: starts, "
+                     "circles: goals, dotted: global paths")
+    written["canal"] = out / "canal.png"
+    for r in runs:
+        path = out / f"run_{r['method']}.gif"
+        animate_canal(path, scenario.canal, r["states"], r["goals"], r["paths"], r["planned"], r["predicted"],
+                      title=f"{METHOD_TITLES.get(r['method'], r['method'])}, seed {seed}, K = {k}", frames=frames,
+                      collision_step=r["collision_step"])
+        written[f"run_{r['method']}"] = path
+    return written

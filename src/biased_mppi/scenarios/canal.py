@@ -1,0 +1,504 @@
+"""The canal experiment of the paper (Sec. V-B, Table II): four vessels in an urban canal.
+
+Map: our stand-in for the paper's Herengracht section (``maps.load_canal()``, a 139 x 71 m
+3-way junction whose west arm and south branch pass under bridges that narrow the 12 m channel to
+6 m; the real map is not public). Collision checking uses shapely (exact); the planners'
+static-obstacle cost uses the map's precomputed distance field (JAX bilinear lookup).
+
+Randomised runs (``CanalScenario.layout``; identical seeds give identical layouts for every method):
+  starts: every branch gets at least one vessel (a random permutation of the three branches plus one
+          more at random); a vessel starts at rest at a distance U(SLOTS[branch]) m from the junction
+          along its branch's centre line, U(+-LATERAL) m across it, heading towards the junction
+          (+- U(START_HEADING) rad). The slots lie beyond the bridges in the west and south
+          branches, so those trips pass under a bridge.
+  goals:  in one of the two other branches (at random), placed like the starts.
+  Starts are at least MIN_SEPARATION m apart, goals too, every goal at least GOAL_CLEARANCE m
+  from every start, and no branch holds more than MAX_GOALS_PER_BRANCH goals (a draw that breaks
+  these is drawn again).
+Each vessel has a global path from its start to its goal along the branch centre lines via the
+junction (``CanalMap.global_path``) and follows a local goal LOOKAHEAD m further along it
+(``maps.local_goal``), re-computed every control period.
+
+Planners (``scenarios.ia_mppi``, one joint sampling stage; every vessel plans for all four and
+applies its own first input; the others' goals are estimated at constant velocity):
+  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, eta in [5, 10],
+           the paper's weighting, with five ancillary controllers, one joint sample each: the
+           crossing experiment's Go-Slow, Go-Fast, Braking and Go-to-Goal, and the learned one
+           (``ancillary.vessels.track_prediction``): every vessel's trajectory predicted by our
+           learned model (``predictors.trajectory``, from the last second of observed states and
+           the map) tracked by the H-infinity controller.
+  classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
+Cost: ``ia_mppi`` with the static-obstacle term obstacle(p) = [sdf(p) < WALL_CLEARANCE] (a vessel's
+centre within WALL_CLEARANCE m of land; weight 1000 per step, like a vessel collision).
+
+Episodes end when every vessel has arrived, at a collision, or at NUM_STEPS (the time limit);
+they are simulated in chunks of CHUNK steps and stop after the chunk in which that happens.
+
+Metrics per run (instants: SUBSTEPS per control period, poses interpolated linearly):
+  vessel_collision: two hulls (LENGTH x WIDTH rectangles) overlap at some instant;
+  wall_collision:   a hull intersects land (the map's polygons, shapely) at some instant;
+  collision:        either (or the simulation diverged);
+  arrived:          every vessel came within ARRIVAL_RADIUS of its goal (first passage);
+  success:          arrived and no collision;
+  deadlock:         the time limit was reached with no collision and not every vessel at its goal;
+  head_on_violation / give_way_violation / rule_violation: as in the crossing experiment but for
+                    every ordered pair: a head-on meeting on the wrong side (``ia_mppi.head_on_flags``),
+                    or a vessel i crossing the course line of a vessel j that has the right of way over
+                    it (held flags, ``ia_mppi.hold_right_of_way``, recomputed from the states) less
+                    than AHEAD m ahead of j, between two control instants;
+  time_to_arrival:  seconds until the last vessel first arrived (NaN unless arrived);
+  distance_travelled: path length of each vessel from its start to its first arrival, averaged over
+                    the vessels [m] (NaN unless arrived);
+  arrived_count, min_distance (centres), min_wall_clearance (centres, signed), fallbacks, steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import shapely
+
+from biased_mppi.ancillary import vessels
+from biased_mppi.core import Controller
+from biased_mppi.maps import CanalMap, load_canal, local_goal
+from biased_mppi.models import roboat
+from biased_mppi.scenarios import ia_mppi
+from biased_mppi.scenarios.crossing import _interpolate, hulls_overlap, path_length
+
+__all__ = ["CanalScenario", "CanalLayout", "CanalRecord", "hull_corners", "wall_hits", "vessel_hits",
+           "give_way_violations", "NUM_AGENTS", "BRANCHES", "SLOTS", "ARRIVAL_RADIUS", "LOOKAHEAD",
+           "WALL_CLEARANCE", "METRICS", "RATE_METRICS", "TYPICAL_STEPS", "PATH_POINTS"]
+
+NUM_AGENTS = 4
+BRANCHES = ("west", "east", "south")
+SLOTS = {"west": (41.0, 50.0), "east": (22.0, 36.0), "south": (37.0, 44.0)}  # m from the junction
+LATERAL = 2.0  # m
+START_HEADING = 0.1  # rad
+MIN_SEPARATION = 5.0  # m
+GOAL_CLEARANCE = 3.0  # m
+MAX_GOALS_PER_BRANCH = 2
+ARRIVAL_RADIUS = 1.0  # m
+LOOKAHEAD = 20.0  # m
+WALL_CLEARANCE = 0.7  # m (the hull's half diagonal is 0.50 m)
+AHEAD = ia_mppi.RuleGeometry().give_way_ahead
+SUBSTEPS = 10
+NUM_STEPS = 1200  # 120 s
+CHUNK = 50
+PATH_SPACING = 0.5  # m
+PATH_POINTS = 320  # global paths are padded to this many points (160 m)
+TYPICAL_STEPS = 550
+
+METRICS = ("time_to_arrival", "distance_travelled")
+RATE_METRICS = ("success", "deadlock", "collision", "rule_violation")
+
+
+class CanalLayout(NamedTuple):
+    """One seed's starts [A*6] (at rest), goals [A, 2], global paths [A, PATH_POINTS, 2] (padded with
+    the goal) and the branches [(start, goal)] of every vessel."""
+
+    start: np.ndarray
+    goals: np.ndarray
+    paths: np.ndarray
+    branches: list
+
+
+class CanalRecord(NamedTuple):
+    """One closed-loop run of N steps, A vessels, horizon T.
+
+    states: [N + 1, A*6].  controls: [N, A*4].  local_goals: [N, A, 2] the true local goals.
+    planned_states: [N, A, T + 1, A*6] or None.  predicted: [N, A, T + 1, 2] the learned model's
+    predictions (biased with the learned ancillary and recorded plans only, else None).
+    priority: [N, A, A] the held right-of-way flags.  shares: [N, A, P].  eta: [N, A].
+    fallback: [N, A] bool.
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+    local_goals: np.ndarray
+    planned_states: np.ndarray | None
+    predicted: np.ndarray | None
+    priority: np.ndarray
+    shares: np.ndarray
+    eta: np.ndarray
+    fallback: np.ndarray
+
+
+# ---------------------------------------------------------------------- geometry of the metrics
+def hull_corners(poses: np.ndarray, length: float = roboat.LENGTH, width: float = roboat.WIDTH) -> np.ndarray:
+    """[..., 3] poses -> [..., 5, 2] closed rectangles (hull outlines)."""
+    poses = np.asarray(poses, np.float64)
+    c, s = np.cos(poses[..., 2]), np.sin(poses[..., 2])
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]], np.float64) * [length / 2, width / 2]
+    x = poses[..., None, 0] + c[..., None] * local[:, 0] - s[..., None] * local[:, 1]
+    y = poses[..., None, 1] + s[..., None] * local[:, 0] + c[..., None] * local[:, 1]
+    return np.stack([x, y], -1)
+
+
+def wall_hits(canal: CanalMap, poses: np.ndarray) -> np.ndarray:
+    """[L, A] bool: the hull at each pose [L, A, 3] intersects land (exact, shapely). Only hulls
+    whose centre is within the half diagonal (plus the distance field's error) of land are tested."""
+    poses = np.asarray(poses, np.float64)
+    hits = np.zeros(poses.shape[:2], bool)
+    centres = poses[..., :2].reshape(-1, 2)
+    sdf = np.asarray(canal.distance_field(jnp.asarray(centres, jnp.float32))).reshape(poses.shape[:2])
+    near = sdf < 0.5 * math.hypot(roboat.LENGTH, roboat.WIDTH) + 0.2
+    if near.any():
+        land = _prepared_land(canal)
+        polygons = shapely.polygons(hull_corners(poses[near]))
+        hits[near] = shapely.intersects(land, polygons)
+    return hits
+
+
+@functools.cache
+def _prepared_land(canal: CanalMap):
+    land = canal.land
+    shapely.prepare(land)
+    return land
+
+
+def vessel_hits(poses: np.ndarray) -> np.ndarray:
+    """[L] bool: some two hulls overlap at each instant (poses [L, A, 3])."""
+    a = poses.shape[1]
+    out = np.zeros(poses.shape[0], bool)
+    for i in range(a):
+        for j in range(i + 1, a):
+            out |= hulls_overlap(poses[:, i], poses[:, j])
+    return out
+
+
+def _min_pair_distance(poses: np.ndarray) -> float:
+    p = poses[..., :2]
+    d = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)
+    a = poses.shape[1]
+    d[:, np.arange(a), np.arange(a)] = np.inf
+    return float(d.min())
+
+
+def give_way_violations(states: np.ndarray, priority: np.ndarray, ahead: float = AHEAD) -> np.ndarray:
+    """[N, A, A] bool: between instants k and k + 1, vessel i crossed the course line of j (j's
+    position and heading at k) less than ``ahead`` m ahead of j, while j had the right of way over
+    i (priority [N, A, A] at k). states: [N + 1, A*6]."""
+    s = np.asarray(states, np.float64).reshape(len(states), -1, roboat.STATE_DIM)
+    p, psi = s[:, :, :2], s[:, :, 2]
+    d = np.stack([np.cos(psi[:-1]), np.sin(psi[:-1])], -1)  # [N, A(j), 2]
+    rel0 = p[:-1, :, None] - p[:-1, None, :]  # [N, i, j]: p_i(k) - p_j(k)
+    rel1 = p[1:, :, None] - p[:-1, None, :]  # p_i(k + 1) - p_j(k)
+    dj = d[:, None, :, :]
+    lat0 = dj[..., 0] * rel0[..., 1] - dj[..., 1] * rel0[..., 0]
+    lat1 = dj[..., 0] * rel1[..., 1] - dj[..., 1] * rel1[..., 0]
+    along = np.sum(dj * rel1, -1)
+    crossed = (lat0 > 0) != (lat1 > 0)
+    return crossed & (along > 0) & (along < ahead) & (np.asarray(priority) > 0)
+
+
+# ---------------------------------------------------------------------- the scenario
+@dataclasses.dataclass(frozen=True)
+class CanalScenario:
+    """The canal experiment as a campaign scenario."""
+
+    num_steps: int = NUM_STEPS
+    horizon: int = 100
+    eta_min: float = 5.0
+    eta_max: float = 10.0
+    temperature: float = 10.0
+    lookahead: float = LOOKAHEAD
+    learned: bool = True
+    chunk: int = CHUNK
+    map_name: str = "herengracht_standin"
+    name: str = "canal"
+    methods: tuple[str, ...] = ("biased", "classic")
+
+    @property
+    def canal(self) -> CanalMap:
+        return load_canal(self.map_name)
+
+    @property
+    def model(self) -> roboat.RoboatParams:
+        return roboat.WITHOUT_CORIOLIS
+
+    # ------------------------------------------------------------------ layouts
+    def _branch_point(self, branch: str, along: float, lateral: float) -> tuple[np.ndarray, float]:
+        junction = np.asarray(self.canal.junction, float)
+        direction = np.asarray(self.canal.branch_ends[branch], float) - junction
+        direction /= np.linalg.norm(direction)
+        normal = np.array([-direction[1], direction[0]])
+        heading = math.atan2(-direction[1], -direction[0])  # towards the junction
+        return junction + along * direction + lateral * normal, heading
+
+    def layout(self, seed: int) -> CanalLayout:
+        """The starts, goals and global paths of one seed (module docstring)."""
+        rng = np.random.default_rng([seed, 0])
+
+        def place(branch, taken, clearance_to=()):
+            for _ in range(200):
+                p, heading = self._branch_point(branch, rng.uniform(*SLOTS[branch]), rng.uniform(-LATERAL, LATERAL))
+                if all(np.linalg.norm(p - q) >= MIN_SEPARATION for q in taken) and all(
+                        np.linalg.norm(p - q) >= GOAL_CLEARANCE for q in clearance_to):
+                    return p, heading
+            return None
+
+        for _ in range(1000):  # a draw that cannot be placed is drawn again
+            start_branches = list(BRANCHES) + [BRANCHES[rng.integers(len(BRANCHES))]]
+            rng.shuffle(start_branches)
+            goal_branches = [str(rng.choice([b for b in BRANCHES if b != sb])) for sb in start_branches]
+            if max(goal_branches.count(b) for b in BRANCHES) > MAX_GOALS_PER_BRANCH:
+                continue
+            starts, headings, goals = [], [], []
+            for b in start_branches:
+                placed = place(b, starts)
+                if placed is None:
+                    break
+                starts.append(placed[0])
+                headings.append(placed[1] + rng.uniform(-START_HEADING, START_HEADING))
+            for b in goal_branches:
+                placed = place(b, goals, starts) if len(starts) == NUM_AGENTS else None
+                if placed is None:
+                    break
+                goals.append(placed[0])
+            if len(goals) == NUM_AGENTS:
+                break
+        else:
+            raise RuntimeError(f"could not place {NUM_AGENTS} vessels (seed {seed})")
+        x0 = np.zeros((NUM_AGENTS, roboat.STATE_DIM))
+        x0[:, :2] = np.asarray(starts)
+        x0[:, 2] = headings
+        paths = np.stack([_pad(self.canal.global_path(s, g, PATH_SPACING), PATH_POINTS) for s, g in zip(starts, goals)])
+        return CanalLayout(start=x0.reshape(-1).astype(np.float32), goals=np.asarray(goals),
+                           paths=paths.astype(np.float32), branches=list(zip(start_branches, goal_branches)))
+
+    # ------------------------------------------------------------------ recipes
+    def uses_samples(self, method: str) -> bool:
+        return method in self.methods
+
+    def uses_predictor(self, method: str) -> bool:
+        return method == "biased" and self.learned
+
+    @functools.cache
+    def ancillary(self, method: str) -> tuple:
+        if method != "biased":
+            return ()
+        extra = (vessels.track_prediction(NUM_AGENTS),) if self.learned else ()
+        return vessels.vessel_ancillaries(NUM_AGENTS) + extra
+
+    def obstacle(self):
+        """The planners' static-obstacle term: p [2] -> 1.0 within WALL_CLEARANCE of land, else 0."""
+        field = self.canal.distance_field
+
+        def cost(p):
+            return (field(p) < WALL_CLEARANCE).astype(p.dtype)
+
+        return cost
+
+    def controller(self, method: str, num_samples: int, **overrides) -> Controller:
+        if method not in self.methods:
+            raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
+        return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
+                                       eta=(self.eta_min, self.eta_max), temperature=self.temperature,
+                                       obstacle=self.obstacle(), model=self.model, **overrides)
+
+    def describe(self, method: str, num_samples: int | None) -> dict:
+        return {
+            "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, "horizon": self.horizon,
+            "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)), "temperature0": self.temperature,
+            "eta": [self.eta_min, self.eta_max], "weighting": "biased", "sampling": "single joint stage",
+            "ancillary": [a.name for a in self.ancillary(method)], "lookahead": self.lookahead,
+            "slots": SLOTS, "lateral": LATERAL, "wall_clearance": WALL_CLEARANCE, "arrival_radius": ARRIVAL_RADIUS,
+            "weights": ia_mppi.CostWeights()._asdict(), "geometry": ia_mppi.RuleGeometry()._asdict(),
+            "coriolis": False, "hull": [roboat.LENGTH, roboat.WIDTH],
+        }
+
+    # ------------------------------------------------------------------ episodes
+    def chunk_fn(self, ctrl: Controller, method: str, record_plans: bool = False):
+        """A jitted ``(carry, paths [A, P, 2]) -> (carry, outputs)`` running ``chunk`` closed-loop steps;
+        carry = (controller states [A], joint state [A*6], held right of way [A, A], the last
+        states [H, A*6] for the predictor)."""
+        dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
+        horizon = self.horizon
+        lookahead = self.lookahead
+        if self.uses_predictor(method):
+            from biased_mppi.predictors import trajectory
+
+            predictor = trajectory.load_predictor()
+            field = self.canal.distance_field
+
+            def predict(history, x):
+                hist = history.reshape(history.shape[0], NUM_AGENTS, roboat.STATE_DIM)
+                pred = predictor.predict(hist, field)
+                current = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
+                return trajectory.predict_at_control_rate(pred, current, horizon)
+        else:
+            predict = None
+
+        def body(carry, _, paths):
+            cstates, x, held, history = carry
+            positions = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
+            goals = jax.vmap(local_goal, (0, 0, None))(paths, positions, lookahead)
+            held = ia_mppi.hold_right_of_way(held, x)
+            predicted = None if predict is None else predict(history, x)
+            u, cstates, infos, _ = ia_mppi.plan_all(ctrl, cstates, x, goals, priority=held, predicted=predicted)
+            x_next = dyn(x, u, None)
+            history = jnp.concatenate([history[1:], x_next[None]])
+            out = (x_next, u, goals, infos.planned_states if record_plans else None,
+                   predicted if record_plans else None, held, infos.shares, infos.eta, infos.fallback)
+            return (cstates, x_next, held, history), out
+
+        def run(carry, paths):
+            return jax.lax.scan(functools.partial(body, paths=paths), carry, None, length=self.chunk)
+
+        return jax.jit(run)
+
+    def history_length(self, method: str) -> int:
+        if self.uses_predictor(method):
+            from biased_mppi.predictors import trajectory
+
+            return trajectory.HISTORY
+        return 1
+
+    def initial_carry(self, ctrl: Controller, method: str, seed: int, layout: CanalLayout):
+        key = jax.random.key(seed)
+        cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, 1 + a)))(jnp.arange(NUM_AGENTS))
+        x = jnp.asarray(layout.start)
+        history = jnp.tile(x[None], (self.history_length(method), 1))  # at rest before the start
+        return (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype), history)
+
+    def episode_fn(self, method: str, num_samples: int, record_plans: bool = False):
+        """(controller, ``seed -> (CanalRecord, CanalLayout)``); compiles once, reused for every seed."""
+        ctrl = self.controller(method, num_samples)
+        chunk = self.chunk_fn(ctrl, method, record_plans)
+
+        def run(seed: int):
+            layout = self.layout(seed)
+            carry = self.initial_carry(ctrl, method, seed, layout)
+            paths = jnp.asarray(layout.paths)
+            parts, states = [], [np.asarray(carry[1])[None]]
+            done = 0
+            while done < self.num_steps:
+                carry, out = chunk(carry, paths)
+                out = jax.tree.map(np.asarray, out)
+                parts.append(out)
+                states.append(out[0])
+                done += self.chunk
+                recent = np.concatenate([states[-2][-1:], states[-1]])
+                if self._finished(recent, np.concatenate(states), layout.goals):
+                    break
+            n = min(done, self.num_steps)
+            cat = [None if parts[0][i] is None else np.concatenate([p[i] for p in parts])[:n] for i in range(9)]
+            record = CanalRecord(states=np.concatenate(states)[: n + 1], controls=cat[1], local_goals=cat[2],
+                                 planned_states=cat[3], predicted=cat[4], priority=cat[5], shares=cat[6],
+                                 eta=cat[7], fallback=cat[8])
+            return record, layout
+
+        return ctrl, run
+
+    def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> float:
+        """Wall seconds of one closed-loop step (all four planners), timed after compiling."""
+        import time
+
+        ctrl = self.controller(method, num_samples)
+        fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl, method)
+        layout = self.layout(0)
+        carry = self.initial_carry(ctrl, method, 0, layout)
+        paths = jnp.asarray(layout.paths)
+        jax.block_until_ready(fn(carry, paths))
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(carry, paths))
+        return (time.perf_counter() - t0) / steps
+
+    def make_runner(self, method: str, num_samples: int | None):
+        _, run = self.episode_fn(method, num_samples)
+
+        def runner(seed: int) -> dict:
+            record, layout = run(seed)
+            return {**self.metrics(record.states, layout.goals, int(record.fallback.sum())),
+                    "branches": ["-".join(b) for b in layout.branches]}
+
+        return runner
+
+    # ------------------------------------------------------------------ metrics
+    @staticmethod
+    def _poses(states: np.ndarray) -> np.ndarray:
+        s = np.asarray(states, np.float64).reshape(len(states), -1, roboat.STATE_DIM)
+        return s[:, :, :3]
+
+    def _finished(self, recent: np.ndarray, states: np.ndarray, goals: np.ndarray) -> bool:
+        """All vessels arrived (over the whole record), or a collision among the ``recent`` states."""
+        poses = self._poses(states)
+        if not np.all(np.isfinite(poses)):
+            return True
+        dist = np.linalg.norm(poses[:, :, :2] - goals[None], axis=2)
+        if np.all((dist < ARRIVAL_RADIUS).any(axis=0)):
+            return True
+        fine = _interpolate(self._poses(recent), SUBSTEPS)
+        return bool(vessel_hits(fine).any() or wall_hits(self.canal, fine).any())
+
+    def metrics(self, states: np.ndarray, goals: np.ndarray, fallbacks: int = 0) -> dict:
+        """The run's metrics (module docstring) from joint states [N + 1, A*6] and goals [A, 2]."""
+        states = np.asarray(states, np.float64)
+        goals = np.asarray(goals, np.float64)
+        n = len(states) - 1
+        poses = self._poses(states)
+        finite = bool(np.all(np.isfinite(poses)))
+        if not finite:
+            last = int(np.argmax(~np.isfinite(poses).all(axis=(1, 2))))
+            poses, states = poses[:max(last, 1)], states[:max(last, 1)]
+        fine = _interpolate(poses, SUBSTEPS)
+        vessel_collision = bool(vessel_hits(fine).any())
+        wall_collision = bool(wall_hits(self.canal, fine).any())
+        collision = (not finite) or vessel_collision or wall_collision
+        dist_goal = np.linalg.norm(poses[:, :, :2] - goals[None], axis=2)  # [N + 1, A]
+        reached = (dist_goal < ARRIVAL_RADIUS).any(axis=0)
+        arrived = bool(reached.all())
+        if arrived:
+            first = np.argmax(dist_goal < ARRIVAL_RADIUS, axis=0)
+            time_to_arrival = float(first.max() * roboat.DT)
+            distance = float(np.mean([path_length(poses[: first[a] + 1, a, :2]) for a in range(poses.shape[1])]))
+        else:
+            time_to_arrival = distance = math.nan
+        head_on, give_way = self._rules(states)
+        centres = jnp.asarray(poses[..., :2].reshape(-1, 2), jnp.float32)
+        return {
+            "success": bool(arrived and not collision),
+            "deadlock": bool(not arrived and not collision and n >= self.num_steps),
+            "collision": bool(collision),
+            "vessel_collision": vessel_collision,
+            "wall_collision": wall_collision,
+            "head_on_violation": head_on,
+            "give_way_violation": give_way,
+            "rule_violation": bool(head_on or give_way),
+            "arrived": arrived,
+            "arrived_count": int(reached.sum()),
+            "time_to_arrival": time_to_arrival,
+            "distance_travelled": distance,
+            "min_distance": _min_pair_distance(fine),
+            "min_wall_clearance": float(np.asarray(self.canal.distance_field(centres)).min()),
+            "fallbacks": int(fallbacks),
+            "steps": int(n),
+        }
+
+    @staticmethod
+    def _rules(states: np.ndarray) -> tuple[bool, bool]:
+        """(head-on violation, give-way violation) over the run (module docstring)."""
+        x = jnp.asarray(states, jnp.float32)
+        a = states.shape[1] // roboat.STATE_DIM
+
+        def step(held, xk):
+            held = ia_mppi.hold_right_of_way(held, xk)
+            vs = ia_mppi.split(xk, a)
+            flags = jnp.stack([ia_mppi.head_on_flags(vs[i], vs[j]) for i in range(a) for j in range(a) if i != j])
+            return held, (held, flags.any())
+
+        _, (priority, head_on) = jax.lax.scan(step, jnp.zeros((a, a), jnp.float32), x[:-1])
+        give_way = give_way_violations(states, np.asarray(priority))
+        return bool(np.asarray(head_on).any()), bool(give_way.any())
+
+
+def _pad(path: np.ndarray, points: int) -> np.ndarray:
+    if len(path) > points:
+        raise ValueError(f"a global path of {len(path)} points exceeds PATH_POINTS = {points}")
+    return np.concatenate([path, np.repeat(path[-1:], points - len(path), axis=0)])
