@@ -1,0 +1,16 @@
+"""Learned trajectory predictors (``trajectory``: model, features, loading; ``training``: dataset and training)."""
+
+from biased_mppi.predictors.trajectory import (
+    HISTORY,
+    HORIZON_S,
+    N_OUT,
+    OUT_DT,
+    TrajectoryPredictor,
+    constant_velocity,
+    load_metadata,
+    load_predictor,
+    predict_at_control_rate,
+)
+
+__all__ = ["HISTORY", "HORIZON_S", "N_OUT", "OUT_DT", "TrajectoryPredictor", "constant_velocity", "load_metadata",
+           "load_predictor", "predict_at_control_rate"]

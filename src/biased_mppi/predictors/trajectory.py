@@ -1,0 +1,247 @@
+"""A learned trajectory predictor for urban vessels (our stand-in for the paper's, Sec. V-B).
+
+The paper tracks the trajectory predicted by a learned model of urban-vessel motion as one more
+ancillary controller; that model and its data are not public. This one is our own: a small MLP
+trained (``predictors.training``) on single-vessel trajectories of our Roboat model in our canal
+stand-in map, so "urban vessel" here means "our vessel following the canal the way the dataset
+recipe makes it" (keep to starboard, varied speeds and look-ahead, stop-and-go).
+
+Notation (SI units, one row per vessel, A vessels):
+  history [H, A, 6]   past Roboat states s = [x, y, psi, u, v, r] (``models.roboat``), oldest first,
+                      history[-1] the current state; H = HISTORY = 11 (1 s at 10 Hz).
+  p0, psi0, nu0       current world position [A, 2], heading [A], body velocities [u, v, r] [A, 3].
+  R(psi0)             body -> world rotation; body frame: +x ahead, +y to port.
+  t_k = k OUT_DT      prediction times, k = 1..N_OUT, OUT_DT = 0.5 s, N_OUT = 20 (HORIZON_S = 10 s).
+  field               the map's ``DistanceField``: p [..., 2] -> signed distance to land [m].
+
+Features (``features``, [A, FEATURE_DIM = 49], all in the current body frame, so that they do not
+depend on where in the world or in which direction the vessel is):
+  R(psi0)^T (p_j - p0)          the H - 1 = 10 past positions relative to the current one   (20)
+  wrap(psi_j - psi0)            the 10 past headings relative to the current one             (10)
+  nu0 = [u, v, r]               the current body velocities                                  (3)
+  field(p0 + R(psi0) q)         map context: the signed distance at the vessel itself and at a
+                                fan of body-frame points q, FAN_RANGES = (3, 6, 12) m times
+                                FAN_BEARINGS = (-90, -45, 0, 45, 90) deg (0 = ahead, + = port),
+                                clipped to [-2, 10] m                                        (16)
+The map features make the model aware of walls, bends, bridges and the junction; they also make
+it only approximately rotation/translation equivariant (the map is not).
+
+Output: the future positions in the current body frame, as a correction to the constant-velocity
+extrapolation (world velocity held: body position t_k [u, v]):
+  body_k = t_k [u0, v0] + y_std * MLP((features - x_mean) / x_std) + y_mean,
+  world_k = p0 + R(psi0) body_k                         -> [A, N_OUT, 2] (``TrajectoryPredictor.predict``).
+So an untrained (zero) correction is exactly the constant-velocity baseline.
+
+Architecture: MLP 49 -> 128 -> 128 -> 40 (N_OUT x 2), GELU, 28072 weights (float32, ~110 KB),
+weights and normalisation statistics in ``data/vessel_predictor.npz``, training recipe, counts and
+measured errors in ``data/vessel_predictor.json`` (``load_metadata``). The numbers measured on the
+validation split are in ``predictors.training``'s docstring.
+
+At the control rate: ``predict_at_control_rate`` interpolates a prediction linearly, with the current
+position at t = 0, onto t = 0, dt, ..., steps dt (held at the last point beyond HORIZON_S).
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import json
+from importlib import resources
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi import numerics
+
+__all__ = [
+    "DEFAULT_WEIGHTS",
+    "FAN_BEARINGS",
+    "FAN_RANGES",
+    "FEATURE_DIM",
+    "HIDDEN",
+    "HISTORY",
+    "HORIZON_S",
+    "N_OUT",
+    "OUTPUT_DIM",
+    "OUT_DT",
+    "TrajectoryPredictor",
+    "constant_velocity",
+    "constant_velocity_body",
+    "features",
+    "load_metadata",
+    "load_predictor",
+    "mlp_apply",
+    "mlp_init",
+    "predict_at_control_rate",
+    "save_predictor",
+    "to_world",
+]
+
+HISTORY = 11  # states: the current one + 10 past (1 s at 10 Hz)
+HORIZON_S = 10.0  # s predicted
+OUT_DT = 0.5  # s between predicted points
+N_OUT = round(HORIZON_S / OUT_DT)  # 20
+STATE_DT = 0.1  # s between history states (roboat.DT)
+FAN_RANGES = (3.0, 6.0, 12.0)  # m
+FAN_BEARINGS = (-90.0, -45.0, 0.0, 45.0, 90.0)  # deg, 0 ahead, + to port
+FIELD_CLIP = (-2.0, 10.0)  # m
+FEATURE_DIM = 3 * (HISTORY - 1) + 3 + 1 + len(FAN_RANGES) * len(FAN_BEARINGS)  # 49
+OUTPUT_DIM = 2 * N_OUT  # 40
+HIDDEN = (128, 128)
+DEFAULT_WEIGHTS = "vessel_predictor.npz"
+
+
+def _fan_points() -> np.ndarray:
+    """q [F, 2]: the body-frame points of the map context (the vessel itself first)."""
+    pts = [(0.0, 0.0)]
+    for rng in FAN_RANGES:
+        for b in np.deg2rad(FAN_BEARINGS):
+            pts.append((rng * np.cos(b), rng * np.sin(b)))
+    return np.asarray(pts, np.float32)
+
+
+FAN = _fan_points()
+TIMES = (OUT_DT * np.arange(1, N_OUT + 1)).astype(np.float32)  # t_k [N_OUT]
+
+
+def _rotation(psi):
+    """(cos, sin) [A] of the current headings."""
+    return numerics.cos(psi), numerics.sin(psi)
+
+
+def features(history, field):
+    """The model inputs [A, FEATURE_DIM] of history [H, A, 6] (module docstring); field: DistanceField."""
+    history = jnp.asarray(history, jnp.float32)
+    cur = history[-1]
+    p0, psi0 = cur[:, :2], cur[:, 2]
+    c, s = _rotation(psi0)
+    d = history[:-1, :, :2] - p0  # [H-1, A, 2]
+    bx = c * d[..., 0] + s * d[..., 1]
+    by = -s * d[..., 0] + c * d[..., 1]
+    past = jnp.stack([bx, by], axis=-1).transpose(1, 0, 2).reshape(cur.shape[0], -1)  # [A, 2(H-1)]
+    dpsi = numerics.wrap_angle(history[:-1, :, 2] - psi0).T  # [A, H-1]
+    q = jnp.asarray(FAN)
+    wx = p0[:, None, 0] + c[:, None] * q[None, :, 0] - s[:, None] * q[None, :, 1]
+    wy = p0[:, None, 1] + s[:, None] * q[None, :, 0] + c[:, None] * q[None, :, 1]
+    dist = jnp.clip(field(jnp.stack([wx, wy], axis=-1)), *FIELD_CLIP)  # [A, F]
+    return jnp.concatenate([past, dpsi, cur[:, 3:6], dist.astype(jnp.float32)], axis=1)
+
+
+def constant_velocity_body(history):
+    """The constant-velocity extrapolation [A, N_OUT, 2] in the current body frame: t_k [u0, v0]."""
+    cur = jnp.asarray(history, jnp.float32)[-1]
+    return jnp.asarray(TIMES)[None, :, None] * cur[:, None, 3:5]
+
+
+def to_world(body, state):
+    """Body-frame points body [A, N, 2] of vessels in state [A, 6] -> world frame [A, N, 2]."""
+    c, s = _rotation(state[:, 2])
+    x = state[:, None, 0] + c[:, None] * body[..., 0] - s[:, None] * body[..., 1]
+    y = state[:, None, 1] + s[:, None] * body[..., 0] + c[:, None] * body[..., 1]
+    return jnp.stack([x, y], axis=-1)
+
+
+def constant_velocity(history):
+    """The baseline [A, N_OUT, 2]: world positions with the current world velocity held."""
+    cur = jnp.asarray(history, jnp.float32)[-1]
+    return to_world(constant_velocity_body(history), cur)
+
+
+def mlp_init(key, sizes=(FEATURE_DIM, *HIDDEN, OUTPUT_DIM)) -> tuple:
+    """((w [n_in, n_out], b [n_out]), ...) with LeCun-normal weights and zero biases; the last layer is
+    scaled by 0.1 so that training starts near the constant-velocity baseline."""
+    keys = jax.random.split(key, len(sizes) - 1)
+    layers = []
+    for i, (k, n_in, n_out) in enumerate(zip(keys, sizes[:-1], sizes[1:])):
+        w = jax.random.normal(k, (n_in, n_out), jnp.float32) / np.sqrt(n_in)
+        if i == len(sizes) - 2:
+            w = 0.1 * w
+        layers.append((w, jnp.zeros(n_out, jnp.float32)))
+    return tuple(layers)
+
+
+def mlp_apply(params, x):
+    """x [B, n_in] -> [B, n_out]: GELU hidden layers, linear output."""
+    for w, b in params[:-1]:
+        x = jax.nn.gelu(x @ w + b)
+    w, b = params[-1]
+    return x @ w + b
+
+
+class TrajectoryPredictor(NamedTuple):
+    """A trained predictor (a pytree of float32 arrays; pass it through ``jit`` freely).
+
+    params: ((w, b), ...) the MLP; x_mean, x_std [FEATURE_DIM]: input normalisation; y_mean, y_std
+    [OUTPUT_DIM]: normalisation of the body-frame correction to constant velocity (flattened
+    [N_OUT, 2], point-major).
+    """
+
+    params: tuple
+    x_mean: jax.Array
+    x_std: jax.Array
+    y_mean: jax.Array
+    y_std: jax.Array
+
+    def correction(self, feats):
+        """The body-frame correction to constant velocity [A, N_OUT, 2] for features [A, FEATURE_DIM]."""
+        z = mlp_apply(self.params, (feats - self.x_mean) / self.x_std)
+        return (z * self.y_std + self.y_mean).reshape(feats.shape[0], N_OUT, 2)
+
+    def predict_body(self, history, field):
+        """Predicted positions [A, N_OUT, 2] in the current body frame of each vessel."""
+        return constant_velocity_body(history) + self.correction(features(history, field))
+
+    def predict(self, history, field):
+        """Predicted world positions [A, N_OUT, 2] at t_k = OUT_DT * (1..N_OUT) after the current state.
+
+        history: [HISTORY, A, 6] past Roboat states, oldest first (history[-1] current);
+        field: the map's DistanceField (map context). Pure JAX, float32."""
+        history = jnp.asarray(history, jnp.float32)
+        return to_world(self.predict_body(history, field), history[-1])
+
+
+def save_predictor(predictor: TrajectoryPredictor, path: Path) -> None:
+    """Write the weights and normalisation to an .npz file (float32)."""
+    arrays = {"x_mean": predictor.x_mean, "x_std": predictor.x_std, "y_mean": predictor.y_mean,
+              "y_std": predictor.y_std}
+    for i, (w, b) in enumerate(predictor.params):
+        arrays[f"w{i}"], arrays[f"b{i}"] = w, b
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **{k: np.asarray(v, np.float32) for k, v in arrays.items()})
+
+
+def _read_bytes(path, suffix: str) -> bytes:
+    if path is None:
+        name = DEFAULT_WEIGHTS.replace(".npz", suffix)
+        return resources.files("biased_mppi.predictors").joinpath("data", name).read_bytes()
+    return Path(path).with_suffix(suffix).read_bytes()
+
+
+@functools.cache
+def load_predictor(path: str | Path | None = None) -> TrajectoryPredictor:
+    """Load a predictor from an .npz file; default: the shipped ``biased_mppi/predictors/data/
+    vessel_predictor.npz`` (package data). Cached per path."""
+    with np.load(io.BytesIO(_read_bytes(path, ".npz"))) as data:
+        layers = sum(1 for k in data.files if k.startswith("w"))
+        params = tuple((jnp.asarray(data[f"w{i}"]), jnp.asarray(data[f"b{i}"])) for i in range(layers))
+        return TrajectoryPredictor(params, *(jnp.asarray(data[k]) for k in ("x_mean", "x_std", "y_mean", "y_std")))
+
+
+def load_metadata(path: str | Path | None = None) -> dict:
+    """The training metadata (the .json beside the .npz): recipe, seed, counts, times, losses, errors."""
+    return json.loads(_read_bytes(path, ".json").decode())
+
+
+def predict_at_control_rate(pred, current, steps: int, dt: float = 0.1):
+    """Linear interpolation of a prediction pred [A, N_OUT, 2] (at t_k = k OUT_DT), with the current
+    positions current [A, 2] at t = 0, onto t = 0, dt, ..., steps dt -> [A, steps + 1, 2]. Beyond
+    HORIZON_S the last predicted point is held."""
+    t = np.minimum(dt * np.arange(int(steps) + 1), HORIZON_S) / OUT_DT  # in units of OUT_DT
+    lo = np.minimum(np.floor(t + 1e-6).astype(np.int32), N_OUT - 1)
+    frac = jnp.asarray((t - lo)[None, :, None], jnp.float32)
+    knots = jnp.concatenate([jnp.asarray(current)[:, None, :], jnp.asarray(pred)], axis=1)  # [A, N_OUT + 1, 2]
+    return (1.0 - frac) * knots[:, lo] + frac * knots[:, lo + 1]
