@@ -152,6 +152,30 @@ def _compare_crossing(rows):
     return "Ours beside the paper's Table I (time and distance are in our table below):\n\n" + "\n".join(lines)
 
 
+# ---------------------------------------------------------------------- canal
+def _render_canal(out, rows, options, replay=True, frames=60, **_):
+    from biased_mppi.reports.canal import render
+    from biased_mppi.scenarios.canal import CanalScenario
+
+    return render(out, rows, CanalScenario(**options), replay_runs=replay, frames=frames)
+
+
+def _compare_canal(rows):
+    from biased_mppi.reports.canal import COLUMNS, PAPER_TABLE_II
+
+    lines = ["| K | method | successes | deadlocks | collisions | runs with rule violations | paper (of 50): S, D, C, V |",
+             "|---|---|---|---|---|---|---|"]
+    for k in sorted({r["K"] for r in rows}):
+        for m in ("classic", "biased"):
+            g = [r for r in rows if r["method"] == m and r["K"] == k]
+            if not g:
+                continue
+            cells = [f"{sum(bool(r[c]) for r in g)}/{len(g)}" for c in COLUMNS]
+            paper = PAPER_TABLE_II.get(k, {}).get(m)
+            lines.append(f"| {k} | {m} | " + " | ".join(cells) + f" | {', '.join(map(str, paper)) if paper else '-'} |")
+    return "Ours beside the paper's Table II (travel distance and time are in our table below):\n\n" + "\n".join(lines)
+
+
 EXPERIMENTS: dict[str, Experiment] = {
     "pendulum": Experiment(
         name="pendulum", methods=("biased", "classic", "switching"),
@@ -175,6 +199,20 @@ EXPERIMENTS: dict[str, Experiment] = {
         render=_render_crossing, compare=_compare_crossing,
         figures=(("crossing.png", "One seed with both methods at the largest K: three instants each (the paper's "
                                   "crossing figure)."),
+                 ("run_biased.gif", "Biased-IA-MPPI, the replayed run."),
+                 ("run_classic.gif", "IA-MPPI, the same seed.")),
+    ),
+    "canal": Experiment(
+        name="canal", methods=("biased", "classic"),
+        presets={
+            "tiny": Preset(1, (16,), {"num_steps": 50, "horizon": 20}, {"frames": 4}),
+            "quick": Preset(3, (50, 200), {}, {"frames": 40}),
+            "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 60}),
+        },
+        render=_render_canal, compare=_compare_canal,
+        figures=(("boxplots.png", "Travel distance per vessel and time until all arrived, over the runs that "
+                                  "succeeded with both methods (the paper's travel figure)."),
+                 ("canal.png", "The stand-in map with one seed's trajectories, both methods at the largest K."),
                  ("run_biased.gif", "Biased-IA-MPPI, the replayed run."),
                  ("run_classic.gif", "IA-MPPI, the same seed.")),
     ),

@@ -77,7 +77,7 @@ __all__ = ["CanalScenario", "CanalLayout", "CanalRecord", "hull_corners", "wall_
 
 NUM_AGENTS = 4
 BRANCHES = ("west", "east", "south")
-SLOTS = {"west": (41.0, 50.0), "east": (22.0, 36.0), "south": (37.0, 44.0)}  # m from the junction
+SLOTS = {"west": (42.0, 50.0), "east": (22.0, 36.0), "south": (38.0, 44.0)}  # m from the junction
 LATERAL = 2.0  # m
 START_HEADING = 0.1  # rad
 MIN_SEPARATION = 5.0  # m
