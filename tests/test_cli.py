@@ -72,3 +72,10 @@ def test_pendulum_bad_arguments_give_one_clear_line(tmp_path):
     (foreign / "results.jsonl").write_text("not,ours\n")
     res = runner.invoke(app, ["pendulum", "--out", str(foreign), "--runs", "1", "--samples", "8"])
     assert res.exit_code == 2 and "not a biased-mppi-results file" in flat(res.output)
+
+
+def test_canal_bad_arguments_give_one_clear_line(tmp_path):
+    res = runner.invoke(app, ["canal", "--methods", "biased,greedy", "--out", str(tmp_path), "--no-estimate"])
+    assert res.exit_code == 2 and "greedy" in res.output and "Traceback" not in res.output
+    res = runner.invoke(app, ["canal", "--samples", "50,x", "--out", str(tmp_path), "--no-estimate"])
+    assert res.exit_code == 2 and "Traceback" not in res.output

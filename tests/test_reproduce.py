@@ -17,8 +17,9 @@ TABLES_AND_FIGURES = {
     "pendulum": ["table.md", "boxplots.png", "influence.png"],
     "thrown-box": ["table.md", "fig8.png", "run_biased.gif", "run_classic.gif"],
     "crossing": ["table.md", "crossing.png", "run_biased.gif", "run_classic.gif"],
+    "canal": ["table.md", "canal.png", "run_biased.gif", "run_classic.gif"],
 }
-SAVES_REPLAY_DATA = ("pendulum", "thrown-box")  # their figures re-render without any simulation
+SAVES_REPLAY_DATA = ("pendulum", "thrown-box", "canal")  # their figures re-render without any simulation
 RENDERED = [(name, f) for name, files in TABLES_AND_FIGURES.items() for f in files]
 
 
@@ -33,6 +34,7 @@ def rows_of(path):
 def forbid_simulation(monkeypatch):
     """Any episode or campaign run raises."""
     from biased_mppi.experiments import campaign
+    from biased_mppi.scenarios.canal import CanalScenario
     from biased_mppi.scenarios.crossing import CrossingScenario
     from biased_mppi.scenarios.qube import QubeScenario
     from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
@@ -40,7 +42,7 @@ def forbid_simulation(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("an episode was run")
 
-    for cls in (QubeScenario, ThrownBoxScenario, CrossingScenario):
+    for cls in (QubeScenario, ThrownBoxScenario, CrossingScenario, CanalScenario):
         monkeypatch.setattr(cls, "episode_fn", boom)
         monkeypatch.setattr(cls, "make_runner", boom)
     monkeypatch.setattr(campaign, "_run_one", boom)
@@ -58,9 +60,8 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     total = sum(len(rows_of(out / name / "results.jsonl")) for name in TABLES_AND_FIGURES)
     assert "Tiny run" in md and f"{total} runs" in md
     assert "6/10" in md and "0/10" in md  # the paper's numbers beside ours
-    assert "Not implemented yet" in md and "Table II" in md and "canal" in md
-    for p in not_implemented():
-        assert p.where in md
+    assert "Table II" in md and "Herengracht" in md and "40/46/49/50/49" in md  # the canal, the paper's numbers
+    assert not not_implemented() and "Not implemented yet" not in md  # every experiment of the paper
     assert "jax " in md and "CPUs" in md and "seeds 0" in md
     for name, f in RENDERED:
         if not f.endswith(".md"):

@@ -92,7 +92,7 @@ NUM_STEPS = 1200  # 120 s
 CHUNK = 50
 PATH_SPACING = 0.5  # m
 PATH_POINTS = 320  # global paths are padded to this many points (160 m)
-TYPICAL_STEPS = 550
+TYPICAL_STEPS = 1100  # measured: runs that succeed take 90-110 s, deadlocks the whole 120 s
 
 METRICS = ("time_to_arrival", "distance_travelled")
 RATE_METRICS = ("success", "deadlock", "collision", "rule_violation")
