@@ -206,13 +206,7 @@ def pendulum(
     from biased_mppi.reports.pendulum import render
     from biased_mppi.scenarios.qube import QubeScenario
 
-    with console.status("rendering the table and figures..."):
-        written = render(out, rows, QubeScenario(num_steps=steps))
-    from rich.markdown import Markdown
-
-    console.print(Markdown((out / "table.md").read_text()))
-    for name, path in written.items():
-        console.print(f"{name}: [bold]{path}[/bold]")
+    _render_and_show(lambda: render(out, rows, QubeScenario(num_steps=steps)), out, "the table and figures")
 
 
 @app.command("thrown-box")
@@ -232,13 +226,8 @@ def thrown_box(
     from biased_mppi.reports.thrown_box import render
     from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
 
-    with console.status("rendering the table, Fig. 8 and the animations..."):
-        written = render(out, rows, ThrownBoxScenario(), frames=frames)
-    from rich.markdown import Markdown
-
-    console.print(Markdown((out / "table.md").read_text()))
-    for name, path in written.items():
-        console.print(f"{name}: [bold]{path}[/bold]")
+    _render_and_show(lambda: render(out, rows, ThrownBoxScenario(), frames=frames), out,
+                     "the table, Fig. 8 and the animations")
 
 
 def _make_executor(kind: str, jobs: int | None, address: str | None):
@@ -406,10 +395,16 @@ def crossing(
     rows = _run_campaign_cli("crossing", {}, method_list, ks, runs, out, jobs)
     from biased_mppi.reports.crossing import render
 
-    with console.status("rendering Table I, the crossing figure and the animations..."):
-        written = render(out, rows, scenario, frames=frames)
+    _render_and_show(lambda: render(out, rows, scenario, frames=frames), out,
+                     "Table I, the crossing figure and the animations")
+
+
+def _render_and_show(render, out: Path, what: str) -> None:
+    """Run ``render() -> {name: path}`` under a status line, then print table.md and the files written."""
     from rich.markdown import Markdown
 
+    with console.status(f"rendering {what}..."):
+        written = render()
     console.print(Markdown((out / "table.md").read_text()))
     for name, path in written.items():
         console.print(f"{name}: [bold]{path}[/bold]")
@@ -451,13 +446,8 @@ def canal(
     rows = _run_campaign_cli("canal", options, method_list, ks, runs, out, jobs)
     from biased_mppi.reports.canal import render
 
-    with console.status("rendering Table II, the box plots, the map figure and the animations..."):
-        written = render(out, rows, scenario, frames=frames)
-    from rich.markdown import Markdown
-
-    console.print(Markdown((out / "table.md").read_text()))
-    for name, path in written.items():
-        console.print(f"{name}: [bold]{path}[/bold]")
+    _render_and_show(lambda: render(out, rows, scenario, frames=frames), out,
+                     "Table II, the box plots, the map figure and the animations")
 
 
 @app.command("train-predictor")
