@@ -26,7 +26,7 @@ import numpy as np
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
 from biased_mppi.scenarios.canal import METRICS, RATE_METRICS, CanalScenario, vessel_hits, wall_hits
 
-__all__ = ["render", "table_two", "paired_rows", "choose_seed", "replay", "PAPER_TABLE_II"]
+__all__ = ["render", "table_two", "paired_rows", "predictor_table", "choose_seed", "replay", "PAPER_TABLE_II"]
 
 # Paper Table II (50 runs): successes, deadlocks, collisions, runs with rule violations.
 PAPER_TABLE_II = {
@@ -101,6 +101,23 @@ def table_two(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def predictor_table() -> str:
+    """The shipped learned predictor's validation errors beside the constant-velocity baseline (Markdown)."""
+    from biased_mppi.predictors.trajectory import load_metadata
+
+    meta = load_metadata()
+    val, counts = meta["validation"], meta["counts"]
+    lines = ["The learned predictor (`biased-mppi train-predictor`), validation split: "
+             f"{counts['validation_trajectories']} simulated trajectories ({counts['validation_windows']} windows) "
+             f"not used in training ({counts['train_trajectories']} trajectories); errors in metres:", "",
+             "| predictor | ADE (10 s) | FDE (10 s) | at 1 s | at 2 s | at 5 s |", "|---|---|---|---|---|---|"]
+    for name, label in (("model", "learned (ours)"), ("constant_velocity", "constant velocity")):
+        v = val[name]
+        lines.append(f"| {label} | {v['ade']:.2f} | {v['fde']:.2f} | {v['error_1s']:.3f} | {v['error_2s']:.3f} | "
+                     f"{v['error_5s']:.2f} |")
+    return "\n".join(lines)
+
+
 def choose_seed(rows: list[dict]) -> int:
     """At the largest K: the lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest
     where IA-MPPI fails, else the first (``contrast_seed``)."""
@@ -170,7 +187,8 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
         "predictor.\n\n"
     )
     summary = markdown_table(rows, METRICS, RATE_METRICS)
-    (out / "table.md").write_text(header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
+    (out / "table.md").write_text(header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n\n"
+                                  + predictor_table() + "\n")
     written["table"] = out / "table.md"
     paired = paired_rows(rows)
     if paired:

@@ -1,0 +1,38 @@
+"""The canal report's Table II and its pairing of runs successful with both methods, on hand-made rows."""
+
+import math
+
+from biased_mppi.reports.canal import paired_rows, predictor_table, table_two
+
+
+def _row(method, k, seed, outcome, time=math.nan, distance=math.nan, violation=False, wall=False):
+    return {"method": method, "K": k, "seed": seed, "success": outcome == "success",
+            "deadlock": outcome == "deadlock", "collision": outcome == "collision", "wall_collision": wall,
+            "rule_violation": violation, "time_to_arrival": time, "distance_travelled": distance}
+
+
+ROWS = [
+    _row("biased", 50, 0, "success", 90.0, 60.0), _row("classic", 50, 0, "success", 100.0, 70.0, violation=True),
+    _row("biased", 50, 1, "success", 95.0, 65.0), _row("classic", 50, 1, "collision", wall=True),
+    _row("biased", 50, 2, "deadlock"), _row("classic", 50, 2, "deadlock", violation=True),
+]
+
+
+def test_paired_rows_keep_only_seeds_successful_with_both():
+    paired = paired_rows(ROWS)
+    assert {(r["method"], r["seed"]) for r in paired} == {("biased", 0), ("classic", 0)}
+
+
+def test_table_two_counts_and_the_papers_numbers():
+    text = table_two(ROWS)
+    lines = {line.split(" | ")[1]: line for line in text.splitlines() if line.startswith("| 50 |")}
+    # successes, (paper), deadlocks, (paper), collisions, (paper), of which wall, violations, (paper)
+    assert lines["IA-MPPI"] == "| 50 | IA-MPPI | 1/3 | 34/50 | 1/3 | 0/50 | 1/3 | 16/50 | 1 | 2/3 | 22/50 |"
+    assert lines["Biased-IA-MPPI"] == "| 50 | Biased-IA-MPPI | 2/3 | 40/50 | 1/3 | 10/50 | 0/3 | 0/50 | 0 | 0/3 | 18/50 |"
+    assert "| 50 | 1 | 60.0 [60.0, 60.0] | 70.0 [70.0, 70.0] | 90.0 [90.0, 90.0] | 100.0 [100.0, 100.0] |" in text
+    assert "Fisher" in text
+
+
+def test_predictor_table_reports_the_shipped_models_validation_errors():
+    text = predictor_table()
+    assert "| learned (ours) |" in text and "| constant velocity |" in text
