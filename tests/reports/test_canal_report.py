@@ -7,6 +7,7 @@ from biased_mppi.reports.canal import paired_rows, predictor_table, table_two
 
 def _row(method, k, seed, outcome, time=math.nan, distance=math.nan, violation=False, wall=False):
     return {"method": method, "K": k, "seed": seed, "success": outcome == "success",
+            "arrived_count": 4 if outcome == "success" else 1,
             "deadlock": outcome == "deadlock", "collision": outcome == "collision", "wall_collision": wall,
             "rule_violation": violation, "time_to_arrival": time, "distance_travelled": distance}
 
@@ -27,8 +28,8 @@ def test_table_two_counts_and_the_papers_numbers():
     text = table_two(ROWS)
     lines = {line.split(" | ")[1]: line for line in text.splitlines() if line.startswith("| 50 |")}
     # successes, (paper), deadlocks, (paper), collisions, (paper), of which wall, violations, (paper)
-    assert lines["IA-MPPI"] == "| 50 | IA-MPPI | 1/3 | 34/50 | 1/3 | 0/50 | 1/3 | 16/50 | 1 | 2/3 | 22/50 |"
-    assert lines["Biased-IA-MPPI"] == "| 50 | Biased-IA-MPPI | 2/3 | 40/50 | 1/3 | 10/50 | 0/3 | 0/50 | 0 | 0/3 | 18/50 |"
+    assert lines["IA-MPPI"] == "| 50 | IA-MPPI | 1/3 | 34/50 | 1/3 | 0/50 | 1/3 | 16/50 | 1 | 2/3 | 22/50 | 6/12 |"
+    assert lines["Biased-IA-MPPI"] == "| 50 | Biased-IA-MPPI | 2/3 | 40/50 | 1/3 | 10/50 | 0/3 | 0/50 | 0 | 0/3 | 18/50 | 9/12 |"
     assert "| 50 | 1 | 60.0 [60.0, 60.0] | 70.0 [70.0, 70.0] | 90.0 [90.0, 90.0] | 100.0 [100.0, 100.0] |" in text
     assert "Fisher" in text
 

@@ -3,7 +3,8 @@ paper's travel distance / time figure), canal.png (the map with one run's trajec
 and run_<method>.gif.
 
 table.md: per K and method, successes, deadlocks, collisions (vessel-vessel and vessel-wall) and
-runs with a rule violation over all runs ("n/N"), each beside the paper's (of 50); then one-sided
+runs with a rule violation over all runs ("n/N"), each beside the paper's (of 50), and how many of
+the vessels reached their goals (a deadlock may leave some there); then one-sided
 Fisher exact tests (Biased-IA-MPPI has fewer collisions; more successes) and, for the runs that
 succeeded with both methods at the same K and seed, the median travel distance and time.
 
@@ -64,7 +65,7 @@ def table_two(rows: list[dict]) -> str:
     for r in rows:
         groups.setdefault((r["K"], r["method"]), []).append(r)
     head = ["K", "method", "successes", "(paper)", "deadlocks", "(paper)", "collisions", "(paper)",
-            "of which wall", "runs with rule violations", "(paper)"]
+            "of which wall", "runs with rule violations", "(paper)", "vessels at their goals"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     tests = []
     for k in sorted({key[0] for key in groups}):
@@ -77,6 +78,7 @@ def table_two(rows: list[dict]) -> str:
                 cells.append(f"{paper[i]}/50" if paper else "-")
                 if metric == "collision":
                     cells.append(str(sum(bool(r["wall_collision"]) for r in g)))
+            cells.append(f"{sum(int(r.get('arrived_count', 0)) for r in g)}/{4 * len(g)}")
             lines.append("| " + " | ".join(cells) + " |")
         if (k, "biased") in groups and (k, "classic") in groups:
             b, c = groups[(k, "biased")], groups[(k, "classic")]
@@ -127,14 +129,15 @@ def choose_seed(rows: list[dict]) -> int:
 
 def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) -> dict:
     """Re-run one episode with every planner's plan recorded (deterministic given the seed)."""
-    _, run = scenario.episode_fn(method, num_samples, record_plans=True)
+    ctrl, run = scenario.episode_fn(method, num_samples, record_plans=True)
     rec, layout = run(seed)
     metrics = scenario.metrics(rec.states, layout.goals, int(rec.fallback.sum()))
     poses = rec.states.reshape(len(rec.states), -1, 6)[:, :, :3]
     hits = np.flatnonzero(vessel_hits(poses) | wall_hits(scenario.canal, poses).any(axis=1))
     return dict(method=method, seed=seed, K=num_samples, states=rec.states, planned=rec.planned_states,
                 predicted=rec.predicted, goals=layout.goals, paths=layout.paths, metrics=metrics,
-                collision_step=int(hits[0]) if hits.size else None)
+                collision_step=int(hits[0]) if hits.size else None,
+                shares=dict(zip(ctrl.source_names, np.asarray(rec.shares, float).mean(axis=(0, 1)).round(4).tolist())))
 
 
 def _save_replays(path: Path, runs: list[dict]) -> None:
@@ -143,7 +146,7 @@ def _save_replays(path: Path, runs: list[dict]) -> None:
         for name in ("states", "planned", "predicted", "goals", "paths"):
             if r[name] is not None:
                 arrays[f"{i}_{name}"] = np.asarray(r[name], np.float32 if name in ("planned", "predicted") else None)
-        meta.append({k: r[k] for k in ("method", "seed", "K", "metrics", "collision_step")})
+        meta.append({k: r.get(k) for k in ("method", "seed", "K", "metrics", "collision_step", "shares")})
     arrays["meta"] = np.asarray(json.dumps(meta))
     np.savez_compressed(path, **arrays)
 
@@ -212,6 +215,14 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
         _save_replays(cache, runs)
         written["replay"] = cache
     seed, k = runs[0]["seed"], runs[0]["K"]
+    shares = [r for r in runs if r.get("shares")]
+    if shares:
+        with open(out / "table.md", "a") as f:
+            f.write(f"\nWeight share of each proposal in the replayed runs (seed {seed}, K = {k}; mean over the four "
+                    "planners and every step):\n\n")
+            for r in shares:
+                f.write(f"- {TITLES.get(r['method'], r['method'])}: "
+                        + ", ".join(f"{name} {v:.3f}" for name, v in r["shares"].items()) + "\n")
     map_figure(out / "canal.png", scenario.canal, runs,
                title=f"Canal, seed {seed}, K = {k}: trails with hulls every 10 s (drawn 2x), squares: starts, "
                      "circles: goals, dotted: global paths")
