@@ -1,8 +1,8 @@
 """Figures of the canal experiment: the map with one run's trajectories per method, and an animation.
 
-Shapes (A vessels, N steps, T horizon): states [N + 1, A*6]; planned [N, A, T + 1, A*6] (planner a's
-joint plan); predicted [N, A, T + 1, 2] (the learned model's prediction of vessel a) or None;
-goals [A, 2] the final goals; paths [A, P, 2] the global paths.
+Shapes (A vessels, N steps, T horizon): states [N + 1, A*6]; plans [N, A, T + 1, 2] (vessel a's own
+planned positions, from its planner's joint plan); predicted [N, A, T + 1, 2] (the learned model's
+prediction of vessel a) or None; goals [A, 2] the final goals; paths [A, P, 2] the global paths.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def draw_map(ax, canal):
     ax.set_aspect("equal")
 
 
-def draw_run(ax, states, goals, paths=None, k=None, planned=None, predicted=None, collided=False, hull_scale=2.0,
+def draw_run(ax, states, goals, paths=None, k=None, plans=None, predicted=None, collided=False, hull_scale=2.0,
              every=None):
     """Trails up to step k (default: the whole run), hulls at k (drawn ``hull_scale`` times larger so
     that they show at map scale), goals, and at step k each planner's own plan (solid) and the learned
@@ -54,9 +54,8 @@ def draw_run(ax, states, goals, paths=None, k=None, planned=None, predicted=None
         face = "tab:red" if collided else colour
         ax.add_patch(Polygon(_hull(s[k, a, :3], 0.9 * hull_scale, 0.45 * hull_scale), closed=True, facecolor=face,
                              edgecolor="k", lw=0.6, zorder=6))
-        if planned is not None and k < len(planned):
-            plan = planned[k, a].reshape(planned.shape[2], a_count, 6)
-            ax.plot(plan[:, a, 0], plan[:, a, 1], color=colour, lw=2.0, alpha=0.9, zorder=5)
+        if plans is not None and k < len(plans):
+            ax.plot(plans[k, a, :, 0], plans[k, a, :, 1], color=colour, lw=2.0, alpha=0.9, zorder=5)
         if predicted is not None and k < len(predicted):
             ax.plot(predicted[k, a, :, 0], predicted[k, a, :, 1], color="k", lw=1.0, ls=":", zorder=5)
 
@@ -81,7 +80,7 @@ def map_figure(path, canal, runs, title=""):
     plt.close(fig)
 
 
-def animate_canal(path, canal, states, goals, paths=None, planned=None, predicted=None, title="", frames=60, fps=8,
+def animate_canal(path, canal, states, goals, paths=None, plans=None, predicted=None, title="", frames=60, fps=8,
                   dpi=70, collision_step=None):
     """A GIF of one run over the whole map (about ``frames`` frames, evenly spread over the run)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
@@ -94,7 +93,7 @@ def animate_canal(path, canal, states, goals, paths=None, planned=None, predicte
         ax.clear()
         hit = collision_step is not None and k >= collision_step
         draw_map(ax, canal)
-        draw_run(ax, states, goals, paths, k=k, planned=planned, predicted=predicted, collided=hit)
+        draw_run(ax, states, goals, paths, k=k, plans=plans, predicted=predicted, collided=hit)
         ax.set_title(f"{title}  t = {k * 0.1:.1f} s" + ("  COLLISION" if hit else ""), fontsize=8)
         return []
 

@@ -13,8 +13,10 @@ arrived, per K and method, over the seeds that succeeded with **both** methods a
 
 canal.png and the GIFs replay one seed with both methods at the largest K in the results: the
 lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest where IA-MPPI fails,
-else the first. The replayed records are saved in replay.npz, so that a later render (e.g.
-``biased-mppi report DIR``) draws the figures from the files alone, without simulating again.
+else the first. The replayed records are saved in replay.npz (the states, each vessel's own plans
+and the learned predictions, float16), so that a later render (e.g. ``biased-mppi report DIR``)
+draws the figures from the files alone, without simulating again; while replay.npz is there it is
+reused (delete it to choose and replay a run again).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ PAPER_TABLE_II = {
 }
 METHOD_ORDER = ("classic", "biased")
 TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
+REPLAY_ARRAYS = ("states", "plans", "predicted", "goals", "paths")
 COLUMNS = ("success", "deadlock", "collision", "rule_violation")
 
 
@@ -134,7 +137,10 @@ def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) ->
     metrics = scenario.metrics(rec.states, layout.goals, int(rec.fallback.sum()))
     poses = rec.states.reshape(len(rec.states), -1, 6)[:, :, :3]
     hits = np.flatnonzero(vessel_hits(poses) | wall_hits(scenario.canal, poses).any(axis=1))
-    return dict(method=method, seed=seed, K=num_samples, states=rec.states, planned=rec.planned_states,
+    a = layout.goals.shape[0]
+    planned = rec.planned_states.reshape(*rec.planned_states.shape[:3], a, -1)  # [N, A, T + 1, A, 6]
+    plans = planned[:, np.arange(a), :, np.arange(a), :2].transpose(1, 0, 2, 3)  # own plans [N, A, T + 1, 2]
+    return dict(method=method, seed=seed, K=num_samples, states=rec.states, plans=plans,
                 predicted=rec.predicted, goals=layout.goals, paths=layout.paths, metrics=metrics,
                 collision_step=int(hits[0]) if hits.size else None,
                 shares=dict(zip(ctrl.source_names, np.asarray(rec.shares, float).mean(axis=(0, 1)).round(4).tolist())))
@@ -143,9 +149,9 @@ def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) ->
 def _save_replays(path: Path, runs: list[dict]) -> None:
     arrays, meta = {}, []
     for i, r in enumerate(runs):
-        for name in ("states", "planned", "predicted", "goals", "paths"):
-            if r[name] is not None:
-                arrays[f"{i}_{name}"] = np.asarray(r[name], np.float32 if name in ("planned", "predicted") else None)
+        for name in REPLAY_ARRAYS:
+            if r[name] is not None:  # plans and predictions in float16 (~5 cm at 100 m): small files, same figures
+                arrays[f"{i}_{name}"] = np.asarray(r[name], np.float16 if name in ("plans", "predicted") else None)
         meta.append({k: r.get(k) for k in ("method", "seed", "K", "metrics", "collision_step", "shares")})
     arrays["meta"] = np.asarray(json.dumps(meta))
     np.savez_compressed(path, **arrays)
@@ -157,9 +163,9 @@ def _load_replays(path: Path) -> list[dict]:
         runs = []
         for i, m in enumerate(meta):
             r = dict(m)
-            for name in ("states", "planned", "predicted", "goals", "paths"):
+            for name in REPLAY_ARRAYS:
                 key = f"{i}_{name}"
-                r[name] = data[key] if key in data else None
+                r[name] = data[key].astype(np.float32) if key in data else None
             runs.append(r)
     return runs
 
@@ -229,7 +235,7 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
     written["canal"] = out / "canal.png"
     for r in runs:
         path = out / f"run_{r['method']}.gif"
-        animate_canal(path, scenario.canal, r["states"], r["goals"], r["paths"], r["planned"], r["predicted"],
+        animate_canal(path, scenario.canal, r["states"], r["goals"], r["paths"], r["plans"], r["predicted"],
                       title=f"{METHOD_TITLES.get(r['method'], r['method'])}, seed {seed}, K = {k}", frames=frames,
                       collision_step=r["collision_step"])
         written[f"run_{r['method']}"] = path

@@ -50,6 +50,13 @@ Metrics per run (instants: SUBSTEPS per control period, poses interpolated linea
   distance_travelled: path length of each vessel from its start to its first arrival, averaged over
                     the vessels [m] (NaN unless arrived);
   arrived_count, min_distance (centres), min_wall_clearance (centres, signed), fallbacks, steps.
+
+What to expect (measured here, 20 seeds per K, see the closing notes / ``reports.canal``): with the
+single joint sampling stage, IA-MPPI's Gaussian samples over 16 inputs x 100 steps barely raise the
+thrust from rest: its vessels sail at a median 0.3-0.45 m/s at K = 50 and wander, so nearly every
+run ends at the 120 s limit (a "deadlock" by the definition above, but from slowness, not from
+vessels blocking each other). Biased-IA-MPPI's Go-to-Goal and Go-Fast samples lift its vessels to
+~0.8 m/s, and every vessel arrives in ~90-105 s.
 """
 
 from __future__ import annotations
