@@ -65,8 +65,8 @@ import sys
 sys.path.insert(0, {here!r})
 from biased_mppi.experiments import ResultsStore, grid, run_campaign
 from biased_mppi.experiments.campaign import resolve_scenario
-specs = grid(resolve_scenario({toy!r}, {{"delay": 0.15}}), ["good", "bad", "fixed"], [10, 20], range(4))
-run_campaign({toy!r}, {{"delay": 0.15}}, specs, ResultsStore({path!r}, "toy"), jobs={jobs})
+specs = grid(resolve_scenario({toy!r}, {{"delay": 0.5}}), ["good", "bad", "fixed"], [10, 20], range(4))
+run_campaign({toy!r}, {{"delay": 0.5}}, specs, ResultsStore({path!r}, "toy"), jobs={jobs})
 """
 
 
@@ -95,7 +95,7 @@ def test_interrupted_campaign_resumes_with_identical_results(tmp_path, sig, jobs
         key = (r["method"], r["K"], r["seed"])
         assert r["total_cost"] == ref_by_key[key]["total_cost"]
         if key in finished:
-            assert r["config"]["delay"] == 0.15  # finished runs were kept, not redone
+            assert r["config"]["delay"] == 0.5  # finished runs were kept, not redone
 
 
 def test_damaged_and_foreign_results_files_are_reported(tmp_path):
