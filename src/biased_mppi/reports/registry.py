@@ -48,6 +48,7 @@ class Experiment:
     render: Callable[..., dict[str, Path]]
     compare: Callable[[list[dict]], str]
     figures: tuple[tuple[str, str], ...]  # (file name, caption), in report order
+    missing_figures: dict[str, str] = dataclasses.field(default_factory=dict)  # why a figure can be absent
     local_jobs: int | None = None  # cap on local worker processes (None: all asked for)
 
 
@@ -163,8 +164,8 @@ def _render_canal(out, rows, options, replay=True, frames=60, **_):
 def _compare_canal(rows):
     from biased_mppi.reports.canal import COLUMNS, PAPER_TABLE_II
 
-    lines = ["| K | method | successes | deadlocks | collisions | runs with rule violations | paper (of 50): S, D, C, V |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| K | method | successes | deadlocks | collisions | runs with rule violations "
+             "| paper (of 50): S, D, C, V |", "|---|---|---|---|---|---|---|"]
     for k in sorted({r["K"] for r in rows}):
         for m in ("classic", "biased"):
             g = [r for r in rows if r["method"] == m and r["K"] == k]
@@ -210,6 +211,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 60}),
         },
         render=_render_canal, compare=_compare_canal,
+        missing_figures={"boxplots.png": "no seed succeeded with both methods at the same K"},
         figures=(("boxplots.png", "Travel distance per vessel and time until all arrived, over the runs that "
                                   "succeeded with both methods (the paper's travel figure)."),
                  ("canal.png", "The stand-in map with one seed's trajectories, both methods at the largest K."),

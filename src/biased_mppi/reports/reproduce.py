@@ -358,7 +358,8 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
             if (folder / name).is_file():
                 md += [f"![{caption}]({rel}{name})", "", f"*{caption}*", ""]
             else:
-                md += [f"*{name} was not rendered (no saved replay data: run `biased-mppi report --replay`).*", ""]
+                why = experiment.missing_figures.get(name, "no saved replay data: run `biased-mppi report --replay`")
+                md += [f"*{name} was not rendered ({why}).*", ""]
     if missing:
         md += ["", "## Not implemented yet", ""]
         for p in missing:
