@@ -63,7 +63,7 @@ def test_parallel_equals_serial(tmp_path):
 SCRIPT = """
 import signal
 import sys
-signal.signal(signal.SIGINT, signal.default_int_handler)  # a terminal's Ctrl-C, even if the test runner ignores it
+signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C works even if started as a background job
 sys.path.insert(0, {here!r})
 from biased_mppi.experiments import ResultsStore, grid, run_campaign
 from biased_mppi.experiments.campaign import resolve_scenario
