@@ -2,7 +2,9 @@
 
 The plant may differ from the controller's model (perturbed parameters, a finer integrator); by
 default it is the controller's own ``dynamics``. ``run_episode`` jits, vmaps over seeds or
-controller states, and never leaves JAX.
+controller states, and never leaves JAX. ``run_in_chunks`` is for episodes that may stop early
+(every vessel arrived, a collision): it runs a jitted chunk of steps at a time and checks on the host
+after each.
 """
 
 from __future__ import annotations
@@ -12,10 +14,11 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from biased_mppi.core.controller import Controller, ControllerState
 
-__all__ = ["Episode", "run_episode"]
+__all__ = ["Episode", "run_episode", "run_in_chunks"]
 
 
 class Episode(NamedTuple):
@@ -69,3 +72,27 @@ def run_episode(
         states=jnp.concatenate([x0[None], xs], axis=0), controls=us, controller_states=cstates,
         eta=eta, temperature=temp, fallback=fallback, shares=shares, best_cost=best,
     )
+
+
+def run_in_chunks(chunk: Callable, carry, x0, num_steps: int, chunk_steps: int, finished: Callable, *args):
+    """Run ``chunk(carry, *args) -> (carry, outputs)`` (``chunk_steps`` closed-loop steps; outputs a
+    tuple whose first entry is the states reached [chunk_steps, n], None entries allowed) until
+    ``finished(states [M + 1, n])`` (every state so far, x0 [n] first) is true after a chunk, or
+    ``num_steps`` steps have run.
+
+    Returns (states [N + 1, n], outputs with every entry concatenated over the chunks and cut to N
+    steps (None stays None)), N = min(steps run, num_steps)."""
+    parts, states = [], [np.asarray(x0)[None]]
+    done = 0
+    while done < num_steps:
+        carry, out = chunk(carry, *args)
+        out = jax.tree.map(np.asarray, out)
+        parts.append(out)
+        states.append(out[0])
+        done += chunk_steps
+        if finished(np.concatenate(states)):
+            break
+    n = min(done, num_steps)
+    outputs = tuple(None if parts[0][i] is None else np.concatenate([p[i] for p in parts])[:n]
+                    for i in range(len(parts[0])))
+    return np.concatenate(states)[: n + 1], outputs

@@ -73,6 +73,7 @@ import shapely
 
 from biased_mppi.ancillary import vessels
 from biased_mppi.core import Controller
+from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import CanalMap, load_canal, local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
@@ -382,23 +383,15 @@ class CanalScenario:
         def run(seed: int):
             layout = self.layout(seed)
             carry = self.initial_carry(ctrl, method, seed, layout)
-            paths = jnp.asarray(layout.paths)
-            parts, states = [], [np.asarray(carry[1])[None]]
-            done = 0
-            while done < self.num_steps:
-                carry, out = chunk(carry, paths)
-                out = jax.tree.map(np.asarray, out)
-                parts.append(out)
-                states.append(out[0])
-                done += self.chunk
-                recent = np.concatenate([states[-2][-1:], states[-1]])
-                if self._finished(recent, np.concatenate(states), layout.goals):
-                    break
-            n = min(done, self.num_steps)
-            cat = [None if parts[0][i] is None else np.concatenate([p[i] for p in parts])[:n] for i in range(9)]
-            record = CanalRecord(states=np.concatenate(states)[: n + 1], controls=cat[1], local_goals=cat[2],
-                                 planned_states=cat[3], predicted=cat[4], priority=cat[5], shares=cat[6],
-                                 eta=cat[7], fallback=cat[8])
+            recent = self.chunk + 1  # the last state before the chunk and the chunk's
+
+            def finished(states):
+                return self._finished(states[-recent:], states, layout.goals)
+
+            states, cat = run_in_chunks(chunk, carry, layout.start, self.num_steps, self.chunk, finished,
+                                        jnp.asarray(layout.paths))
+            record = CanalRecord(states=states, controls=cat[1], local_goals=cat[2], planned_states=cat[3],
+                                 predicted=cat[4], priority=cat[5], shares=cat[6], eta=cat[7], fallback=cat[8])
             return record, layout
 
         return ctrl, run

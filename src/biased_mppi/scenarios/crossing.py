@@ -57,6 +57,7 @@ import numpy as np
 
 from biased_mppi.ancillary import vessels
 from biased_mppi.core import Controller
+from biased_mppi.loop import run_in_chunks
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
 
@@ -247,23 +248,9 @@ class CrossingScenario:
             cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, 1 + a)))(jnp.arange(NUM_AGENTS))
             x = jnp.asarray(self.start(seed))
             carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
-            parts = []
-            states = [np.asarray(x)[None]]
-            done = 0
-            while done < self.num_steps:
-                carry, out = chunk(carry)
-                out = jax.tree.map(np.asarray, out)
-                parts.append(out)
-                states.append(out[0])
-                done += self.chunk
-                if self._finished(np.concatenate(states)):
-                    break
-            cat = [None if parts[0][i] is None else np.concatenate([p[i] for p in parts]) for i in range(8)]
-            n = min(done, self.num_steps)
-            cat = [None if c is None else c[:n] for c in cat]
-            return CrossingRecord(states=np.concatenate(states)[: n + 1], controls=cat[1], planned_states=cat[2],
-                                  estimated_goals=cat[3], priority=cat[4], shares=cat[5], eta=cat[6],
-                                  fallback=cat[7])
+            states, cat = run_in_chunks(chunk, carry, x, self.num_steps, self.chunk, self._finished)
+            return CrossingRecord(states=states, controls=cat[1], planned_states=cat[2], estimated_goals=cat[3],
+                                  priority=cat[4], shares=cat[5], eta=cat[6], fallback=cat[7])
 
         return ctrl, run
 
