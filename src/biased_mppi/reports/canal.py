@@ -42,6 +42,7 @@ PAPER_TABLE_II = {
 METHOD_ORDER = ("classic", "biased")
 TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
 REPLAY_ARRAYS = ("states", "plans", "predicted", "goals", "paths")
+REPLAY_FILE = "replay.npz"
 COLUMNS = ("success", "deadlock", "collision", "rule_violation")
 
 
@@ -170,6 +171,24 @@ def _load_replays(path: Path) -> list[dict]:
     return runs
 
 
+def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay_runs: bool):
+    """(the runs the figures show, whether they were replayed now): those saved in REPLAY_FILE when
+    they cover the same methods, else, if ``replay_runs``, the ``choose_seed`` run of every method at
+    the largest K replayed and saved; else (None, False)."""
+    methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
+    cache = out / REPLAY_FILE
+    if cache.exists():
+        runs = _load_replays(cache)
+        if [r["method"] for r in runs] == methods:
+            return runs, False
+    if not (replay_runs and methods):
+        return None, False
+    seed, k = choose_seed(rows), max(r["K"] for r in rows)
+    runs = [replay(scenario, m, k, seed) for m in methods]
+    _save_replays(cache, runs)
+    return runs, True
+
+
 def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay_runs: bool = True,
            frames: int = 60) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written."""
@@ -195,40 +214,28 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
         "(`predictors`). The paper's numbers are from 50 runs per K on the real map with its own simulator and "
         "predictor.\n\n"
     )
-    summary = markdown_table(rows, METRICS, RATE_METRICS)
-    (out / "table.md").write_text(header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n\n"
-                                  + predictor_table() + "\n")
+    runs, replayed = _replayed_runs(out, rows, scenario, replay_runs)
+    table = (header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n"
+             + markdown_table(rows, METRICS, RATE_METRICS) + "\n\n" + predictor_table() + "\n")
+    if runs:
+        table += (f"\nWeight share of each proposal in the replayed runs (seed {runs[0]['seed']}, K = {runs[0]['K']}; "
+                  "mean over the four planners and every step):\n\n")
+        table += "".join(f"- {TITLES.get(r['method'], r['method'])}: "
+                         + ", ".join(f"{name} {v:.3f}" for name, v in r["shares"].items()) + "\n"
+                         for r in runs if r.get("shares"))
+    (out / "table.md").write_text(table)
     written["table"] = out / "table.md"
+    if replayed:
+        written["replay"] = out / REPLAY_FILE
     paired = paired_rows(rows)
     if paired:
         box_plots(out / "boxplots.png", paired, METRICS, methods=[m for m in METHOD_ORDER if any(
             r["method"] == m for r in paired)], labels={"distance_travelled": "distance travelled per vessel [m]",
                                                        "time_to_arrival": "time until all arrived [s]"})
         written["boxplots"] = out / "boxplots.png"
-    methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
-    cache = out / "replay.npz"
-    runs = None
-    if cache.exists():
-        runs = _load_replays(cache)
-        if [r["method"] for r in runs] != methods:
-            runs = None
-    if runs is None:
-        if not (replay_runs and methods):
-            return written
-        seed = choose_seed(rows)
-        k = max(r["K"] for r in rows)
-        runs = [replay(scenario, m, k, seed) for m in methods]
-        _save_replays(cache, runs)
-        written["replay"] = cache
+    if not runs:
+        return written
     seed, k = runs[0]["seed"], runs[0]["K"]
-    shares = [r for r in runs if r.get("shares")]
-    if shares:
-        with open(out / "table.md", "a") as f:
-            f.write(f"\nWeight share of each proposal in the replayed runs (seed {seed}, K = {k}; mean over the four "
-                    "planners and every step):\n\n")
-            for r in shares:
-                f.write(f"- {TITLES.get(r['method'], r['method'])}: "
-                        + ", ".join(f"{name} {v:.3f}" for name, v in r["shares"].items()) + "\n")
     map_figure(out / "canal.png", scenario.canal, runs,
                title=f"Canal, seed {seed}, K = {k}: trails with hulls every 10 s (drawn 2x), squares: starts, "
                      "circles: goals, dotted: global paths")
