@@ -283,7 +283,8 @@ def test_classic_weighting_equals_numpy_evaluation_of_the_paper_formula():
         (dict(natural_cov=1.0), "natural_cov only matters"),
         (dict(dtype="float64"), "jax_enable_x64"),
         (dict(shift_fill="wrap"), "shift_fill"),
-        (dict(noise="mersenne"), "noise"),
+        (dict(sampler="white"), "sampler"),
+        (dict(sampler=object()), "Sampler method"),
     ],
 )
 def test_bad_configuration_raises_a_clear_error(kwargs, match):

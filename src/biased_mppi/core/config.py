@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Literal
+import warnings
+from typing import Any, Literal
 
 import jax
 import numpy as np
 
-from biased_mppi.core.noise import NOISE_GENERATORS
+from biased_mppi.core.samplers import Sampler, White
 from biased_mppi.core.temperature import EtaBand, FixedTemperature, TemperatureRule
 
 __all__ = ["MPPIConfig", "Weighting", "ShiftFill"]
@@ -84,7 +85,11 @@ class MPPIConfig:
       shift_fill: how the plan's last input is filled after the one-step shift: ``"repeat"`` the last
         input, ``"zero"`` (zeros clipped into the bounds), or a length-m value.
       include_plan: the un-perturbed shifted plan is one of the K samples (sample J).
-      noise: ``"hash"`` (fast counter-based, default) or ``"jax"`` (``jax.random.normal``).
+      sampler: how the Gaussian perturbations are drawn (``core.samplers``): ``white()`` (default,
+        ``white("jax")`` for ``jax.random.normal``), ``knots(5)``, ``coloured(beta)``,
+        ``halton_spline()``, or any object with the ``Sampler`` methods.
+      plan_filter: optional smoothing of each new plan (``core.filters.SavitzkyGolay(9, 2)``), applied
+        before the first input is taken; the filtered plan is clipped to the bounds again.
       dtype: ``"float32"`` (default) or ``"float64"`` (needs ``jax_enable_x64``).
       record_samples: also return every sampled input sequence and state rollout in the step info
         ([K, T, m] and [K, T + 1, n]); off by default, they are large.
@@ -104,7 +109,8 @@ class MPPIConfig:
     natural_cov: float | tuple | np.ndarray | None = None
     shift_fill: ShiftFill | tuple | np.ndarray = "repeat"
     include_plan: bool = True
-    noise: str = "hash"
+    sampler: Sampler = dataclasses.field(default_factory=White)
+    plan_filter: Any = None
     dtype: Literal["float32", "float64"] = "float32"
     record_samples: bool = False
     plan_states: bool = True
@@ -140,8 +146,48 @@ class MPPIConfig:
             fill = _as_bound(self.shift_fill, m, 0.0, "shift_fill")
             if not np.all(np.isfinite(fill)):
                 raise ValueError("shift_fill must be finite")
-        if self.noise not in NOISE_GENERATORS:
-            raise ValueError(f"noise must be one of {NOISE_GENERATORS}, got {self.noise!r}")
+        sampler = self.sampler
+        if isinstance(sampler, str):
+            raise ValueError(
+                f"sampler must be a sampler object, got the string {sampler!r}: use biased_mppi.core.samplers, "
+                "e.g. sampler=white('jax') or sampler=knots(5)"
+            )
+        missing = [name for name in ("sample", "temporal_covariance", "temporal_precision", "validate")
+                   if not callable(getattr(sampler, name, None))]
+        if missing:
+            raise ValueError(f"sampler {sampler!r} lacks the Sampler method(s) {missing} (see biased_mppi.core.samplers)")
+        sampler.validate(int(self.horizon), m)
+        precision = None
+        if self.weighting == "classic":
+            precision = sampler.temporal_precision(int(self.horizon), m)
+            if precision is None:
+                raise ValueError(
+                    f"weighting='classic' needs the density the samples are drawn from, and {type(sampler).__name__} "
+                    "has none on R^T (knot noise lives in a subspace; Halton points are deterministic). Use "
+                    "weighting='biased' (no importance term, valid for any sampler) or a white/coloured sampler"
+                )
+            precision = np.asarray(precision, dtype=np.float64)
+            if np.allclose(precision, np.eye(int(self.horizon))[None]):
+                precision = None  # white: the per-step formula, no [T, T] quadratic form
+        if self.plan_filter is not None:
+            if not (callable(getattr(self.plan_filter, "apply", None))
+                    and callable(getattr(self.plan_filter, "validate", None))):
+                raise ValueError("plan_filter must have apply(plan) and validate(horizon), e.g. SavitzkyGolay(9, 2)")
+            self.plan_filter.validate(int(self.horizon))
+        rule = self.temperature_rule
+        if isinstance(rule, EtaBand) and not (rule.min_temperature <= self.temperature <= rule.max_temperature):
+            raise ValueError(
+                f"temperature (lambda_0 = {self.temperature}) is outside the eta band's clip range "
+                f"[{rule.min_temperature}, {rule.max_temperature}]; choose lambda_0 inside it or widen the range"
+            )
+        if self.weighting == "classic" and isinstance(rule, EtaBand):
+            warnings.warn(
+                "weighting='classic' with EtaBand: the classic control-cost term scales with lambda, so keeping eta "
+                "in a band drives lambda to its upper clip and the task cost stops mattering (measured). Use "
+                "FixedTemperature() with the classic weighting.",
+                UserWarning,
+                stacklevel=3,
+            )
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
         if self.dtype == "float64" and not jax.config.jax_enable_x64:
@@ -154,6 +200,7 @@ class MPPIConfig:
         object.__setattr__(self, "_lower", lo)
         object.__setattr__(self, "_upper", hi)
         object.__setattr__(self, "_fill", fill)
+        object.__setattr__(self, "_temporal_precision", precision)
 
     # Hashing by identity keeps the config usable as a static jit argument despite array fields.
     __hash__ = object.__hash__
@@ -175,6 +222,11 @@ class MPPIConfig:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower [m], upper [m]); -inf / +inf where unbounded."""
         return self._lower, self._upper
+
+    @property
+    def temporal_precision(self) -> np.ndarray | None:
+        """The sampler's temporal precision [m, T, T] for the classic weighting (None: white or 'biased')."""
+        return self._temporal_precision
 
     @property
     def fill_value(self) -> np.ndarray | None:

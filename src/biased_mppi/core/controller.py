@@ -2,12 +2,22 @@
 
 One step (paper Sec. III, notes in ``config``):
   1. K input sequences: J from the ancillary controllers (samples 0..J-1, in the given order), the
-     un-perturbed shifted plan (sample J, if ``include_plan``) and Gaussian perturbations
-     V ~ N(U, Sigma_s) of the plan U for the rest. All are clipped to the bounds.
+     un-perturbed shifted plan (sample J, if ``include_plan``) and perturbations V = U + L z of the
+     plan U for the rest (z from the config's sampler, Sigma_s = L L'). All are clipped to the bounds.
   2. One batched rollout through the model, feedback policies evaluated on their own rollout's state
      at every horizon step; S_k = sum_t running_cost(x_{t+1}, u_t, t) + terminal_cost(x_T).
   3. Weights (``core.weighting``), new plan U* = sum_k w_k V_k (the clipped, actually applied
-     sequences); apply U*[0]; lambda follows the temperature rule; the plan is shifted one step.
+     sequences), optionally filtered (``plan_filter``); apply U*[0]; lambda follows the temperature
+     rule; the plan is shifted one step.
+
+Never NaN: a sample whose inputs are not all finite (an ancillary policy returned NaN or inf, or its
+internal state went NaN) is excluded (cost +inf, weight 0, and its inputs take no part in the
+average); NaN costs count as +inf. If no sample is left, or the average is not finite, the step falls
+back to the previous (shifted) plan and flags ``info.fallback``.
+
+Called eagerly (no tracers), ``step`` returns the input and the step info as NumPy arrays, read from
+two packed buffers: every output array of a jitted call costs ~2 us of dispatch, which at K = 100
+was a third of the step. Under ``jit``, ``vmap`` or ``scan`` it returns JAX arrays as usual.
 
 Conventions: the model is ``dynamics(x, u, params) -> x_next`` for one state x [n] and input u [m];
 ``running_cost(x_next, u, t, params) -> scalar`` is charged on the state that u_t leads to (t is
@@ -18,6 +28,7 @@ samples (internally states are [n, K], samples last, which is ~2x faster on the 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -26,8 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
-from biased_mppi.core.noise import standard_normal
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
+from biased_mppi.core.samplers import sample_noise
 from biased_mppi.core.weighting import classic_control_cost, normalized_weights, sanitize_costs
 
 __all__ = ["Controller", "ControllerState", "StepInfo"]
@@ -67,7 +78,8 @@ class StepInfo(NamedTuple):
       controller's influence on the new plan.
     plan: [T, m] the new (un-shifted) plan; plan[0] is the applied input.
     planned_states: [T + 1, n] the new plan rolled out from x (None if ``plan_states`` is off).
-    fallback: [] bool, True when every cost was infinite and the previous plan was kept.
+    fallback: [] bool, True when no sample was valid (every cost infinite) or the average was not
+      finite, and the previous plan was kept.
     sampled_controls: [K, T, m] the clipped sequences (None unless ``record_samples``).
     sampled_states: [K, T + 1, n] their rollouts (None unless ``record_samples``).
     """
@@ -146,6 +158,8 @@ class Controller:
         object.__setattr__(self, "source_names", tuple(source_names))
         object.__setattr__(self, "_sources", np.asarray(sources, dtype=np.int32))
         object.__setattr__(self, "_jit_step", jax.jit(self._step))
+        object.__setattr__(self, "_layout", self._packing_layout())
+        object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
 
     # ------------------------------------------------------------------ public API
     @property
@@ -193,9 +207,46 @@ class Controller:
             bad = ~np.isfinite(host)
             if bad.any():
                 raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {host}")
+            if not any(_is_tracer(leaf) for leaf in jax.tree.leaves((state, params))):
+                return self._unpack(*self._jit_packed(state, x, params))
         return self._jit_step(state, x, params)
 
     # ------------------------------------------------------------------ internals
+    def _check_ancillary(self, x, params):
+        """Trace-time checks of every FeedbackPolicy's output (shape, and a stateful policy's state)."""
+        m = self.config.control_dim
+        t = jax.ShapeDtypeStruct((), jnp.int32)
+        allowed = ((m,), ()) if m == 1 else ((m,),)
+        for a in self.ancillary:
+            if not isinstance(a, FeedbackPolicy):
+                continue
+            what = f"FeedbackPolicy {a.name!r}"
+            try:
+                if a.stateful:
+                    ps = jax.eval_shape(a.init, x, params)
+                    out = jax.eval_shape(a.policy, x, t, params, ps)
+                    if not (isinstance(out, tuple) and len(out) == 2):
+                        raise ValueError(f"{what} is stateful (init given): policy(x, t, params, state) must return "
+                                         f"(u, state), got {out}")
+                    u, ps_next = out
+                    same = jax.tree.structure(ps) == jax.tree.structure(ps_next) and all(
+                        a_.shape == b_.shape for a_, b_ in zip(jax.tree.leaves(ps), jax.tree.leaves(ps_next)))
+                    if not same:
+                        raise ValueError(f"{what}: the policy state it returns must have the structure and shapes of "
+                                         f"init(x0, params): got {ps_next}, expected {ps}")
+                else:
+                    u = jax.eval_shape(a.policy, x, t, params)
+            except ValueError:
+                raise
+            except Exception as e:
+                e.add_note(f"(raised while tracing the ancillary {what})")
+                raise
+            shape = getattr(u, "shape", None)
+            if shape not in allowed:
+                scalar = " (a scalar is accepted only when m = 1)" if shape == () else ""
+                raise ValueError(f"{what} must return one input of shape ({m},) (control_dim={m}), got "
+                                 f"{shape if shape is not None else type(u).__name__}{scalar}")
+
     def _check_model(self, x, u, params):
         n = self.config.state_dim
         out = jax.eval_shape(self.dynamics, x, u, params)
@@ -208,27 +259,34 @@ class Controller:
             c = jax.eval_shape(self.terminal_cost, x, params)
             if getattr(c, "shape", None) != ():
                 raise ValueError(f"terminal_cost(x, params) must return a scalar, got shape {getattr(c, 'shape', c)}")
+        self._check_ancillary(x, params)
 
     def _sample_controls(self, key, plan, x, params):
-        """All K clipped sequences [T, m, K] (feedback columns hold placeholders)."""
+        """All K clipped sequences [T, m, K] (feedback columns hold placeholders) and which open-loop
+        columns are finite [J] (feedback columns: True here, checked in the rollout)."""
         cfg = self.config
         T, m, K, J = cfg.horizon, cfg.control_dim, cfg.num_samples, self.num_ancillary
         dtype = plan.dtype
-        columns = []
+        columns, finite = [], []
         for a in self.ancillary:
             if isinstance(a, OpenLoop):
                 seq = jnp.asarray(a.sequence(x, params), dtype)
-                if seq.shape not in ((m,), (T, m)):
+                shapes = ((m,), (T, m), ()) if m == 1 else ((m,), (T, m))
+                if seq.shape not in shapes:
                     raise ValueError(f"OpenLoop {a.name!r} must return [m] or [T, m] = {(T, m)}, got {seq.shape}")
-                columns.append(jnp.broadcast_to(seq, (T, m)))
+                seq = jnp.broadcast_to(seq.reshape(-1, m) if seq.ndim else seq.reshape(1, 1), (T, m))
+                ok = jnp.all(jnp.isfinite(seq))
+                columns.append(jnp.where(ok, seq, 0.0))
+                finite.append(ok)
             else:
                 columns.append(jnp.zeros((T, m), dtype))
+                finite.append(jnp.asarray(True))
         num_noise = K - J - int(cfg.include_plan)
         if cfg.include_plan:
             columns.append(plan)
         parts = [jnp.stack(columns, axis=-1)] if columns else []
         if num_noise > 0:
-            z = standard_normal(key, (T, m, num_noise), cfg.noise).astype(dtype)
+            z = sample_noise(cfg.sampler, key, T, m, num_noise).astype(dtype)
             cov = cfg.sampling_cov
             if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
                 eps = jnp.asarray(np.sqrt(np.diag(cov)), dtype)[None, :, None] * z
@@ -238,11 +296,13 @@ class Controller:
             parts.append(plan[:, :, None] + eps)
         controls = jnp.concatenate(parts, axis=-1)
         lo, hi = cfg.bounds
-        return jnp.clip(controls, jnp.asarray(lo, dtype)[None, :, None], jnp.asarray(hi, dtype)[None, :, None])
+        controls = jnp.clip(controls, jnp.asarray(lo, dtype)[None, :, None], jnp.asarray(hi, dtype)[None, :, None])
+        return controls, (jnp.stack(finite) if finite else jnp.zeros((0,), bool))
 
     def _rollout(self, x, controls, params):
         """Batched rollout. controls [T, m, K]. Returns (costs [K], used controls [T, m, K], states
-        [T, n, K] of x_1..x_T or None)."""
+        [T, n, K] of x_1..x_T or None, finite [Jfb]: whether each feedback policy's inputs were all
+        finite; non-finite ones are replaced by 0 (clipped into the bounds) and the sample excluded)."""
         cfg = self.config
         T, K = cfg.horizon, cfg.num_samples
         lo, hi = (jnp.asarray(b, controls.dtype) for b in cfg.bounds)
@@ -258,8 +318,10 @@ class Controller:
         # model into a concatenate and recompute shared terms per row (measured: 3-4x slower).
         rows0 = tuple(jnp.broadcast_to(x[i], (K,)) for i in range(n))
 
+        zero = jnp.clip(jnp.zeros_like(lo), lo, hi)
+
         def body(carry, inputs):
-            rows, pstates, cost = carry
+            rows, pstates, cost, fb_ok = carry
             states = jnp.stack(rows)  # [n, K]
             u, t = inputs
             fb_u, new_pstates = [], []
@@ -272,21 +334,24 @@ class Controller:
                 new_pstates.append(ps)
             if feedback:
                 fb_u = jnp.stack(fb_u, axis=-1)  # [m, Jfb]
+                finite = jnp.isfinite(fb_u)
+                fb_ok = fb_ok & jnp.all(finite, axis=0)
+                fb_u = jnp.where(finite, fb_u, zero[:, None])
                 u = u.at[:, fb_index].set(fb_u)
             nxt = f(states, u, params)
             cost = cost + c(nxt, u, t, params)
             out = (fb_u if feedback else None, nxt if cfg.record_samples else None)
-            return (tuple(nxt[i] for i in range(n)), tuple(new_pstates), cost), out
+            return (tuple(nxt[i] for i in range(n)), tuple(new_pstates), cost, fb_ok), out
 
-        carry0 = (rows0, pstates0, jnp.zeros((K,), controls.dtype))
-        (final, _, cost), (fb_seq, states) = jax.lax.scan(
+        carry0 = (rows0, pstates0, jnp.zeros((K,), controls.dtype), jnp.ones((len(feedback),), bool))
+        (final, _, cost, fb_ok), (fb_seq, states) = jax.lax.scan(
             body, carry0, (controls, jnp.arange(T, dtype=jnp.int32))
         )
         if self.terminal_cost is not None:
             cost = cost + jax.vmap(self.terminal_cost, in_axes=(1, None))(jnp.stack(final), params)
         if feedback:
             controls = controls.at[:, :, fb_index].set(fb_seq)
-        return cost, controls, states
+        return cost, controls, states, fb_ok
 
     def _plan_rollout(self, x, plan, params):
         """The plan [T, m] rolled out from x: [T + 1, n] (rows carry, as in ``_rollout``)."""
@@ -321,24 +386,38 @@ class Controller:
         self._check_model(x, plan[0], params)
 
         key, noise_key = jax.random.split(state.key)
-        controls = self._sample_controls(noise_key, plan, x, params)
-        invalid = jnp.any(jnp.isnan(controls), axis=(0, 1))
-        controls = jnp.where(jnp.isnan(controls), 0.0, controls)
-        costs, controls, states = self._rollout(x, controls, params)
-        costs = jnp.where(invalid, jnp.inf, sanitize_costs(costs))
+        controls, open_ok = self._sample_controls(noise_key, plan, x, params)
+        costs, controls, states, fb_ok = self._rollout(x, controls, params)
+        costs = sanitize_costs(costs)
+        if self.num_ancillary:
+            feedback = np.asarray([isinstance(a, FeedbackPolicy) for a in self.ancillary])
+            anc_ok = open_ok.at[np.flatnonzero(feedback)].set(fb_ok) if feedback.any() else open_ok
+            costs = costs.at[: self.num_ancillary].set(jnp.where(anc_ok, costs[: self.num_ancillary], jnp.inf))
 
         if cfg.weighting == "classic":
             nat = cfg.natural_cov_matrix
             samp = cfg.sampling_cov
             nat_p = jnp.asarray(np.linalg.inv(nat), dtype)
-            samp_p = None if np.allclose(nat, samp) else jnp.asarray(np.linalg.inv(samp), dtype)
-            control_costs = classic_control_cost(plan, controls - plan[:, :, None], temperature, nat_p, samp_p)
+            temporal = cfg.temporal_precision
+            if temporal is None:
+                samp_p = None if np.allclose(nat, samp) else jnp.asarray(np.linalg.inv(samp), dtype)
+                control_costs = classic_control_cost(plan, controls - plan[:, :, None], temperature, nat_p, samp_p)
+            else:
+                chol_inv = jnp.asarray(np.linalg.inv(np.linalg.cholesky(samp)), dtype)
+                control_costs = classic_control_cost(plan, controls - plan[:, :, None], temperature, nat_p, None,
+                                                     jnp.asarray(temporal, dtype), chol_inv)
             control_costs = jnp.where(jnp.isfinite(costs), control_costs, 0.0)
         else:
             control_costs = jnp.zeros_like(costs)
         total = costs + control_costs
         weights, eta, ok = normalized_weights(total, temperature)
-        new_plan = jnp.where(ok, jnp.einsum("tmk,k->tm", controls, weights), plan)
+        average = jnp.einsum("tmk,k->tm", controls, weights)
+        if cfg.plan_filter is not None:
+            lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
+            average = jnp.clip(cfg.plan_filter.apply(average), lo, hi)
+        ok = ok & jnp.all(jnp.isfinite(average))
+        weights = jnp.where(ok, weights, 0.0)
+        new_plan = jnp.where(ok, average, plan)
         next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
 
         sources = jnp.asarray(self._sources)
@@ -371,3 +450,42 @@ class Controller:
             plan=self._shift(new_plan), temperature=next_temperature, key=key, step=state.step + 1
         )
         return new_plan[0], next_state, info
+
+    # ------------------------------------------------------------------ eager fast path
+    def _packing_layout(self):
+        """Where each StepInfo field sits in the packed float / int buffers: name -> (buffer, offset, shape)."""
+        cfg = self.config
+        T, m, n, K, P = cfg.horizon, cfg.control_dim, cfg.state_dim, cfg.num_samples, len(self.source_names)
+        floats = [("costs", (K,)), ("control_costs", (K,)), ("weights", (K,)), ("eta", ()), ("temperature", ()),
+                  ("shares", (P,)), ("plan", (T, m))]
+        if cfg.plan_states:
+            floats.append(("planned_states", (T + 1, n)))
+        if cfg.record_samples:
+            floats += [("sampled_controls", (K, T, m)), ("sampled_states", (K, T + 1, n))]
+        ints = [("best_index", ()), ("sources", (K,)), ("fallback", ())]
+        layout = {}
+        for buffer, fields in ((0, floats), (1, ints)):
+            offset = 0
+            for name, shape in fields:
+                size = math.prod(shape)
+                layout[name] = (buffer, offset, offset + size, shape)
+                offset += size
+        return layout
+
+    def _step_packed(self, state, x, params):
+        _, next_state, info = self._step(state, x, params)
+        fields = info._asdict()
+        floats, ints = [], []
+        for name, (buffer, *_) in self._layout.items():
+            value = fields[name]
+            (floats if buffer == 0 else ints).append(jnp.ravel(value).astype(jnp.int32 if buffer else value.dtype))
+        return next_state, jnp.concatenate(floats), jnp.concatenate(ints)
+
+    def _unpack(self, next_state, floats, ints):
+        buffers = (np.asarray(floats), np.asarray(ints))
+        fields = dict.fromkeys(StepInfo._fields)
+        for name, (buffer, start, stop, shape) in self._layout.items():
+            fields[name] = buffers[buffer][start:stop].reshape(shape)
+        fields["fallback"] = fields["fallback"] != 0
+        info = StepInfo(**fields)
+        return info.plan[0], next_state, info

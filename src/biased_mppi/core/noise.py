@@ -5,11 +5,12 @@ Two generators, chosen by ``MPPIConfig.noise``:
 * ``"jax"``: ``jax.random.normal`` with the state's key (threefry by default). Exact JAX semantics;
   on the CPU it is the largest single cost of a controller step (~0.3 ms for 50k float32 normals).
 * ``"hash"`` (default): a counter-based generator. Two 32-bit seeds are drawn from the key with
-  ``jax.random.bits``; the i-th pair of uniforms is an integer hash (two rounds of a 32-bit
+  ``jax.random.bits``; the i-th pair of 32-bit words is an integer hash (rounds of a 32-bit
   xor-shift-multiply finaliser) of the counter i and the seeds, and Box-Muller turns each pair into
-  two normals using the vectorised ``numerics.sin``/``cos``. About 3x cheaper than threefry here;
-  24-bit uniforms, so the tails are exact out to ~5.8 sigma. Its moments, independence across
-  keys and normality are tested in ``tests/core/test_noise.py``.
+  two normals: radius sqrt(-2 log u1) from 24 bits, angle from the other word (2 bits of quadrant,
+  22 of offset, evaluated by the polynomials of ``numerics``). Several times cheaper than threefry
+  here; the tails are exact out to ~5.8 sigma. Its moments, independence across keys and normality
+  are tested in ``tests/core/test_numerics_noise.py``.
 
 Both take a key and return ``[*shape]`` float32 (cast by the caller); the same key gives the same
 noise.
@@ -32,6 +33,7 @@ NOISE_GENERATORS = ("hash", "jax")
 _M1 = np.uint32(0x7FEB352D)
 _M2 = np.uint32(0x846CA68B)
 _INV_2_24 = 1.0 / 16777216.0
+_INV_2_22 = 1.0 / 4194304.0
 
 
 def _mix32(x):
@@ -43,7 +45,7 @@ def _mix32(x):
 
 
 def _hash_normal(key, shape):
-    # Pairs of normals are split along the leading axis (rows [0, h) from cos, [h, 2h) from sin):
+    # Pairs of normals are split along the leading axis (rows [0, h) and [h, 2h) of each pair):
     # a leading-axis concatenate keeps the whole generator one vectorised loop; interleaving them
     # (stack + reshape) made XLA fall back to per-element index arithmetic, ~8x slower.
     lead = -(-shape[0] // 2)
@@ -52,11 +54,22 @@ def _hash_normal(key, shape):
     counter = jnp.arange(math.prod(half), dtype=jnp.uint32).reshape(half)
     a = _mix32(_mix32(counter ^ seeds[0]) + seeds[1])
     b = _mix32(a ^ seeds[1])
+    # The barrier keeps the integer hash and the floating-point transform in two loops: fused into
+    # one, XLA vectorised neither (measured: ~25% slower for 200k normals).
+    a, b = jax.lax.optimization_barrier((a, b))
     u1 = ((a >> 8).astype(jnp.float32) + 0.5) * _INV_2_24  # (0, 1)
-    u2 = (b >> 8).astype(jnp.float32) * _INV_2_24  # [0, 1)
     radius = jnp.sqrt(-2.0 * jnp.log(u1))
-    angle = (2.0 * np.pi) * u2 - np.pi
-    z = jnp.concatenate([radius * numerics.cos(angle), radius * numerics.sin(angle)], axis=0)
+    # The angle 2 pi u2 as a quadrant (the top two bits of b) and an offset r in [-pi/4, pi/4) (the
+    # next 22 bits): cos and sin of r need no range reduction and share r^2; the quadrant only swaps
+    # and negates them. Exactly the distribution of (cos, sin) of a uniform angle on 2^24 points.
+    r = ((b >> 8) & np.uint32(0x3FFFFF)).astype(jnp.float32) * _INV_2_22 - 0.5
+    r = r * (0.5 * np.pi)
+    c, s = numerics._cos_poly(r), numerics._sin_poly(r)
+    quadrant = b >> 30
+    swap = (quadrant & 1) == 1
+    first, second = jnp.where(swap, -s, c), jnp.where(swap, c, s)
+    sign = jnp.where(quadrant >= 2, -radius, radius)
+    z = jnp.concatenate([sign * first, sign * second], axis=0)
     return z if z.shape[0] == shape[0] else z[: shape[0]]
 
 

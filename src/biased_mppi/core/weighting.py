@@ -12,7 +12,15 @@ augmented by the control cost
 with u the plan the samples were drawn around and eps_t = v_t - u_t the perturbation *after*
 clipping. This is -lambda log(p(V) / q_s(V | U)) up to a constant, with p = N(0, Sigma) the base
 measure and q_s = N(U, Sigma_s) the sampling density; for Sigma_s = Sigma the last term vanishes and
-it is exactly the paper's expression. (pytorch_mppi keeps only lambda u' Sigma^-1 eps, jax-mppi uses
+it is exactly the paper's expression.
+
+Correlated samplers (``core.samplers``): when the noise has temporal covariance C_i per input
+(eps_t = L z_t, Sigma_s = L L', Cov(z_i) = C_i over the horizon), q_s is N(U, Cov) with that joint
+covariance, and the same -lambda log(p / q_s) becomes
+  (lambda / 2) [ sum_t (u_t' Sigma^-1 u_t + 2 u_t' Sigma^-1 eps_t + eps_t' Sigma^-1 eps_t)
+                 - sum_i zeta_i' C_i^-1 zeta_i ],      zeta_t = L^-1 eps_t,
+which is the formula above when every C_i = I. Samplers without a density on R^T (knots, Halton)
+are refused by the config for this weighting. (pytorch_mppi keeps only lambda u' Sigma^-1 eps, jax-mppi uses
 1/2 eps' Sigma^-1 eps without lambda, faran and the authors' code add nothing: see docs.)
 
 Degenerate costs: NaN counts as +inf. If some cost is -inf, the -inf samples share the weight
@@ -49,18 +57,25 @@ def normalized_weights(costs, temperature):
     return weights, eta, ok
 
 
-def classic_control_cost(plan, perturbations, temperature, natural_precision, sampling_precision):
+def classic_control_cost(plan, perturbations, temperature, natural_precision, sampling_precision,
+                         temporal_precision=None, sampling_chol_inverse=None):
     """The information-theoretic control cost [K] (see the module docstring).
 
     plan [T, m]; perturbations [T, m, K] (clipped sample minus plan); precisions [m, m] are
     Sigma^-1 and Sigma_s^-1; pass ``sampling_precision=None`` when Sigma_s = Sigma (the
     eps' (Sigma^-1 - Sigma_s^-1) eps term is then zero and skipped).
+    Correlated noise: ``temporal_precision`` [m, T, T] (C_i^-1) and ``sampling_chol_inverse`` [m, m]
+    (L^-1); ``sampling_precision`` is then ignored.
     """
     pu = plan @ natural_precision.T  # [T, m]: Sigma^-1 u_t
     quad_u = jnp.sum(plan * pu)  # sum_t u' Sigma^-1 u (the same for every sample)
     cross = jnp.einsum("tm,tmk->k", pu, perturbations)
     total = quad_u + 2.0 * cross
-    if sampling_precision is not None:
+    if temporal_precision is not None:
+        zeta = jnp.einsum("ij,tjk->tik", sampling_chol_inverse, perturbations)
+        total = total + jnp.einsum("tik,ij,tjk->k", perturbations, natural_precision, perturbations)
+        total = total - jnp.einsum("tik,its,sik->k", zeta, temporal_precision, zeta)
+    elif sampling_precision is not None:
         delta = natural_precision - sampling_precision
         total = total + jnp.einsum("tik,ij,tjk->k", perturbations, delta, perturbations)
     return 0.5 * temperature * total
