@@ -36,11 +36,28 @@ def test_bench_json(tmp_path):
     assert json.loads((tmp_path / "b.json").read_text())["rows"][0]["mode"] == "biased"
 
 
+def test_bench_json_prints_only_json_and_times_samplers(tmp_path):
+    # A real process: the JSON must be the whole of stdout (notes such as the thread warning go to stderr).
+    import os
+    import subprocess
+    import sys
+
+    exe = os.path.join(os.path.dirname(sys.executable), "biased-mppi")
+    out = subprocess.run([exe, "bench", "--samples", "16", "--samplers", "white,knots", "--modes", "classic,biased",
+                          "--warmup", "2", "--timed", "5", "--json"], capture_output=True, text=True, check=True)
+    data = json.loads(out.stdout)
+    modes = [r["mode"] for r in data["rows"]]
+    assert modes == ["classic", "biased", "biased+knots"]  # classic has no density for knot noise: skipped
+    assert data["pinned_cpu"] in os.sched_getaffinity(0) and all(r["cpu_per_wall"] > 0 for r in data["rows"])
+
+
 def test_bench_rejects_bad_samples():
     res = runner.invoke(app, ["bench", "--samples", "10,abc"])
     assert res.exit_code != 0 and "comma-separated integers" in flat(res.output)
     res = runner.invoke(app, ["bench", "--modes", "fancy"])
     assert res.exit_code != 0 and "unknown mode" in flat(res.output)
+    res = runner.invoke(app, ["bench", "--samplers", "pink"])
+    assert res.exit_code != 0 and "unknown sampler" in flat(res.output)
 
 
 def test_pendulum_campaign_end_to_end_and_resume(tmp_path):

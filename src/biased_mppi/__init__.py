@@ -17,8 +17,13 @@ from biased_mppi.core import (
     FixedTemperature,
     MPPIConfig,
     OpenLoop,
+    SavitzkyGolay,
     StepInfo,
+    coloured,
     constant,
+    halton_spline,
+    knots,
+    white,
 )
 from biased_mppi.loop import Episode, run_episode
 
@@ -26,5 +31,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Controller", "ControllerState", "StepInfo", "MPPIConfig", "EtaBand", "FixedTemperature",
-    "FeedbackPolicy", "OpenLoop", "constant", "Episode", "run_episode", "__version__",
+    "FeedbackPolicy", "OpenLoop", "constant", "white", "knots", "coloured", "halton_spline", "SavitzkyGolay",
+    "Episode", "run_episode", "__version__",
 ]

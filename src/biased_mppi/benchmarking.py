@@ -8,8 +8,13 @@ with the process CPU time (robust to other processes) and p10/p90.
 Modes timed:
   classic: MPPI with the classic weighting, no ancillary samples (what the peers run).
   biased:  Biased-MPPI with two closed-loop ancillary policies (energy pumping, LQR) inside the rollout.
+Samplers (``SAMPLERS``): white noise (the peers' setting) and knot noise (a knot every 5 steps, linear);
+the classic weighting refuses knots (no density), so knots are timed with the biased mode only.
 
-Set single-threaded XLA *before* JAX is imported (``single_thread_env``); the CLI does this.
+One thread: ``single_thread_env`` sets the XLA flags, which only act before JAX's CPU backend starts
+(importing JAX does not start it; the first computation does), and ``pin_to_one_core`` restricts the
+process to one core, so that any thread XLA starts anyway shares it (what the peer harness does with
+taskset, done from inside the process). Each row records the CPU/wall ratio as a check.
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ import time
 
 import numpy as np
 
-__all__ = ["single_thread_env", "time_controller", "run_benchmark", "peer_json"]
+__all__ = ["single_thread_env", "pin_to_one_core", "backend_started", "SAMPLERS", "time_controller",
+           "run_benchmark", "peer_json"]
 
 HORIZON = 50
 WARMUP = 30
@@ -32,6 +38,37 @@ def single_thread_env() -> None:
     os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+
+
+def backend_started() -> bool:
+    """Whether JAX's backend already runs (then the XLA flags set now are ignored)."""
+    import sys
+
+    if "jax" not in sys.modules:
+        return False
+    from jax._src import xla_bridge
+
+    return xla_bridge.backends_are_initialized()
+
+
+def pin_to_one_core(cpu: int | None = None) -> int | None:
+    """Restrict this process to one core (default: the lowest it may run on); returns it (None where the
+    platform cannot pin)."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    if cpu is None:
+        cpu = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpu})
+    return cpu
+
+
+def _sampler(name: str):
+    from biased_mppi.core.samplers import knots, white
+
+    return {"white": white(), "knots": knots(5)}[name]
+
+
+SAMPLERS = ("white", "knots")
 
 
 def _plant_step(x, u):
@@ -72,6 +109,7 @@ def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: 
     walls.sort()
     return {
         "median_ms": statistics.median(walls),
+        "cpu_per_wall": float(sum(cpus) / max(sum(walls), 1e-12)),
         "cpu_median_ms": statistics.median(cpus),
         "p10_ms": walls[int(0.1 * (len(walls) - 1))],
         "p90_ms": walls[int(0.9 * (len(walls) - 1))],
@@ -82,18 +120,23 @@ def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: 
 
 
 def run_benchmark(samples=(100, 1000, 4000), modes=("classic", "biased"), warmup=WARMUP, timed=TIMED,
-                  progress=None) -> list[dict]:
-    """One row per (mode, K)."""
+                  progress=None, samplers=("white",)) -> list[dict]:
+    """One row per (mode, sampler, K); the mode of a non-white row is tagged, e.g. ``biased+knots``.
+    The classic weighting has no density for knot noise: those combinations are skipped."""
     from biased_mppi.scenarios.gym_pendulum import make_controller
 
     rows = []
-    for mode in modes:
-        for k in samples:
-            ctrl = make_controller(mode, int(k), horizon=HORIZON)
-            row = {"mode": mode, "K": int(k), **time_controller(ctrl, warmup, timed)}
-            rows.append(row)
-            if progress is not None:
-                progress(row)
+    for sampler in samplers:
+        for mode in modes:
+            if mode == "classic" and sampler != "white":
+                continue
+            for k in samples:
+                ctrl = make_controller(mode, int(k), horizon=HORIZON, sampler=_sampler(sampler))
+                tag = mode if sampler == "white" else f"{mode}+{sampler}"
+                row = {"mode": tag, "sampler": sampler, "K": int(k), **time_controller(ctrl, warmup, timed)}
+                rows.append(row)
+                if progress is not None:
+                    progress(row)
     return rows
 
 

@@ -15,6 +15,8 @@ from rich.table import Table
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Biased-MPPI: sampling-based MPC in JAX.")
 console = Console()
 
+THROWN_BOX_SAMPLING = "halton-sg"  # the thrown-box command's --sampling; reproduce's is registry.THROWN_BOX_SAMPLING
+
 
 def _parse_ints(text: str, what: str) -> list[int]:
     try:
@@ -91,45 +93,59 @@ def demo(
 def bench(
     samples: str = typer.Option("100,1000,4000", help="Comma-separated K values."),
     modes: str = typer.Option("classic,biased", help="Comma-separated modes: classic, biased."),
+    samplers: str = typer.Option("white", help="Comma-separated samplers: white (the peers' setting), knots "
+                                               "(a knot every 5 steps; biased mode only)."),
     warmup: int = typer.Option(30, min=1, help="Untimed warm-up calls."),
     timed: int = typer.Option(50, min=5, help="Timed calls (median reported)."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    as_json: bool = typer.Option(False, "--json", help="Print only JSON on stdout (notes go to stderr)."),
     json_file: Path | None = typer.Option(None, help="Also write the peer-harness JSON to this file."),
-    cpu: int | None = typer.Option(None, help="Pin the process to this CPU core (Linux)."),
+    cpu: int | None = typer.Option(None, help="The core to run on (default: the lowest this process may use)."),
 ):
-    """Time one controller step on the peer benchmark's problem (T = 50, one thread, closed loop)."""
+    """Time one controller step on the peer benchmark's problem (T = 50, one thread on one core, closed loop)."""
+    import sys
+
     ks = _parse_ints(samples, "--samples")
     mode_list = [m.strip() for m in modes.split(",") if m.strip()]
     for m in mode_list:
         if m not in ("classic", "biased"):
             raise typer.BadParameter(f"unknown mode {m!r}; use classic and/or biased")
-    import sys
-
     from biased_mppi import benchmarking
 
-    if "jax" in sys.modules:
-        console.print("[yellow]JAX was imported before the benchmark: XLA may use several threads[/yellow]")
+    sampler_list = [s.strip() for s in samplers.split(",") if s.strip()]
+    for s in sampler_list:
+        if s not in benchmarking.SAMPLERS:
+            raise typer.BadParameter(f"unknown sampler {s!r}; use {', '.join(benchmarking.SAMPLERS)}")
+    notes = Console(stderr=True)
+    if benchmarking.backend_started():
+        notes.print("[yellow]JAX's backend started before the benchmark: its XLA thread flags may not apply "
+                    "(the process is still pinned to one core)[/yellow]")
     benchmarking.single_thread_env()
-    if cpu is not None and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {cpu})
+    affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    pinned = benchmarking.pin_to_one_core(cpu)
 
     def progress(row):
         if not as_json:
-            console.print(f"  {row['mode']:>8} K={row['K']:<6} {row['median_ms']:.3f} ms")
+            console.print(f"  {row['mode']:>14} K={row['K']:<6} {row['median_ms']:.3f} ms")
 
-    rows = benchmarking.run_benchmark(ks, mode_list, warmup, timed, progress)
+    try:
+        rows = benchmarking.run_benchmark(ks, mode_list, warmup, timed, progress, samplers=sampler_list)
+    finally:
+        if affinity is not None:
+            os.sched_setaffinity(0, affinity)  # the caller (a test runner, a notebook) keeps its cores
     report = benchmarking.peer_json(rows)
+    report["pinned_cpu"] = pinned
     if json_file is not None:
         json_file.parent.mkdir(parents=True, exist_ok=True)
         json_file.write_text(json.dumps(report, indent=1))
     if as_json:
-        print(json.dumps(report))
+        sys.stdout.write(json.dumps(report) + "\n")
         return
-    table = Table(title=f"controller step, T = 50, one thread (jax {report['jax']})")
-    for col in ("mode", "K", "median ms", "CPU ms", "p10-p90 ms", "closed-loop cost", "final |angle|"):
+    where = f"core {pinned}" if pinned is not None else "unpinned"
+    table = Table(title=f"controller step, T = 50, one thread on {where} (jax {report['jax']})")
+    for col in ("mode", "K", "median ms", "CPU/wall", "p10-p90 ms", "closed-loop cost", "final |angle|"):
         table.add_column(col, justify="right")
     for r in rows:
-        table.add_row(r["mode"], str(r["K"]), f"{r['median_ms']:.3f}", f"{r['cpu_median_ms']:.3f}",
+        table.add_row(r["mode"], str(r["K"]), f"{r['median_ms']:.3f}", f"{r['cpu_per_wall']:.2f}",
                       f"{r['p10_ms']:.3f}-{r['p90_ms']:.3f}", f"{r['closed_loop_cost']:.1f}", f"{r['final_abs_th']:.3f}")
     console.print(table)
 
@@ -217,17 +233,54 @@ def thrown_box(
     out: Path = typer.Option(Path("results/thrown-box"), help="Results folder (created; resumed if it exists)."),
     jobs: int = typer.Option(1, min=1, help="Worker processes (a run takes well under a second; one is plenty)."),
     frames: int = typer.Option(60, min=2, help="Frames per animation (GIF)."),
+    sampling: str = typer.Option(THROWN_BOX_SAMPLING, help="How both methods sample: halton-sg (the authors' "
+                                 "Halton-spline noise + Savitzky-Golay filter), white (white noise, no filter) or "
+                                 "knots (a knot every 5 steps, linear). Give each its own --out."),
 ):
     """The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per method."""
     ks = _parse_ints(samples, "--samples")
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     out = _out_dir(out)
-    rows = _run_campaign_cli("thrown-box", {}, method_list, ks, runs, out, jobs)
-    from biased_mppi.reports.thrown_box import render
-    from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+    from biased_mppi.scenarios.thrown_box import SAMPLING, ThrownBoxScenario
 
-    _render_and_show(lambda: render(out, rows, ThrownBoxScenario(), frames=frames), out,
+    if sampling not in SAMPLING:
+        raise typer.BadParameter(f"unknown --sampling {sampling!r}; choose from {list(SAMPLING)}")
+    options = {"sampling": sampling}
+    _refuse_other_settings(out, "thrown-box", options)
+    rows = _run_campaign_cli("thrown-box", options, method_list, ks, runs, out, jobs)
+    from biased_mppi.reports.thrown_box import render
+
+    _render_and_show(lambda: render(out, rows, ThrownBoxScenario(**options), frames=frames), out,
                      "the table, Fig. 8 and the animations")
+
+
+def _refuse_other_settings(out: Path, scenario_name: str, options: dict) -> None:
+    """Exit with one line if ``out`` holds runs of ``scenario_name`` made with other settings: the scenario
+    built from the results header's options describes its runs otherwise than the one asked for (so a
+    header without an option that has since been added, at its old default, still matches)."""
+    from biased_mppi.experiments.campaign import resolve_scenario
+
+    path = out / "results.jsonl"
+    if not (path.is_file() and path.stat().st_size > 0):
+        return
+    with open(path, "rb") as f:
+        first = f.readline().decode("utf-8", errors="replace")
+    try:
+        header = json.loads(first)
+    except json.JSONDecodeError:
+        return  # not a results file: the store says so
+    if not isinstance(header, dict) or header.get("experiment") != scenario_name:
+        return  # foreign, or another experiment's file: the store says so
+    held = header.get("options", {})
+    try:
+        old = resolve_scenario(scenario_name, held)
+    except (TypeError, ValueError):
+        old = None
+    new = resolve_scenario(scenario_name, options)
+    if old is None or any(old.describe(m, 1) != new.describe(m, 1) for m in new.methods):
+        console.print(f"[red]error:[/red] {escape(str(path))} holds runs made with options {escape(str(held))}, not "
+                      f"{escape(str(options))}; choose another --out")
+        raise typer.Exit(2)
 
 
 def _make_executor(kind: str, jobs: int | None, address: str | None):

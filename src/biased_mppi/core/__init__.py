@@ -1,12 +1,15 @@
-"""The controller core: configuration, proposals, weighting, temperature rules, noise."""
+"""The controller core: configuration, proposals, samplers, filters, weighting, temperature rules, noise."""
 
 from biased_mppi.core.config import MPPIConfig
 from biased_mppi.core.controller import Controller, ControllerState, StepInfo
+from biased_mppi.core.filters import SavitzkyGolay
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
+from biased_mppi.core.samplers import Sampler, coloured, halton_spline, knots, white
 from biased_mppi.core.temperature import EtaBand, FixedTemperature
 from biased_mppi.core.weighting import classic_control_cost, normalized_weights, sanitize_costs
 
 __all__ = [
     "MPPIConfig", "Controller", "ControllerState", "StepInfo", "FeedbackPolicy", "OpenLoop", "constant",
+    "Sampler", "white", "knots", "coloured", "halton_spline", "SavitzkyGolay",
     "EtaBand", "FixedTemperature", "classic_control_cost", "normalized_weights", "sanitize_costs",
 ]

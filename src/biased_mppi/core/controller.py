@@ -38,8 +38,9 @@ import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
+from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
-from biased_mppi.core.weighting import classic_control_cost, normalized_weights, sanitize_costs
+from biased_mppi.core.weighting import classic_control_cost_of_samples, normalized_weights, sanitize_costs
 
 __all__ = ["Controller", "ControllerState", "StepInfo"]
 
@@ -53,7 +54,8 @@ class ControllerState(NamedTuple):
 
     plan: [T, m] the shifted plan, mean of the next step's Gaussian samples.
     temperature: [] lambda for the next step.
-    key: PRNG key, split once per step.
+    key: PRNG key of the controller; step t's noise comes from (key, t) (``noise.step_key``), so the key
+      itself never changes.
     step: [] int32, number of steps taken.
     """
 
@@ -300,9 +302,12 @@ class Controller:
         return controls, (jnp.stack(finite) if finite else jnp.zeros((0,), bool))
 
     def _rollout(self, x, controls, params):
-        """Batched rollout. controls [T, m, K]. Returns (costs [K], used controls [T, m, K], states
-        [T, n, K] of x_1..x_T or None, finite [Jfb]: whether each feedback policy's inputs were all
-        finite; non-finite ones are replaced by 0 (clipped into the bounds) and the sample excluded)."""
+        """Batched rollout. controls [T, m, K] (feedback columns are placeholders). Returns (costs [K],
+        the feedback policies' inputs [T, m, Jfb] or None, states [T, n, K] of x_1..x_T or None,
+        finite [Jfb]: whether each feedback policy's inputs were all finite; non-finite ones are
+        replaced by 0 (clipped into the bounds) and the sample is excluded). The feedback inputs are
+        not written back into ``controls`` here: a copy of [T, m, K] costs more than the step's small
+        corrections for J columns."""
         cfg = self.config
         T, K = cfg.horizon, cfg.num_samples
         lo, hi = (jnp.asarray(b, controls.dtype) for b in cfg.bounds)
@@ -349,9 +354,7 @@ class Controller:
         )
         if self.terminal_cost is not None:
             cost = cost + jax.vmap(self.terminal_cost, in_axes=(1, None))(jnp.stack(final), params)
-        if feedback:
-            controls = controls.at[:, :, fb_index].set(fb_seq)
-        return cost, controls, states, fb_ok
+        return cost, fb_seq, states, fb_ok
 
     def _plan_rollout(self, x, plan, params):
         """The plan [T, m] rolled out from x: [T + 1, n] (rows carry, as in ``_rollout``)."""
@@ -385,14 +388,16 @@ class Controller:
         temperature = jnp.asarray(state.temperature, dtype)
         self._check_model(x, plan[0], params)
 
-        key, noise_key = jax.random.split(state.key)
+        noise_key = step_key(state.key, state.step)  # counter-based: the state's key never changes
         controls, open_ok = self._sample_controls(noise_key, plan, x, params)
-        costs, controls, states, fb_ok = self._rollout(x, controls, params)
+        costs, fb_seq, states, fb_ok = self._rollout(x, controls, params)
         costs = sanitize_costs(costs)
+        fb_index = np.asarray([i for i, a in enumerate(self.ancillary) if isinstance(a, FeedbackPolicy)], np.int32)
         if self.num_ancillary:
-            feedback = np.asarray([isinstance(a, FeedbackPolicy) for a in self.ancillary])
-            anc_ok = open_ok.at[np.flatnonzero(feedback)].set(fb_ok) if feedback.any() else open_ok
+            anc_ok = open_ok.at[fb_index].set(fb_ok) if fb_index.size else open_ok
             costs = costs.at[: self.num_ancillary].set(jnp.where(anc_ok, costs[: self.num_ancillary], jnp.inf))
+        lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
+        placeholder = jnp.clip(jnp.zeros_like(lo), lo, hi)  # what the feedback columns of ``controls`` hold
 
         if cfg.weighting == "classic":
             nat = cfg.natural_cov_matrix
@@ -401,19 +406,23 @@ class Controller:
             temporal = cfg.temporal_precision
             if temporal is None:
                 samp_p = None if np.allclose(nat, samp) else jnp.asarray(np.linalg.inv(samp), dtype)
-                control_costs = classic_control_cost(plan, controls - plan[:, :, None], temperature, nat_p, samp_p)
+                extra = ()
             else:
-                chol_inv = jnp.asarray(np.linalg.inv(np.linalg.cholesky(samp)), dtype)
-                control_costs = classic_control_cost(plan, controls - plan[:, :, None], temperature, nat_p, None,
-                                                     jnp.asarray(temporal, dtype), chol_inv)
+                samp_p = None
+                extra = (jnp.asarray(temporal, dtype), jnp.asarray(np.linalg.inv(np.linalg.cholesky(samp)), dtype))
+            control_costs = classic_control_cost_of_samples(plan, controls, temperature, nat_p, samp_p, *extra)
+            if fb_index.size:
+                fb_costs = classic_control_cost_of_samples(plan, fb_seq, temperature, nat_p, samp_p, *extra)
+                control_costs = control_costs.at[fb_index].set(fb_costs)
             control_costs = jnp.where(jnp.isfinite(costs), control_costs, 0.0)
         else:
             control_costs = jnp.zeros_like(costs)
         total = costs + control_costs
         weights, eta, ok = normalized_weights(total, temperature)
         average = jnp.einsum("tmk,k->tm", controls, weights)
+        if fb_index.size:  # the feedback columns' true inputs in place of their placeholders
+            average = average + jnp.einsum("tmj,j->tm", fb_seq - placeholder[None, :, None], weights[fb_index])
         if cfg.plan_filter is not None:
-            lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
             average = jnp.clip(cfg.plan_filter.apply(average), lo, hi)
         ok = ok & jnp.all(jnp.isfinite(average))
         weights = jnp.where(ok, weights, 0.0)
@@ -421,9 +430,12 @@ class Controller:
         next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
 
         sources = jnp.asarray(self._sources)
-        shares = jnp.zeros((len(self.source_names),), dtype).at[sources].add(weights)
+        leading = self.num_ancillary + int(cfg.include_plan)  # one sample each, then the Gaussian block
+        shares = jnp.concatenate([weights[:leading], jnp.sum(weights[leading:], keepdims=True)])
         planned = self._plan_rollout(x, new_plan, params) if cfg.plan_states else None
         if cfg.record_samples:
+            if fb_index.size:
+                controls = controls.at[:, :, fb_index].set(fb_seq)
             sampled_controls = jnp.transpose(controls, (2, 0, 1))
             sampled_states = jnp.concatenate(
                 [jnp.broadcast_to(x[None, :], (cfg.num_samples, 1, x.shape[0])), jnp.transpose(states, (2, 0, 1))],
@@ -447,7 +459,7 @@ class Controller:
             sampled_states=sampled_states,
         )
         next_state = ControllerState(
-            plan=self._shift(new_plan), temperature=next_temperature, key=key, step=state.step + 1
+            plan=self._shift(new_plan), temperature=next_temperature, key=state.key, step=state.step + 1
         )
         return new_plan[0], next_state, info
 

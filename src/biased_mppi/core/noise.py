@@ -4,8 +4,8 @@ Two generators, chosen by ``MPPIConfig.noise``:
 
 * ``"jax"``: ``jax.random.normal`` with the state's key (threefry by default). Exact JAX semantics;
   on the CPU it is the largest single cost of a controller step (~0.3 ms for 50k float32 normals).
-* ``"hash"`` (default): a counter-based generator. Two 32-bit seeds are drawn from the key with
-  ``jax.random.bits``; the i-th pair of 32-bit words is an integer hash (rounds of a 32-bit
+* ``"hash"`` (default): a counter-based generator. Two 32-bit seeds are hashed from the key's words
+  (no threefry round); the i-th pair of 32-bit words is an integer hash (rounds of a 32-bit
   xor-shift-multiply finaliser) of the counter i and the seeds, and Box-Muller turns each pair into
   two normals: radius sqrt(-2 log u1) from 24 bits, angle from the other word (2 bits of quadrant,
   22 of offset, evaluated by the polynomials of ``numerics``). Several times cheaper than threefry
@@ -26,7 +26,7 @@ import numpy as np
 
 from biased_mppi import numerics
 
-__all__ = ["standard_normal", "NOISE_GENERATORS"]
+__all__ = ["standard_normal", "step_key", "NOISE_GENERATORS"]
 
 NOISE_GENERATORS = ("hash", "jax")
 
@@ -44,13 +44,33 @@ def _mix32(x):
     return x ^ (x >> 16)
 
 
+def _key_words(key):
+    """The key's raw 32-bit words [w] (typed keys and legacy uint32 keys alike)."""
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return jax.random.key_data(key).reshape(-1)
+    return jnp.asarray(key, jnp.uint32).reshape(-1)
+
+
+def step_key(key, step):
+    """The key of control step ``step`` (int32 []) of a controller whose key is ``key``: a counter-based
+    derivation (an integer hash of the key's words and the step), so no threefry round runs per step;
+    the same (key, step) always gives the same key. Typed or legacy keys; the result has key's kind."""
+    words = _key_words(key)
+    salt = step.astype(jnp.uint32) * np.uint32(0x9E3779B9)
+    mixed = _mix32(_mix32(words ^ salt) + jnp.arange(words.shape[0], dtype=jnp.uint32) * np.uint32(0x85EBCA6B))
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return jax.random.wrap_key_data(mixed.reshape(jax.random.key_data(key).shape), impl=jax.random.key_impl(key))
+    return mixed.reshape(key.shape)
+
+
 def _hash_normal(key, shape):
     # Pairs of normals are split along the leading axis (rows [0, h) and [h, 2h) of each pair):
     # a leading-axis concatenate keeps the whole generator one vectorised loop; interleaving them
     # (stack + reshape) made XLA fall back to per-element index arithmetic, ~8x slower.
     lead = -(-shape[0] // 2)
     half = (lead, *shape[1:])
-    seeds = jax.random.bits(key, (2,), jnp.uint32)
+    words = _key_words(key)
+    seeds = _mix32(words[:2] ^ np.array([0x3C6EF372, 0xA54FF53A], np.uint32) ^ _mix32(words[-1:]))
     counter = jnp.arange(math.prod(half), dtype=jnp.uint32).reshape(half)
     a = _mix32(_mix32(counter ^ seeds[0]) + seeds[1])
     b = _mix32(a ^ seeds[1])

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["sanitize_costs", "normalized_weights", "classic_control_cost"]
+__all__ = ["sanitize_costs", "normalized_weights", "classic_control_cost", "classic_control_cost_of_samples"]
 
 
 def sanitize_costs(costs):
@@ -44,16 +44,17 @@ def normalized_weights(costs, temperature):
     """(weights [K], eta [], ok []) for costs [K] and a temperature lambda > 0.
 
     Softmax of -costs / lambda computed after subtracting the minimum, so the best sample has
-    unnormalised weight 1 and eta is in [1, K] whenever ok.
+    unnormalised weight 1 and eta is in [1, K] whenever ok. Two reductions (min, sum): at small K
+    every extra kernel is a visible share of the step.
     """
     costs = sanitize_costs(costs)
-    ok = jnp.any(costs < jnp.inf)
-    neg_inf = costs == -jnp.inf
-    shifted = jnp.where(jnp.any(neg_inf), jnp.where(neg_inf, 0.0, jnp.inf), costs - jnp.min(costs))
-    shifted = jnp.where(ok, shifted, jnp.inf)
-    unnormalised = jnp.exp(-shifted / temperature)
+    low = jnp.min(costs)
+    ok = low < jnp.inf
+    # -inf minimum: the -inf samples share the weight; +inf minimum: nothing is valid.
+    shifted = jnp.where(low == -jnp.inf, jnp.where(costs == -jnp.inf, 0.0, jnp.inf), costs - jnp.where(ok, low, 0.0))
+    unnormalised = jnp.where(ok, jnp.exp(-shifted / temperature), 0.0)
     eta = jnp.sum(unnormalised)
-    weights = jnp.where(ok, unnormalised / jnp.where(ok, eta, 1.0), 0.0)
+    weights = unnormalised / jnp.where(ok, eta, 1.0)
     return weights, eta, ok
 
 
@@ -70,6 +71,26 @@ def classic_control_cost(plan, perturbations, temperature, natural_precision, sa
     pu = plan @ natural_precision.T  # [T, m]: Sigma^-1 u_t
     quad_u = jnp.sum(plan * pu)  # sum_t u' Sigma^-1 u (the same for every sample)
     cross = jnp.einsum("tm,tmk->k", pu, perturbations)
+    return _classic_rest(quad_u, cross, perturbations, temperature, natural_precision, sampling_precision,
+                         temporal_precision, sampling_chol_inverse)
+
+
+def classic_control_cost_of_samples(plan, samples, temperature, natural_precision, sampling_precision,
+                                    temporal_precision=None, sampling_chol_inverse=None):
+    """``classic_control_cost`` from the clipped samples V [T, m, K] themselves (eps = V - U): the cross
+    term is sum_t u_t' Sigma^-1 v_t - u' Sigma^-1 u, one pass over V with no [T, m, K] difference
+    formed (the quadratic terms, when present, still form it)."""
+    pu = plan @ natural_precision.T
+    quad_u = jnp.sum(plan * pu)
+    cross = jnp.einsum("tm,tmk->k", pu, samples) - quad_u
+    needs_eps = temporal_precision is not None or sampling_precision is not None
+    eps = samples - plan[:, :, None] if needs_eps else None
+    return _classic_rest(quad_u, cross, eps, temperature, natural_precision, sampling_precision,
+                         temporal_precision, sampling_chol_inverse)
+
+
+def _classic_rest(quad_u, cross, perturbations, temperature, natural_precision, sampling_precision,
+                  temporal_precision, sampling_chol_inverse):
     total = quad_u + 2.0 * cross
     if temporal_precision is not None:
         zeta = jnp.einsum("ij,tjk->tik", sampling_chol_inverse, perturbations)

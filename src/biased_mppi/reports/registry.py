@@ -109,6 +109,11 @@ def _compare_pendulum(rows):
 
 
 # ---------------------------------------------------------------------- thrown box
+# The sampling both methods use in a reproduction (ThrownBoxScenario.sampling; see docs/thrown-box.md for
+# why). The same as the thrown-box command's --sampling default (cli.THROWN_BOX_SAMPLING).
+THROWN_BOX_SAMPLING = "halton-sg"
+
+
 def _render_thrown_box(out, rows, options, replay=True, frames=60, **_):
     from biased_mppi.reports.thrown_box import render
     from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
@@ -117,6 +122,8 @@ def _render_thrown_box(out, rows, options, replay=True, frames=60, **_):
 
 
 def _compare_thrown_box(rows):
+    from biased_mppi.reports.thrown_box import sampling_of
+
     parts = []
     for k in sorted({r["K"] for r in rows}):
         cells = []
@@ -125,7 +132,7 @@ def _compare_thrown_box(rows):
             if g:
                 cells.append(f"{m} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
         parts.append(f"K = {k}: collisions " + ", ".join(cells))
-    return "Ours: " + "; ".join(parts) + "."
+    return f"Ours (sampling {', '.join(sorted(sampling_of(rows)))}): " + "; ".join(parts) + "."
 
 
 # ---------------------------------------------------------------------- crossing
@@ -221,9 +228,9 @@ EXPERIMENTS: dict[str, Experiment] = {
     "thrown-box": Experiment(
         name="thrown-box", methods=("biased", "classic"),
         presets={
-            "tiny": Preset(1, (16,), {"num_steps": 40}, {"frames": 4}),
-            "quick": Preset(10, (300,), {}, {"frames": 40}),
-            "full": Preset(10, (300,), {}, {"frames": 60}),
+            "tiny": Preset(1, (16,), {"num_steps": 40, "sampling": THROWN_BOX_SAMPLING}, {"frames": 4}),
+            "quick": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 40}),
+            "full": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 60}),
         },
         render=_render_thrown_box, compare=_compare_thrown_box, local_jobs=1,
         figures=(("fig8.png", "Top 50 sampled trajectories when the box lands, per method (the paper's Fig. 8)."),

@@ -1,5 +1,8 @@
 """Render the thrown-box experiment's folder: table.md, fig8.png, run_<method>.gif.
 
+The title and the first note name the sampling both methods ran with (``ThrownBoxScenario.sampling``);
+rows of another sampling than the scenario's are refused (one folder, one sampling).
+
 table.md: collisions per method and K ("n/N", beside the paper's 6/10 for MPPI and 0/10 for
 Biased-MPPI, with a one-sided Fisher exact test), then median [IQR] of the clearance and the time to
 the goal and the rates (``experiments.stats.markdown_table``).
@@ -27,9 +30,15 @@ from biased_mppi.scenarios.thrown_box import (
     box_state, clearances,
 )
 
-__all__ = ["render", "collision_table", "choose_seed", "replay", "save_replay", "load_replay"]
+__all__ = ["render", "collision_table", "sampling_of", "choose_seed", "replay", "save_replay", "load_replay"]
 
 PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
+SAMPLING_TEXT = {
+    "white": "white noise redrawn every step, no plan filter",
+    "halton-sg": "the authors' Halton-spline noise, computed once and reused at every step, and a Savitzky-Golay "
+                 "filter on every new plan (their Jackal example's setting)",
+    "knots": "white noise at a knot every 5 steps, linearly interpolated, no plan filter",
+}
 METHOD_ORDER = ("biased", "classic")
 
 
@@ -70,6 +79,11 @@ def collision_table(rows: list[dict]) -> str:
             tests.append(f"K = {k}: one-sided Fisher exact test, H1: Biased-MPPI collides less often than MPPI: "
                          f"p = {p:.2g}")
     return "\n".join(lines + ([""] + tests if tests else []))
+
+
+def sampling_of(rows: list[dict]) -> set[str]:
+    """The sampling presets the rows were run with (rows from before the option existed: white)."""
+    return {(r.get("config") or {}).get("sampling", "white") for r in rows}
 
 
 def choose_seed(rows: list[dict]) -> int:
@@ -145,9 +159,16 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
 
     out = Path(out)
     scenario = scenario or ThrownBoxScenario()
+    ran = sampling_of(rows)
+    if ran - {scenario.sampling}:
+        raise ValueError(f"the rows were run with sampling {sorted(ran)}, the scenario samples with "
+                         f"{scenario.sampling!r}: one folder, one sampling")
     written = {}
+    sampler, plan_filter = scenario.sampler_and_filter()
     header = (
-        "# Thrown box (paper Sec. VI), simulated unicycle\n\n"
+        f"# Thrown box (paper Sec. VI), simulated unicycle: sampling {scenario.sampling}\n\n"
+        f"Both methods sample with `{scenario.sampling}`: {SAMPLING_TEXT.get(scenario.sampling, '')} "
+        f"(`{sampler!r}`, plan filter `{plan_filter!r}`).\n\n"
         f"Collision: the robot disc (radius {ROBOT_RADIUS} m) overlaps the true box (radius {BOX_RADIUS} m). "
         f"The cost penalises being within {BOX_RADIUS + COST_MARGIN:.1f} m of the *predicted* box "
         "(constant velocity from the current estimate). Time to goal: within 0.2 m of the goal. The paper's "

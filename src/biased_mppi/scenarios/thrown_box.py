@@ -33,6 +33,18 @@ Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the pape
   biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence).
   classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
 
+Sampling (``sampling``, one of ``SAMPLING``; both methods always get the same sampler and filter):
+  "white":     white noise N(0, Sigma_s) redrawn every step, no plan filter (the scenario's default:
+               what every run before the option existed used, so a results folder without the option
+               is a white-noise folder);
+  "halton-sg": the authors' setting in their Jackal example: their Halton-spline noise computed once
+               and reused at every step (``samplers.halton_spline(reuse=True)``) and a Savitzky-Golay
+               filter (window 9, order 2) on every new plan;
+  "knots":     N(0, 1) at a knot every 5 steps, linearly interpolated (``samplers.knots(5)``), no filter.
+The ``thrown-box`` command and ``reproduce`` name the sampling explicitly (their default is chosen in
+docs/thrown-box.md); ``describe()`` records it with the sampler's and filter's repr, and the CLI
+refuses to resume a results folder made with another sampling.
+
 Metrics per run:
   collision:     the robot disc overlapped the true box at some instant (checked on 10 sub-steps per
                  control period: both move along straight segments in between);
@@ -56,11 +68,13 @@ import numpy as np
 
 from biased_mppi.core import Controller, EtaBand, MPPIConfig, constant
 from biased_mppi.core.controller import ControllerState
+from biased_mppi.core.filters import SavitzkyGolay
+from biased_mppi.core.samplers import halton_spline, knots, white
 from biased_mppi.models import unicycle
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
            "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",
-           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS"]
+           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING", "sampling_setup"]
 
 X0 = np.array([-5.0, 0.0, 0.0])
 GOAL = np.array([2.7, 0.0])
@@ -76,6 +90,8 @@ START_DX = (-0.5, 0.5)  # m
 START_Y = (1.5, 2.5)  # m
 THROW_SPEED = (1.5, 3.0)  # m/s
 LANDING_TIME = (2.2, 2.9)  # s
+
+SAMPLING = ("white", "halton-sg", "knots")  # the presets of ThrownBoxScenario.sampling
 
 METRICS = ("min_clearance", "time_to_goal")
 RATE_METRICS = ("collision", "reached")
@@ -157,6 +173,17 @@ def clearances(states: np.ndarray, throw: Throw, substeps: int = SUBSTEPS):
     return times, gaps
 
 
+def sampling_setup(sampling: str):
+    """(sampler, plan_filter) of a sampling preset (module docstring); ValueError for an unknown name."""
+    if sampling == "white":
+        return white(), None
+    if sampling == "halton-sg":
+        return halton_spline(reuse=True), SavitzkyGolay(window=9, order=2)
+    if sampling == "knots":
+        return knots(5, kind="linear"), None
+    raise ValueError(f"unknown sampling {sampling!r} for the thrown box; choose from {list(SAMPLING)}")
+
+
 class EpisodeRecord(NamedTuple):
     """One closed-loop run of N steps.
 
@@ -187,10 +214,21 @@ class ThrownBoxScenario:
     eta_min: float = 5.0
     eta_max: float = 10.0
     temperature: float = 0.1
+    sampling: str = "white"  # a preset of SAMPLING, shared by both methods
     name: str = "thrown-box"
     methods: tuple[str, ...] = ("biased", "classic")
+    _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # built once (an unknown preset fails here, before anything compiles); the controllers and
+        # describe() use these very objects
+        object.__setattr__(self, "_setup", sampling_setup(self.sampling))
 
     # ------------------------------------------------------------------ recipes
+    def sampler_and_filter(self):
+        """The (sampler, plan_filter) both methods' controllers get (``sampling_setup(self.sampling)``)."""
+        return self._setup
+
     def uses_samples(self, method: str) -> bool:
         return method in self.methods
 
@@ -198,10 +236,12 @@ class ThrownBoxScenario:
         return (constant(jnp.zeros(2), name="braking"),)
 
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
+        sampler, plan_filter = self.sampler_and_filter()
+        settings = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
         cfg = MPPIConfig(
             horizon=self.horizon, num_samples=num_samples, state_dim=3, control_dim=2,
             noise_cov=self.noise_cov, lower=unicycle.LOWER, upper=unicycle.UPPER, temperature=self.temperature,
-            temperature_rule=EtaBand(self.eta_min, self.eta_max), **overrides,
+            temperature_rule=EtaBand(self.eta_min, self.eta_max), **settings,
         )
         if method == "biased":
             return Controller(cfg, unicycle.dynamics, running_cost, ancillary=self.ancillary())
@@ -210,6 +250,7 @@ class ThrownBoxScenario:
         raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
 
     def describe(self, method: str, num_samples: int | None) -> dict:
+        sampler, plan_filter = self.sampler_and_filter()
         return {
             "num_steps": self.num_steps, "dt": unicycle.DT, "x0": X0.tolist(), "goal": GOAL.tolist(),
             "v_max": unicycle.V_MAX, "w_max": unicycle.W_MAX, "box_radius": BOX_RADIUS,
@@ -219,6 +260,8 @@ class ThrownBoxScenario:
             "horizon": self.horizon, "K": num_samples, "noise_cov": self.noise_cov,
             "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
             "ancillary": ["braking"] if method == "biased" else [],
+            "sampling": self.sampling, "sampler": repr(sampler),
+            "plan_filter": None if plan_filter is None else repr(plan_filter),
         }
 
     # ------------------------------------------------------------------ episodes
