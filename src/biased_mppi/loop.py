@@ -81,7 +81,8 @@ def run_in_chunks(chunk: Callable, carry, x0, num_steps: int, chunk_steps: int, 
     ``num_steps`` steps have run.
 
     Returns (states [N + 1, n], outputs with every entry concatenated over the chunks and cut to N
-    steps (None stays None)), N = min(steps run, num_steps)."""
+    steps (None stays None; a NamedTuple of outputs comes back as the same NamedTuple)),
+    N = min(steps run, num_steps)."""
     parts, states = [], [np.asarray(x0)[None]]
     done = 0
     while done < num_steps:
@@ -93,6 +94,8 @@ def run_in_chunks(chunk: Callable, carry, x0, num_steps: int, chunk_steps: int, 
         if finished(np.concatenate(states)):
             break
     n = min(done, num_steps)
-    outputs = tuple(None if parts[0][i] is None else np.concatenate([p[i] for p in parts])[:n]
-                    for i in range(len(parts[0])))
+    outputs = [None if parts[0][i] is None else np.concatenate([p[i] for p in parts])[:n]
+               for i in range(len(parts[0]))]
+    kind = type(parts[0])
+    outputs = kind(*outputs) if hasattr(kind, "_fields") else tuple(outputs)  # a NamedTuple stays one
     return np.concatenate(states)[: n + 1], outputs

@@ -11,7 +11,8 @@ import shapely
 from biased_mppi.ancillary import vessels
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import canal
-from biased_mppi.scenarios.canal import CanalScenario, give_way_violations, hull_corners, wall_hits
+from biased_mppi.scenarios.canal import CanalScenario, give_way_violations, wall_hits
+from biased_mppi.scenarios.vessel_base import hull_corners
 
 SCENARIO = CanalScenario()
 

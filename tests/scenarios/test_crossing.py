@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from biased_mppi.scenarios import crossing, ia_mppi
-from biased_mppi.scenarios.crossing import CrossingScenario, hulls_overlap
+from biased_mppi.scenarios.crossing import CrossingScenario
+from biased_mppi.scenarios.vessel_base import hulls_overlap
 
 PI = np.pi
 

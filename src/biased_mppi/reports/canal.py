@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
-from biased_mppi.scenarios.canal import METRICS, RATE_METRICS, CanalScenario, vessel_hits, wall_hits
+from biased_mppi.scenarios.canal import METRICS, RATE_METRICS, CanalScenario, wall_hits
+from biased_mppi.scenarios.vessel_base import vessel_hits
 
 __all__ = ["render", "table_two", "paired_rows", "predictor_table", "choose_seed", "replay", "PAPER_TABLE_II"]
 

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
-from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario, hulls_overlap
+from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
+from biased_mppi.scenarios.vessel_base import hulls_overlap
 
 __all__ = ["render", "table_one", "choose_seed", "replay", "PAPER_TABLE_I"]
 

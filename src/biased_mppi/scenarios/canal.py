@@ -77,9 +77,10 @@ from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import CanalMap, load_canal, local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.crossing import _interpolate, hulls_overlap, path_length
+from biased_mppi.scenarios.vessel_base import (finite_prefix, hull_corners, interpolate_poses, min_pair_distance,
+                                               path_length, poses, time_chunk, vessel_hits)
 
-__all__ = ["CanalScenario", "CanalLayout", "CanalRecord", "hull_corners", "wall_hits", "vessel_hits",
+__all__ = ["CanalScenario", "CanalLayout", "CanalRecord", "wall_hits",
            "give_way_violations", "NUM_AGENTS", "BRANCHES", "SLOTS", "ARRIVAL_RADIUS", "LOOKAHEAD",
            "WALL_CLEARANCE", "METRICS", "RATE_METRICS", "TYPICAL_STEPS", "PATH_POINTS"]
 
@@ -116,6 +117,20 @@ class CanalLayout(NamedTuple):
     branches: list
 
 
+class _ChunkOutputs(NamedTuple):
+    """What one closed-loop step of ``chunk_fn`` returns (stacked over the chunk's steps)."""
+
+    states: jax.Array
+    controls: jax.Array
+    local_goals: jax.Array
+    planned_states: jax.Array | None
+    predicted: jax.Array | None
+    priority: jax.Array
+    shares: jax.Array
+    eta: jax.Array
+    fallback: jax.Array
+
+
 class CanalRecord(NamedTuple):
     """One closed-loop run of N steps, A vessels, horizon T.
 
@@ -138,27 +153,17 @@ class CanalRecord(NamedTuple):
 
 
 # ---------------------------------------------------------------------- geometry of the metrics
-def hull_corners(poses: np.ndarray, length: float = roboat.LENGTH, width: float = roboat.WIDTH) -> np.ndarray:
-    """[..., 3] poses -> [..., 5, 2] closed rectangles (hull outlines)."""
-    poses = np.asarray(poses, np.float64)
-    c, s = np.cos(poses[..., 2]), np.sin(poses[..., 2])
-    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]], np.float64) * [length / 2, width / 2]
-    x = poses[..., None, 0] + c[..., None] * local[:, 0] - s[..., None] * local[:, 1]
-    y = poses[..., None, 1] + s[..., None] * local[:, 0] + c[..., None] * local[:, 1]
-    return np.stack([x, y], -1)
-
-
-def wall_hits(canal: CanalMap, poses: np.ndarray) -> np.ndarray:
+def wall_hits(canal: CanalMap, pose: np.ndarray) -> np.ndarray:
     """[L, A] bool: the hull at each pose [L, A, 3] intersects land (exact, shapely). Only hulls
     whose centre is within the half diagonal (plus the distance field's error) of land are tested."""
-    poses = np.asarray(poses, np.float64)
-    hits = np.zeros(poses.shape[:2], bool)
-    centres = poses[..., :2].reshape(-1, 2)
-    sdf = np.asarray(canal.distance_field(jnp.asarray(centres, jnp.float32))).reshape(poses.shape[:2])
+    pose = np.asarray(pose, np.float64)
+    hits = np.zeros(pose.shape[:2], bool)
+    centres = pose[..., :2].reshape(-1, 2)
+    sdf = np.asarray(canal.distance_field(jnp.asarray(centres, jnp.float32))).reshape(pose.shape[:2])
     near = sdf < 0.5 * math.hypot(roboat.LENGTH, roboat.WIDTH) + 0.2
     if near.any():
         land = _prepared_land(canal)
-        polygons = shapely.polygons(hull_corners(poses[near]))
+        polygons = shapely.polygons(hull_corners(pose[near]))
         hits[near] = shapely.intersects(land, polygons)
     return hits
 
@@ -168,24 +173,6 @@ def _prepared_land(canal: CanalMap):
     land = canal.land
     shapely.prepare(land)
     return land
-
-
-def vessel_hits(poses: np.ndarray) -> np.ndarray:
-    """[L] bool: some two hulls overlap at each instant (poses [L, A, 3])."""
-    a = poses.shape[1]
-    out = np.zeros(poses.shape[0], bool)
-    for i in range(a):
-        for j in range(i + 1, a):
-            out |= hulls_overlap(poses[:, i], poses[:, j])
-    return out
-
-
-def _min_pair_distance(poses: np.ndarray) -> float:
-    p = poses[..., :2]
-    d = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)
-    a = poses.shape[1]
-    d[:, np.arange(a), np.arange(a)] = np.inf
-    return float(d.min())
 
 
 def give_way_violations(states: np.ndarray, priority: np.ndarray, ahead: float = AHEAD) -> np.ndarray:
@@ -352,8 +339,8 @@ class CanalScenario:
             u, cstates, infos, _ = ia_mppi.plan_all(ctrl, cstates, x, goals, priority=held, predicted=predicted)
             x_next = dyn(x, u, None)
             history = jnp.concatenate([history[1:], x_next[None]])
-            out = (x_next, u, goals, infos.planned_states if record_plans else None,
-                   predicted if record_plans else None, held, infos.shares, infos.eta, infos.fallback)
+            out = _ChunkOutputs(x_next, u, goals, infos.planned_states if record_plans else None,
+                                predicted if record_plans else None, held, infos.shares, infos.eta, infos.fallback)
             return (cstates, x_next, held, history), out
 
         def run(carry, paths):
@@ -388,27 +375,19 @@ class CanalScenario:
             def finished(states):
                 return self._finished(states[-recent:], states, layout.goals)
 
-            states, cat = run_in_chunks(chunk, carry, layout.start, self.num_steps, self.chunk, finished,
+            states, out = run_in_chunks(chunk, carry, layout.start, self.num_steps, self.chunk, finished,
                                         jnp.asarray(layout.paths))
-            record = CanalRecord(states=states, controls=cat[1], local_goals=cat[2], planned_states=cat[3],
-                                 predicted=cat[4], priority=cat[5], shares=cat[6], eta=cat[7], fallback=cat[8])
+            record = CanalRecord(**{**out._asdict(), "states": states})
             return record, layout
 
         return ctrl, run
 
     def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> float:
         """Wall seconds of one closed-loop step (all four planners), timed after compiling."""
-        import time
-
         ctrl = self.controller(method, num_samples)
         fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl, method)
         layout = self.layout(0)
-        carry = self.initial_carry(ctrl, method, 0, layout)
-        paths = jnp.asarray(layout.paths)
-        jax.block_until_ready(fn(carry, paths))
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(carry, paths))
-        return (time.perf_counter() - t0) / steps
+        return time_chunk(fn, (self.initial_carry(ctrl, method, 0, layout), jnp.asarray(layout.paths)), steps)
 
     def make_runner(self, method: str, num_samples: int | None):
         _, run = self.episode_fn(method, num_samples)
@@ -421,20 +400,15 @@ class CanalScenario:
         return runner
 
     # ------------------------------------------------------------------ metrics
-    @staticmethod
-    def _poses(states: np.ndarray) -> np.ndarray:
-        s = np.asarray(states, np.float64).reshape(len(states), -1, roboat.STATE_DIM)
-        return s[:, :, :3]
-
     def _finished(self, recent: np.ndarray, states: np.ndarray, goals: np.ndarray) -> bool:
         """All vessels arrived (over the whole record), or a collision among the ``recent`` states."""
-        poses = self._poses(states)
-        if not np.all(np.isfinite(poses)):
+        pose = poses(states)
+        if not np.all(np.isfinite(pose)):
             return True
-        dist = np.linalg.norm(poses[:, :, :2] - goals[None], axis=2)
+        dist = np.linalg.norm(pose[:, :, :2] - goals[None], axis=2)
         if np.all((dist < ARRIVAL_RADIUS).any(axis=0)):
             return True
-        fine = _interpolate(self._poses(recent), SUBSTEPS)
+        fine = interpolate_poses(poses(recent), SUBSTEPS)
         return bool(vessel_hits(fine).any() or wall_hits(self.canal, fine).any())
 
     def metrics(self, states: np.ndarray, goals: np.ndarray, fallbacks: int = 0) -> dict:
@@ -442,26 +416,24 @@ class CanalScenario:
         states = np.asarray(states, np.float64)
         goals = np.asarray(goals, np.float64)
         n = len(states) - 1
-        poses = self._poses(states)
-        finite = bool(np.all(np.isfinite(poses)))
-        if not finite:
-            last = int(np.argmax(~np.isfinite(poses).all(axis=(1, 2))))
-            poses, states = poses[:max(last, 1)], states[:max(last, 1)]
-        fine = _interpolate(poses, SUBSTEPS)
+        pose = poses(states)
+        finite, keep = finite_prefix(pose)
+        pose, states = pose[:keep], states[:keep]
+        fine = interpolate_poses(pose, SUBSTEPS)
         vessel_collision = bool(vessel_hits(fine).any())
         wall_collision = bool(wall_hits(self.canal, fine).any())
         collision = (not finite) or vessel_collision or wall_collision
-        dist_goal = np.linalg.norm(poses[:, :, :2] - goals[None], axis=2)  # [N + 1, A]
+        dist_goal = np.linalg.norm(pose[:, :, :2] - goals[None], axis=2)  # [N + 1, A]
         reached = (dist_goal < ARRIVAL_RADIUS).any(axis=0)
         arrived = bool(reached.all())
         if arrived:
             first = np.argmax(dist_goal < ARRIVAL_RADIUS, axis=0)
             time_to_arrival = float(first.max() * roboat.DT)
-            distance = float(np.mean([path_length(poses[: first[a] + 1, a, :2]) for a in range(poses.shape[1])]))
+            distance = float(np.mean([path_length(pose[: first[a] + 1, a, :2]) for a in range(pose.shape[1])]))
         else:
             time_to_arrival = distance = math.nan
         head_on, give_way = self._rules(states)
-        centres = jnp.asarray(poses[..., :2].reshape(-1, 2), jnp.float32)
+        centres = jnp.asarray(pose[..., :2].reshape(-1, 2), jnp.float32)
         return {
             "success": bool(arrived and not collision),
             "deadlock": bool(not arrived and not collision and n >= self.num_steps),
@@ -475,7 +447,7 @@ class CanalScenario:
             "arrived_count": int(reached.sum()),
             "time_to_arrival": time_to_arrival,
             "distance_travelled": distance,
-            "min_distance": _min_pair_distance(fine),
+            "min_distance": min_pair_distance(fine),
             "min_wall_clearance": float(np.asarray(self.canal.distance_field(centres)).min()),
             "fallbacks": int(fallbacks),
             "steps": int(n),

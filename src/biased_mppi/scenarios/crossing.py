@@ -60,8 +60,10 @@ from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
+from biased_mppi.scenarios.vessel_base import (finite_prefix, hulls_overlap, interpolate_poses, path_length, poses,
+                                               time_chunk)
 
-__all__ = ["CrossingScenario", "CrossingRecord", "hulls_overlap", "crossing_events", "path_length",
+__all__ = ["CrossingScenario", "CrossingRecord", "crossing_events",
            "GOALS", "NOMINAL_STARTS", "GIVE_WAY", "STAND_ON", "ARRIVAL_RADIUS", "AHEAD", "SUBSTEPS",
            "METRICS", "RATE_METRICS", "NUM_AGENTS", "TYPICAL_STEPS"]
 
@@ -82,6 +84,19 @@ TYPICAL_STEPS = 220  # a typical episode's length (for duration estimates)
 
 METRICS = ("time_to_arrival", "distance_travelled", "min_distance")
 RATE_METRICS = ("collision", "rule_violation", "success")
+
+
+class _ChunkOutputs(NamedTuple):
+    """What one closed-loop step of ``chunk_fn`` returns (stacked over the chunk's steps)."""
+
+    states: jax.Array
+    controls: jax.Array
+    planned_states: jax.Array | None
+    estimated_goals: jax.Array
+    priority: jax.Array
+    shares: jax.Array
+    eta: jax.Array
+    fallback: jax.Array
 
 
 class CrossingRecord(NamedTuple):
@@ -106,37 +121,6 @@ class CrossingRecord(NamedTuple):
 
 
 # ---------------------------------------------------------------------- geometry of the metrics
-def _interpolate(states: np.ndarray, substeps: int) -> np.ndarray:
-    """[N + 1, A, 3] poses -> [N * substeps + 1, A, 3], linear in x, y and psi."""
-    n = states.shape[0] - 1
-    frac = (np.arange(substeps) / substeps)[None, :, None, None]
-    mid = states[:-1, None] + frac * (states[1:, None] - states[:-1, None])
-    return np.concatenate([mid.reshape(n * substeps, *states.shape[1:]), states[-1:]])
-
-
-def hulls_overlap(pose_a: np.ndarray, pose_b: np.ndarray, length: float = roboat.LENGTH,
-                  width: float = roboat.WIDTH) -> np.ndarray:
-    """Whether two rectangular hulls overlap (separating-axis test). pose_*: [..., 3] (x, y, psi)."""
-    pose_a, pose_b = np.asarray(pose_a, np.float64), np.asarray(pose_b, np.float64)
-    d = pose_b[..., :2] - pose_a[..., :2]
-    axes = []
-    for pose in (pose_a, pose_b):
-        c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
-        axes.append((np.stack([c, s], -1), np.stack([-s, c], -1)))
-    (fa, la), (fb, lb) = axes
-    separated = np.zeros(d.shape[:-1], bool)
-    for n in (fa, la, fb, lb):
-        def radius(f, l):
-            return 0.5 * length * np.abs(np.sum(f * n, -1)) + 0.5 * width * np.abs(np.sum(l * n, -1))
-        separated |= np.abs(np.sum(d * n, -1)) > radius(fa, la) + radius(fb, lb)
-    return ~separated
-
-
-def path_length(positions: np.ndarray) -> float:
-    """Length of a polyline [L, 2]."""
-    return float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
-
-
 def crossing_events(positions: np.ndarray, crosser: int, owner: int, track_start: np.ndarray, track_end: np.ndarray):
     """When vessel ``crosser`` crosses ``owner``'s track (the line track_start -> track_end).
 
@@ -228,8 +212,8 @@ class CrossingScenario:
             held = ia_mppi.hold_right_of_way(held, x)
             u, cstates, infos, params = ia_mppi.plan_all(ctrl, cstates, x, goals, priority=held)
             x_next = dyn(x, u, None)
-            out = (x_next, u, infos.planned_states if record_plans else None, params.goals, held,
-                   infos.shares, infos.eta, infos.fallback)
+            out = _ChunkOutputs(x_next, u, infos.planned_states if record_plans else None, params.goals, held,
+                                infos.shares, infos.eta, infos.fallback)
             return (cstates, x_next, held), out
 
         def run(carry):
@@ -248,27 +232,20 @@ class CrossingScenario:
             cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, 1 + a)))(jnp.arange(NUM_AGENTS))
             x = jnp.asarray(self.start(seed))
             carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
-            states, cat = run_in_chunks(chunk, carry, x, self.num_steps, self.chunk, self._finished)
-            return CrossingRecord(states=states, controls=cat[1], planned_states=cat[2], estimated_goals=cat[3],
-                                  priority=cat[4], shares=cat[5], eta=cat[6], fallback=cat[7])
+            states, out = run_in_chunks(chunk, carry, x, self.num_steps, self.chunk, self._finished)
+            return CrossingRecord(**{**out._asdict(), "states": states})
 
         return ctrl, run
 
     def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> float:
         """Wall seconds of one closed-loop step (both planners), timed over ``steps`` steps after
         compiling (for the CLI's duration estimate)."""
-        import time
-
         ctrl = self.controller(method, num_samples)
         fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl)
         key = jax.random.key(0)
         cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, a)))(jnp.arange(NUM_AGENTS))
         x = jnp.asarray(self.start(0))
-        carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
-        jax.block_until_ready(fn(carry))
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(carry))
-        return (time.perf_counter() - t0) / steps
+        return time_chunk(fn, ((cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype)),), steps)
 
     def make_runner(self, method: str, num_samples: int | None):
         _, run = self.episode_fn(method, num_samples)
@@ -280,47 +257,40 @@ class CrossingScenario:
         return runner
 
     # ------------------------------------------------------------------ metrics
-    @staticmethod
-    def _poses(states: np.ndarray) -> np.ndarray:
-        s = np.asarray(states, np.float64).reshape(len(states), NUM_AGENTS, roboat.STATE_DIM)
-        return s[:, :, :3]
-
     def _finished(self, states: np.ndarray) -> bool:
-        poses = self._poses(states)
-        dist = np.linalg.norm(poses[:, :, :2] - GOALS[None], axis=2)
+        pose = poses(states)
+        dist = np.linalg.norm(pose[:, :, :2] - GOALS[None], axis=2)
         if np.all((dist < ARRIVAL_RADIUS).any(axis=0)):
             return True
-        if not np.all(np.isfinite(poses)):
+        if not np.all(np.isfinite(pose)):
             return True
-        return bool(hulls_overlap(poses[:, 0], poses[:, 1]).any())
+        return bool(hulls_overlap(pose[:, 0], pose[:, 1]).any())
 
     def metrics(self, states: np.ndarray, fallbacks: int = 0) -> dict:
         """The run's metrics (module docstring) from joint states [N + 1, A*6]."""
         states = np.asarray(states, np.float64)
         n = len(states) - 1
-        poses = self._poses(states)
-        finite = bool(np.all(np.isfinite(poses)))
-        if not finite:
-            last = int(np.argmax(~np.isfinite(poses).all(axis=(1, 2))))
-            poses = poses[:max(last, 1)]
-        fine = _interpolate(poses, SUBSTEPS)
+        pose = poses(states)
+        finite, keep = finite_prefix(pose)
+        pose = pose[:keep]
+        fine = interpolate_poses(pose, SUBSTEPS)
         collision = (not finite) or bool(hulls_overlap(fine[:, 0], fine[:, 1]).any())
         min_distance = float(np.linalg.norm(fine[:, 0, :2] - fine[:, 1, :2], axis=1).min())
 
-        starts = poses[0, :, :2]
+        starts = pose[0, :, :2]
         gw = crossing_events(fine[:, :, :2], GIVE_WAY, STAND_ON, starts[STAND_ON], GOALS[STAND_ON])
         so = crossing_events(fine[:, :, :2], STAND_ON, GIVE_WAY, starts[GIVE_WAY], GOALS[GIVE_WAY])
         give_way_violation = any(-AHEAD < gap < 0.0 for _, gap, _ in gw)
         first_gw = gw[0][0] if gw else math.inf
         first_so = so[0][0] if so else math.inf
-        head_on = self._head_on(states[: len(poses)])
-        dist_goal = np.linalg.norm(poses[:, :, :2] - GOALS[None], axis=2)  # [N + 1, A]
+        head_on = self._head_on(states[:keep])
+        dist_goal = np.linalg.norm(pose[:, :, :2] - GOALS[None], axis=2)  # [N + 1, A]
         reached = (dist_goal < ARRIVAL_RADIUS).any(axis=0)
         arrived = bool(reached.all())
         if arrived:
             first = np.argmax(dist_goal < ARRIVAL_RADIUS, axis=0)  # [A]
             time_to_arrival = float(first.max() * roboat.DT)
-            distance = float(np.mean([path_length(poses[: first[a] + 1, a, :2]) for a in range(NUM_AGENTS)]))
+            distance = float(np.mean([path_length(pose[: first[a] + 1, a, :2]) for a in range(NUM_AGENTS)]))
         else:
             time_to_arrival = distance = math.nan
         return {
