@@ -15,7 +15,9 @@ from rich.table import Table
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Biased-MPPI: sampling-based MPC in JAX.")
 console = Console()
 
-THROWN_BOX_SAMPLING = "halton-sg"  # the thrown-box command's --sampling; reproduce's is registry.THROWN_BOX_SAMPLING
+# The thrown-box command's --sampling default; reproduce's is registry.THROWN_BOX_SAMPLING (the same; see
+# docs/thrown-box.md for why white).
+THROWN_BOX_SAMPLING = "white"
 
 
 def _parse_ints(text: str, what: str) -> list[int]:
@@ -233,9 +235,10 @@ def thrown_box(
     out: Path = typer.Option(Path("results/thrown-box"), help="Results folder (created; resumed if it exists)."),
     jobs: int = typer.Option(1, min=1, help="Worker processes (a run takes well under a second; one is plenty)."),
     frames: int = typer.Option(60, min=2, help="Frames per animation (GIF)."),
-    sampling: str = typer.Option(THROWN_BOX_SAMPLING, help="How both methods sample: halton-sg (the authors' "
-                                 "Halton-spline noise + Savitzky-Golay filter), white (white noise, no filter) or "
-                                 "knots (a knot every 5 steps, linear). Give each its own --out."),
+    sampling: str = typer.Option(THROWN_BOX_SAMPLING, help="How both methods sample: white (white noise, no "
+                                 "filter), halton-sg (the authors' Halton-spline noise + Savitzky-Golay filter), "
+                                 "halton (without the filter) or knots (a knot every 5 steps, linear). Give each "
+                                 "its own --out (docs/thrown-box.md)."),
 ):
     """The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per method."""
     ks = _parse_ints(samples, "--samples")
@@ -255,10 +258,9 @@ def thrown_box(
 
 
 def _refuse_other_settings(out: Path, scenario_name: str, options: dict) -> None:
-    """Exit with one line if ``out`` holds runs of ``scenario_name`` made with other settings: the scenario
-    built from the results header's options describes its runs otherwise than the one asked for (so a
-    header without an option that has since been added, at its old default, still matches)."""
-    from biased_mppi.experiments.campaign import resolve_scenario
+    """Exit with one line if ``out`` holds runs of ``scenario_name`` made with other options (the results
+    header's; an option at its default equals one left out: ``campaign.same_options``)."""
+    from biased_mppi.experiments.campaign import same_options
 
     path = out / "results.jsonl"
     if not (path.is_file() and path.stat().st_size > 0):
@@ -272,12 +274,7 @@ def _refuse_other_settings(out: Path, scenario_name: str, options: dict) -> None
     if not isinstance(header, dict) or header.get("experiment") != scenario_name:
         return  # foreign, or another experiment's file: the store says so
     held = header.get("options", {})
-    try:
-        old = resolve_scenario(scenario_name, held)
-    except (TypeError, ValueError):
-        old = None
-    new = resolve_scenario(scenario_name, options)
-    if old is None or any(old.describe(m, 1) != new.describe(m, 1) for m in new.methods):
+    if not same_options(scenario_name, held, options):
         console.print(f"[red]error:[/red] {escape(str(path))} holds runs made with options {escape(str(held))}, not "
                       f"{escape(str(options))}; choose another --out")
         raise typer.Exit(2)

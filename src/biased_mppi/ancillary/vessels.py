@@ -26,6 +26,12 @@ controller (paper-notes Sec. 3.3 [S]). Joint state x [A*6] and input [A*4] as in
                  r_ref = clip(K_HEADING * wrap(bearing(q_{t+LEAD} - p) - psi), +-R_MAX)
                          (0 when q_{t+LEAD} is within 0.5 m: the prediction has stopped),
                tracked by the H-infinity controller.
+
+Per-vessel versions for the two-stage planner (``core.multiagent``): ``agent_go_slow``,
+``agent_go_fast``, ``agent_braking``, ``agent_go_to_goal``, ``agent_track_prediction`` (and
+``agent_ancillaries``, the paper's four) are the same controllers for one vessel: they act on that
+vessel's state s [6] alone, output its thrusts [4], and read their vessel's row of the params
+(``params.goals[agent]``, ``params.predicted[agent]``); a tracker keeps one H-infinity state [5].
 """
 
 from __future__ import annotations
@@ -36,13 +42,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi import numerics
-from biased_mppi.ancillary.hinf import velocity_tracking_policy
+from biased_mppi.ancillary.hinf import HinfTracker, synthesize, tracker_update, velocity_tracking_policy
+from biased_mppi.core.multiagent import AgentFeedbackPolicy, AgentOpenLoop, agent_constant
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
 from biased_mppi.models import roboat
 
 __all__ = ["go_slow", "go_fast", "braking", "go_to_goal", "goal_reference", "vessel_ancillaries", "track_prediction",
            "prediction_reference", "GO_SLOW_THRUST", "GO_FAST_THRUST", "V_GOAL", "K_HEADING", "R_MAX", "SLOW_RADIUS",
-           "K_POSITION", "LEAD", "V_MAX_TRACK"]
+           "K_POSITION", "LEAD", "V_MAX_TRACK", "agent_go_slow", "agent_go_fast", "agent_braking", "agent_go_to_goal",
+           "agent_track_prediction", "agent_ancillaries", "agent_velocity_tracking"]
 
 GO_SLOW_THRUST = 1.5  # N per surge thruster
 GO_FAST_THRUST = 6.0  # N per surge thruster
@@ -144,3 +152,70 @@ def track_prediction(num_agents: int, predicted_of: Callable | None = None) -> F
         return prediction_reference(x, t, jnp.asarray(predicted_of(params), x.dtype))
 
     return velocity_tracking_policy(reference, int(num_agents), "learned")
+
+
+# ------------------------------------------------------------------ per vessel (two-stage planner)
+def agent_go_slow(thrust: float = GO_SLOW_THRUST) -> AgentOpenLoop:
+    """One vessel: constant small forward thrust."""
+    return agent_constant(jnp.asarray(_surge(1, thrust)), name="go_slow")
+
+
+def agent_go_fast(thrust: float = GO_FAST_THRUST) -> AgentOpenLoop:
+    """One vessel: constant large forward thrust."""
+    return agent_constant(jnp.asarray(_surge(1, thrust)), name="go_fast")
+
+
+def agent_velocity_tracking(reference: Callable, name: str, tracker: HinfTracker | None = None) -> AgentFeedbackPolicy:
+    """One vessel tracking ``reference(s [6], t, agent, params) -> nu_ref [3]`` with its own H-infinity
+    controller (state [nk], zero at the plan's start); returns thrusts [4]."""
+    tracker = tracker or synthesize()
+
+    def init(s0, agent, params):
+        del agent, params
+        return jnp.zeros((tracker.order,), s0.dtype)
+
+    def policy(s, t, agent, params, xc):
+        error = jnp.asarray(reference(s, t, agent, params), s.dtype) - s[3:]
+        return tracker_update(tracker, xc, error)
+
+    return AgentFeedbackPolicy(policy=policy, name=name, init=init)
+
+
+def agent_braking() -> AgentFeedbackPolicy:
+    """One vessel: track nu_ref = 0."""
+
+    def reference(s, t, agent, params):
+        del t, agent, params
+        return jnp.zeros((3,), s.dtype)
+
+    return agent_velocity_tracking(reference, "braking")
+
+
+def agent_go_to_goal(goals_of: Callable | None = None) -> AgentFeedbackPolicy:
+    """One vessel: towards its goal ``goals_of(params)[agent]`` (default ``params.goals``), re-aimed at every
+    horizon step."""
+    goals_of = goals_of or (lambda params: params.goals)
+
+    def reference(s, t, agent, params):
+        del t
+        goal = jnp.asarray(goals_of(params), s.dtype)[agent]
+        return goal_reference(s, goal[None])[0]
+
+    return agent_velocity_tracking(reference, "go_to_goal")
+
+
+def agent_track_prediction(predicted_of: Callable | None = None) -> AgentFeedbackPolicy:
+    """One vessel: track its learned predicted trajectory ``predicted_of(params)[agent]`` [T + 1, 2]
+    (default ``params.predicted``)."""
+    predicted_of = predicted_of or (lambda params: params.predicted)
+
+    def reference(s, t, agent, params):
+        predicted = jnp.asarray(predicted_of(params), s.dtype)[agent]
+        return prediction_reference(s, t, predicted[None])[0]
+
+    return agent_velocity_tracking(reference, "learned")
+
+
+def agent_ancillaries(goals_of: Callable | None = None) -> tuple:
+    """The paper's four for one vessel each: (go_slow, go_fast, braking, go_to_goal)."""
+    return (agent_go_slow(), agent_go_fast(), agent_braking(), agent_go_to_goal(goals_of))

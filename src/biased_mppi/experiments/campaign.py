@@ -13,7 +13,9 @@ finished ones.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import json
 import os
 import resource
 import time
@@ -22,7 +24,8 @@ from typing import Any, NamedTuple, Protocol
 
 from biased_mppi.experiments.store import ResultsStore, run_key
 
-__all__ = ["Scenario", "RunSpec", "grid", "run_campaign", "resolve_scenario", "SCENARIOS", "CampaignInterrupted"]
+__all__ = ["Scenario", "RunSpec", "grid", "run_campaign", "resolve_scenario", "same_options", "SCENARIOS",
+           "CampaignInterrupted"]
 
 SCENARIOS = {
     "pendulum": "biased_mppi.scenarios.qube:QubeScenario",
@@ -63,6 +66,34 @@ def resolve_scenario(name: str, options: dict | None = None) -> Scenario:
         raise ValueError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}")
     module, attr = target.split(":", 1)
     return getattr(importlib.import_module(module), attr)(**(options or {}))
+
+
+def same_options(name: str, held: dict | None, asked: dict | None) -> bool:
+    """Whether two option dicts of scenario ``name`` (as a results header holds them: JSON values) ask for
+    the same settings. An option given at its default equals one left out, so a header written before an
+    option existed ({}) matches that option at its default, and {"sampling": "knots"} does not."""
+    def canonical(options):
+        return json.loads(json.dumps(options or {}))
+
+    held, asked = canonical(held), canonical(asked)
+    target = SCENARIOS.get(name, name)
+    if held == asked or ":" not in target:
+        return held == asked
+    module, attr = target.split(":", 1)
+    factory = getattr(importlib.import_module(module), attr)
+    defaults = {}
+    if dataclasses.is_dataclass(factory):
+        for f in dataclasses.fields(factory):
+            if f.init and f.default is not dataclasses.MISSING:
+                try:
+                    defaults[f.name] = canonical({"v": f.default})["v"]
+                except TypeError:  # not a JSON value: never given in a header
+                    pass
+
+    def explicit(options):
+        return {k: v for k, v in options.items() if not (k in defaults and defaults[k] == v)}
+
+    return explicit(held) == explicit(asked)
 
 
 def grid(scenario: Scenario, methods: Sequence[str], samples: Sequence[int], seeds: Iterable[int]) -> list[RunSpec]:

@@ -21,12 +21,12 @@ reused (delete it to choose and replay a run again).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
+from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
 from biased_mppi.scenarios.canal import METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.scenarios.vessel_base import vessel_hits
 
@@ -43,7 +43,6 @@ PAPER_TABLE_II = {
 METHOD_ORDER = ("classic", "biased")
 TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
 REPLAY_ARRAYS = ("states", "plans", "predicted", "goals", "paths")
-REPLAY_FILE = "replay.npz"
 COLUMNS = ("success", "deadlock", "collision", "rule_violation")
 
 
@@ -148,46 +147,13 @@ def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) ->
                 shares=dict(zip(ctrl.source_names, np.asarray(rec.shares, float).mean(axis=(0, 1)).round(4).tolist())))
 
 
-def _save_replays(path: Path, runs: list[dict]) -> None:
-    arrays, meta = {}, []
-    for i, r in enumerate(runs):
-        for name in REPLAY_ARRAYS:
-            if r[name] is not None:  # plans and predictions in float16 (~5 cm at 100 m): small files, same figures
-                arrays[f"{i}_{name}"] = np.asarray(r[name], np.float16 if name in ("plans", "predicted") else None)
-        meta.append({k: r.get(k) for k in ("method", "seed", "K", "metrics", "collision_step", "shares")})
-    arrays["meta"] = np.asarray(json.dumps(meta))
-    np.savez_compressed(path, **arrays)
-
-
-def _load_replays(path: Path) -> list[dict]:
-    with np.load(path) as data:
-        meta = json.loads(str(data["meta"]))
-        runs = []
-        for i, m in enumerate(meta):
-            r = dict(m)
-            for name in REPLAY_ARRAYS:
-                key = f"{i}_{name}"
-                r[name] = data[key].astype(np.float32) if key in data else None
-            runs.append(r)
-    return runs
-
-
 def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay_runs: bool):
-    """(the runs the figures show, whether they were replayed now): those saved in REPLAY_FILE when
-    they cover the same methods, else, if ``replay_runs``, the ``choose_seed`` run of every method at
-    the largest K replayed and saved; else (None, False)."""
+    """The runs the figures show (``reports.replay``): the ``choose_seed`` run of every method at the
+    largest K."""
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
-    cache = out / REPLAY_FILE
-    if cache.exists():
-        runs = _load_replays(cache)
-        if [r["method"] for r in runs] == methods:
-            return runs, False
-    if not (replay_runs and methods):
-        return None, False
-    seed, k = choose_seed(rows), max(r["K"] for r in rows)
-    runs = [replay(scenario, m, k, seed) for m in methods]
-    _save_replays(cache, runs)
-    return runs, True
+    seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
+    return replayed_runs(out, methods, lambda m: replay(scenario, m, k, seed), REPLAY_ARRAYS,
+                         half=("plans", "predicted"), replay_runs=replay_runs)
 
 
 def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay_runs: bool = True,

@@ -9,7 +9,8 @@ collisions / violations) and the campaign's median [IQR] summary.
 
 crossing.png and the GIFs replay one seed with both methods at the largest K in the results: the
 lowest seed where IA-MPPI collides or breaks a rule and Biased-IA-MPPI does neither, else the
-lowest seed where IA-MPPI does, else the first. The figure shows three instants per method: when the
+lowest seed where IA-MPPI does, else the first. The replayed records are saved in replay.npz
+(``reports.replay``), so ``biased-mppi report`` redraws the figures without simulating. The figure shows three instants per method: when the
 right-of-way rule first applies, the closest approach, and 3 s later; each with both vessels' hulls,
 trails, own plans (solid), their predictions of the other (dashed), the true local goals (circles)
 and the estimated goals (dots).
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
+from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
 from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
 from biased_mppi.scenarios.vessel_base import hulls_overlap
 
@@ -37,6 +39,7 @@ PAPER_TABLE_I = {
     2000: {"classic": (7, 15, 11.10, 4.101, 19.72, 5.038), "biased": (0, 0, 10.68, 1.245, 17.27, 1.716)},
 }
 METHOD_ORDER = ("classic", "biased")
+REPLAY_ARRAYS = ("states", "planned", "estimated_goals")
 TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
 
 
@@ -135,11 +138,14 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     (out / "table.md").write_text(header + table_one(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
-    if not (replay_runs and methods):
+    seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
+    runs, replayed = replayed_runs(out, methods, lambda m: replay(scenario, m, k, seed), REPLAY_ARRAYS,
+                                   half=("planned",), replay_runs=replay_runs)
+    if runs is None:
         return written
-    seed = choose_seed(rows)
-    k = max(r["K"] for r in rows)
-    runs = [replay(scenario, m, k, seed) for m in methods]
+    seed, k = runs[0]["seed"], runs[0]["K"]
+    if replayed:
+        written["replay"] = out / REPLAY_FILE
     crossing_figure(out / "crossing.png", runs, GOALS,
                     title=f"Crossing, seed {seed}, K = {k}: vessel 0 (orange) must give way to vessel 1 (blue).\n"
                           "Solid: a vessel's own plan; dashed: its prediction of the other; circles: true local goals; "

@@ -109,9 +109,9 @@ def _compare_pendulum(rows):
 
 
 # ---------------------------------------------------------------------- thrown box
-# The sampling both methods use in a reproduction (ThrownBoxScenario.sampling; see docs/thrown-box.md for
-# why). The same as the thrown-box command's --sampling default (cli.THROWN_BOX_SAMPLING).
-THROWN_BOX_SAMPLING = "halton-sg"
+# The sampling both methods use in a reproduction (ThrownBoxScenario.sampling; docs/thrown-box.md says why
+# white). The same as the thrown-box command's --sampling default (cli.THROWN_BOX_SAMPLING).
+THROWN_BOX_SAMPLING = "white"
 
 
 def _render_thrown_box(out, rows, options, replay=True, frames=60, **_):

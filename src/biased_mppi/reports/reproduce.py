@@ -22,7 +22,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from biased_mppi.experiments.campaign import RunSpec, grid, resolve_scenario, run_campaign
+from biased_mppi.experiments.campaign import RunSpec, grid, resolve_scenario, run_campaign, same_options
 from biased_mppi.experiments.executors import Executor, LocalExecutor
 from biased_mppi.experiments.store import FORMAT, ResultsError, ResultsStore, run_key
 from biased_mppi.reports.html import markdown_to_html
@@ -143,7 +143,7 @@ def plan(out: Path, preset: str = "quick") -> list[PlanItem]:
         path = folder / RESULTS
         if path.is_file() and path.stat().st_size > 0:
             options = _read_header(path).get("options", {})
-            if options != json.loads(json.dumps(p.options)):
+            if not same_options(experiment.name, options, p.options):  # an option at its default = left out
                 raise ReproductionError(
                     f"{path} holds runs made with options {options}; the {preset} preset uses {p.options}: "
                     "choose another --out")

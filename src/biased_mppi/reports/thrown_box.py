@@ -37,6 +37,7 @@ SAMPLING_TEXT = {
     "white": "white noise redrawn every step, no plan filter",
     "halton-sg": "the authors' Halton-spline noise, computed once and reused at every step, and a Savitzky-Golay "
                  "filter on every new plan (their Jackal example's setting)",
+    "halton": "the authors' Halton-spline noise, computed once and reused at every step, no plan filter",
     "knots": "white noise at a knot every 5 steps, linearly interpolated, no plan filter",
 }
 METHOD_ORDER = ("biased", "classic")

@@ -77,6 +77,7 @@ from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import CanalMap, load_canal, local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
+from biased_mppi.scenarios.sampling import describe_sampling, sampling_preset
 from biased_mppi.scenarios.vessel_base import (finite_prefix, hull_corners, interpolate_poses, min_pair_distance,
                                                path_length, poses, time_chunk, vessel_hits)
 
@@ -205,6 +206,7 @@ class CanalScenario:
     lookahead: float = LOOKAHEAD
     learned: bool = True
     chunk: int = CHUNK
+    sampling: str = "white"  # a preset of ``scenarios.sampling``, the same for both methods
     map_name: str = "herengracht_standin"
     name: str = "canal"
     methods: tuple[str, ...] = ("biased", "classic")
@@ -293,6 +295,8 @@ class CanalScenario:
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
         if method not in self.methods:
             raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
+        sampler, plan_filter = sampling_preset(self.sampling)
+        overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
         return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
                                        obstacle=self.obstacle(), model=self.model, **overrides)
@@ -301,7 +305,7 @@ class CanalScenario:
         return {
             "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, "horizon": self.horizon,
             "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)), "temperature0": self.temperature,
-            "eta": [self.eta_min, self.eta_max], "weighting": "biased", "sampling": "single joint stage",
+            "eta": [self.eta_min, self.eta_max], "weighting": "biased", "sampling": "single joint stage", "noise": describe_sampling(self.sampling),
             "ancillary": [a.name for a in self.ancillary(method)], "lookahead": self.lookahead,
             "slots": SLOTS, "lateral": LATERAL, "wall_clearance": WALL_CLEARANCE, "arrival_radius": ARRIVAL_RADIUS,
             "weights": ia_mppi.CostWeights()._asdict(), "geometry": ia_mppi.RuleGeometry()._asdict(),

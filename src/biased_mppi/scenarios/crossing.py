@@ -60,6 +60,7 @@ from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
+from biased_mppi.scenarios.sampling import describe_sampling, sampling_preset
 from biased_mppi.scenarios.vessel_base import (finite_prefix, hulls_overlap, interpolate_poses, path_length, poses,
                                                time_chunk)
 
@@ -153,6 +154,7 @@ class CrossingScenario:
     temperature: float = 10.0
     coriolis: bool = False
     chunk: int = CHUNK
+    sampling: str = "white"  # a preset of ``scenarios.sampling``, the same for both methods
     name: str = "crossing"
     methods: tuple[str, ...] = ("biased", "classic")
 
@@ -173,6 +175,8 @@ class CrossingScenario:
         if method not in self.methods:
             raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
         anc = self.ancillary() if method == "biased" else ()
+        sampler, plan_filter = sampling_preset(self.sampling)
+        overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
         return ia_mppi.make_controller(NUM_AGENTS, num_samples, anc, horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
                                        model=self.model, **overrides)
@@ -183,7 +187,7 @@ class CrossingScenario:
             "jitter": {"along": START_ALONG, "lateral": START_LATERAL, "heading": START_HEADING},
             "horizon": self.horizon, "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)),
             "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
-            "sampling": "single joint stage",
+            "sampling": "single joint stage", "noise": describe_sampling(self.sampling),
             "ancillary": [a.name for a in self.ancillary()] if method == "biased" else [],
             "weights": ia_mppi.CostWeights()._asdict(), "geometry": ia_mppi.RuleGeometry()._asdict(),
             "coriolis": self.coriolis, "arrival_radius": ARRIVAL_RADIUS, "hull": [roboat.LENGTH, roboat.WIDTH],

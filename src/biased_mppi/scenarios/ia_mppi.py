@@ -7,10 +7,17 @@ applies only its own first input. What it knows of the others is their observed 
 their goals are estimated with constant velocity (``estimate_goals``). All planners are one
 ``Controller`` evaluated with different ``PlannerParams`` (``plan_all`` vmaps over the ego vessel).
 
-Sampling scheme: a **single joint stage**: the K samples are joint input sequences [T, A*4]
-(Gaussian around the previous joint plan, Sigma_s per vessel, plus one joint sample per ancillary
-controller), rolled out jointly and charged with the full joint cost below. The IA-MPPI paper's two
-stages (per-agent rollouts, discard map collisions, combine survivors) are not implemented.
+Sampling schemes (``make_controller(..., sampling=...)``):
+  "joint" (default): a **single joint stage**: the K samples are joint input sequences [T, A*4]
+    (Gaussian around the previous joint plan, Sigma_s per vessel, plus one joint sample per ancillary
+    controller), rolled out jointly and charged with the full joint cost below (a ``Controller``).
+  "two-stage": the IA-MPPI paper's two stages (``core.multiagent.TwoStageController``): every vessel's
+    K samples rolled out alone and charged the per-vessel terms (``VESSEL_TERMS``, ``vessel_cost``);
+    a vessel's sample is discarded when its obstacle (land) term fires, i.e. obstacle(p) >= 1 (its
+    weighted cost reaches the obstacle weight) at some step (``land_discard``); K joint samples are
+    recombined from the survivors and charged the interaction terms (``INTERACTION_TERMS``,
+    ``interaction_cost``). Ancillary controllers are the per-vessel ones (``ancillary.vessels.
+    agent_ancillaries``). The joint cost of a sample is the same sum of terms in both schemes.
 
 Cost (``running_cost``) on every predicted joint state, a sum of named, weighted terms
 (``CostWeights``; unweighted values from ``cost_terms``). Per vessel i (position p, heading psi,
@@ -75,19 +82,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi import numerics
-from biased_mppi.core import Controller, EtaBand, MPPIConfig
+from biased_mppi.core import Controller, EtaBand, MPPIConfig, TwoStageController
 from biased_mppi.models import roboat
 
 __all__ = [
     "CostWeights", "RuleGeometry", "PlannerParams", "TERMS", "split", "estimate_goals", "right_of_way",
     "head_on_flags", "hold_right_of_way", "cost_terms", "running_cost", "noise_cov", "make_controller", "planner_params", "plan_all",
-    "V_CRUISE", "SLOW_RADIUS",
+    "V_CRUISE", "SLOW_RADIUS", "VESSEL_TERMS", "INTERACTION_TERMS", "vessel_terms", "interaction_terms", "vessel_cost",
+    "interaction_cost", "land_discard", "SAMPLING",
 ]
 
 V_CRUISE = 1.8  # m/s
 SLOW_RADIUS = 3.0  # m, the speed reference ramps down to 0 inside it
 TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "collision", "head_on", "give_way",
          "stand_on", "obstacle")
+VESSEL_TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "obstacle")  # one vessel's own
+INTERACTION_TERMS = ("collision", "head_on", "give_way", "stand_on")  # between vessels (the rules)
 
 
 class CostWeights(NamedTuple):
@@ -209,29 +219,28 @@ def head_on_flags(si: _Vessel, sj: _Vessel, geometry: RuleGeometry = RuleGeometr
     return in_cone & opposite & moving & (dist2 < geometry.head_on_range**2)
 
 
-def cost_terms(x, params: PlannerParams, num_agents: int, geometry: RuleGeometry = RuleGeometry(),
-               obstacle: Callable | None = None) -> dict:
-    """The unweighted terms (``TERMS``) on one joint state x [A*6], summed over vessels / pairs."""
-    vessels = split(x, num_agents)
-    goals = params.goals
-    dtype = x.dtype
-    zero = jnp.zeros((), dtype)
-    t = {name: zero for name in TERMS}
-    for i, s in enumerate(vessels):
-        gx, gy = goals[i, 0] - s.x, goals[i, 1] - s.y
-        dist = jnp.sqrt(gx**2 + gy**2 + 1e-12)
-        speed2 = s.u**2 + s.v**2
-        v_ref = V_CRUISE * jnp.minimum(1.0, dist / SLOW_RADIUS)
-        cos_err = (s.cos * gx + s.sin * gy) / dist
-        t["goal"] = t["goal"] + dist
-        t["backward"] = t["backward"] + jnp.maximum(-s.u, 0.0)
-        t["velocity"] = t["velocity"] + speed2
-        t["yaw_rate"] = t["yaw_rate"] + s.r**2
-        t["speed"] = t["speed"] + (s.u - v_ref) ** 2
-        t["sway"] = t["sway"] + s.v**2
-        t["heading"] = t["heading"] + jnp.where(dist > geometry.heading_deadband, 2.0 * (1.0 - cos_err), 0.0)
-        if obstacle is not None:
-            t["obstacle"] = t["obstacle"] + obstacle(jnp.stack([s.x, s.y]))
+def vessel_terms(s: _Vessel, goal, geometry: RuleGeometry = RuleGeometry(), obstacle: Callable | None = None) -> dict:
+    """The unweighted per-vessel terms (``VESSEL_TERMS``) of one vessel s with goal [2]."""
+    gx, gy = goal[0] - s.x, goal[1] - s.y
+    dist = jnp.sqrt(gx**2 + gy**2 + 1e-12)
+    v_ref = V_CRUISE * jnp.minimum(1.0, dist / SLOW_RADIUS)
+    cos_err = (s.cos * gx + s.sin * gy) / dist
+    return {
+        "goal": dist,
+        "backward": jnp.maximum(-s.u, 0.0),
+        "velocity": s.u**2 + s.v**2,
+        "yaw_rate": s.r**2,
+        "speed": (s.u - v_ref) ** 2,
+        "sway": s.v**2,
+        "heading": jnp.where(dist > geometry.heading_deadband, 2.0 * (1.0 - cos_err), 0.0),
+        "obstacle": jnp.zeros_like(dist) if obstacle is None else obstacle(jnp.stack([s.x, s.y])),
+    }
+
+
+def interaction_terms(vessels: list[_Vessel], params: PlannerParams, geometry: RuleGeometry = RuleGeometry()) -> dict:
+    """The unweighted interaction terms (``INTERACTION_TERMS``) of the vessels (``split``), summed over pairs."""
+    dtype = vessels[0].x.dtype
+    t = {name: jnp.zeros((), dtype) for name in INTERACTION_TERMS}
     course_cos, course_sin = jnp.cos(params.course), jnp.sin(params.course)
     rel0 = params.positions[:, None, :] - params.positions[None, :, :]  # [i, j]: p_i - p_j at the start
     lateral0 = -course_sin[None, :] * rel0[..., 0] + course_cos[None, :] * rel0[..., 1]
@@ -256,6 +265,18 @@ def cost_terms(x, params: PlannerParams, num_agents: int, geometry: RuleGeometry
     return t
 
 
+def cost_terms(x, params: PlannerParams, num_agents: int, geometry: RuleGeometry = RuleGeometry(),
+               obstacle: Callable | None = None) -> dict:
+    """The unweighted terms (``TERMS``) on one joint state x [A*6], summed over vessels / pairs."""
+    vessels = split(x, num_agents)
+    t = {name: jnp.zeros((), x.dtype) for name in VESSEL_TERMS}
+    for i, s in enumerate(vessels):
+        for name, value in vessel_terms(s, params.goals[i], geometry, obstacle).items():
+            t[name] = t[name] + value
+    t.update(interaction_terms(vessels, params, geometry))
+    return {name: t[name] for name in TERMS}
+
+
 def running_cost(num_agents: int, weights: CostWeights = CostWeights(), geometry: RuleGeometry = RuleGeometry(),
                  obstacle: Callable | None = None):
     """``c(x_next [A*6], u [A*4], t, params: PlannerParams) -> []``: the weighted sum of the terms."""
@@ -269,25 +290,91 @@ def running_cost(num_agents: int, weights: CostWeights = CostWeights(), geometry
     return cost
 
 
+def vessel_cost(weights: CostWeights = CostWeights(), geometry: RuleGeometry = RuleGeometry(),
+                obstacle: Callable | None = None):
+    """The two-stage planner's per-vessel cost ``c(s_next [6], f [4], t, agent, params) -> []``: the weighted
+    ``VESSEL_TERMS`` of vessel ``agent`` (its goal: ``params.goals[agent]``)."""
+    w = weights._asdict()
+
+    def cost(s, f, t, agent, params):
+        del f, t
+        terms = vessel_terms(split(s, 1)[0], params.goals[agent], geometry, obstacle)
+        return sum(w[name] * value for name, value in terms.items() if w[name] != 0.0)
+
+    return cost
+
+
+def interaction_cost(num_agents: int, weights: CostWeights = CostWeights(), geometry: RuleGeometry = RuleGeometry()):
+    """The two-stage planner's interaction cost ``c(x_next [A*6], t, params) -> []``: the weighted
+    ``INTERACTION_TERMS``."""
+    w = weights._asdict()
+
+    def cost(x, t, params):
+        del t
+        terms = interaction_terms(split(x, num_agents), params, geometry)
+        return sum(w[name] * value for name, value in terms.items() if w[name] != 0.0)
+
+    return cost
+
+
+def land_discard(obstacle: Callable):
+    """``d(s_next [6], f [4], t, agent, params) -> bool``: the vessel's obstacle (land) term fires,
+    obstacle(p) >= 1, i.e. its weighted cost reaches the obstacle weight (the canal's term is an
+    indicator, so: within the wall clearance of land)."""
+
+    def discard(s, f, t, agent, params):
+        del f, t, agent, params
+        return obstacle(s[:2]) >= 1.0
+
+    return discard
+
+
 def noise_cov(num_agents: int, per_vessel=(6.0, 6.0, 0.12, 0.12)) -> np.ndarray:
     """Sigma_s [A*4] diagonal: the paper's diag(6, 6, 0.12, 0.12) for every vessel."""
     return np.tile(np.asarray(per_vessel, np.float64), int(num_agents))
 
 
+SAMPLING = ("joint", "two-stage")
+
+
 def make_controller(num_agents: int, num_samples: int, ancillary=(), horizon: int = 100,
                     eta=(5.0, 10.0), temperature: float = 0.1, weights: CostWeights = CostWeights(),
                     geometry: RuleGeometry = RuleGeometry(), obstacle: Callable | None = None,
-                    model: roboat.RoboatParams = roboat.WITHOUT_CORIOLIS, **overrides) -> Controller:
+                    model: roboat.RoboatParams = roboat.WITHOUT_CORIOLIS, sampling: str = "joint",
+                    **overrides) -> Controller | TwoStageController:
     """One IA-MPPI planner over the joint state of ``num_agents`` vessels (paper weighting, eta band);
-    ``model``: the vessel parameters of the planner's model (see ``models.roboat`` on Coriolis)."""
+    ``model``: the vessel parameters of the planner's model (see ``models.roboat`` on Coriolis).
+
+    ``sampling``: "joint" (a ``Controller``; ``ancillary``: joint proposals, ``ancillary.vessels.
+    vessel_ancillaries``) or "two-stage" (a ``TwoStageController``; ``ancillary``: per-vessel proposals,
+    ``ancillary.vessels.agent_ancillaries``; samples on land discarded by ``land_discard``). Both have
+    ``init`` / ``step`` and work with ``plan_all``."""
+    if sampling not in SAMPLING:
+        raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
     lo, hi = roboat.joint_bounds(num_agents)
     cfg = MPPIConfig(
         horizon=horizon, num_samples=num_samples, state_dim=roboat.STATE_DIM * num_agents,
         control_dim=roboat.INPUT_DIM * num_agents, noise_cov=noise_cov(num_agents), lower=lo, upper=hi,
         temperature=temperature, temperature_rule=EtaBand(*eta), **overrides,
     )
-    cost = running_cost(num_agents, weights, geometry, obstacle)
-    return Controller(cfg, roboat.joint_dynamics(num_agents, model), cost, ancillary=tuple(ancillary))
+    if sampling == "joint":
+        cost = running_cost(num_agents, weights, geometry, obstacle)
+        return Controller(cfg, roboat.joint_dynamics(num_agents, model), cost, ancillary=tuple(ancillary))
+    joint = [a.name for a in ancillary if type(a).__name__ in ("FeedbackPolicy", "OpenLoop")]
+    if joint:
+        raise TypeError(f"sampling='two-stage' needs per-vessel ancillary controllers (ancillary.vessels."
+                        f"agent_ancillaries()), got the joint ones {joint}")
+
+    def dynamics(s, f, params=None):
+        del params
+        return roboat.step(s, f, model)
+
+    return TwoStageController(
+        cfg, num_agents, dynamics, vessel_cost(weights, geometry, obstacle),
+        interaction_cost=interaction_cost(num_agents, weights, geometry),
+        discard=None if obstacle is None or weights.obstacle == 0.0 else land_discard(obstacle),
+        ancillary=tuple(ancillary),
+    )
 
 
 def hold_right_of_way(held, x, geometry: RuleGeometry = RuleGeometry()):
@@ -321,7 +408,7 @@ def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = Ru
     )
 
 
-def plan_all(ctrl: Controller, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(), priority=None,
+def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(), priority=None,
              predicted=None):
     """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
     leading [A] axis) and applies only its own first input (``priority``, ``predicted``: as in

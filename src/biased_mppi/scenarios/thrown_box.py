@@ -33,17 +33,18 @@ Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the pape
   biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence).
   classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
 
-Sampling (``sampling``, one of ``SAMPLING``; both methods always get the same sampler and filter):
-  "white":     white noise N(0, Sigma_s) redrawn every step, no plan filter (the scenario's default:
-               what every run before the option existed used, so a results folder without the option
-               is a white-noise folder);
+Sampling (``sampling``: a preset of ``scenarios.sampling``; both methods always get the same sampler and
+plan filter, built once per scenario):
+  "white":     white noise N(0, Sigma_s) redrawn every step, no plan filter (the default, and what every
+               run before the option existed used, so a results folder without the option is white);
   "halton-sg": the authors' setting in their Jackal example: their Halton-spline noise computed once
                and reused at every step (``samplers.halton_spline(reuse=True)``) and a Savitzky-Golay
                filter (window 9, order 2) on every new plan;
+  "halton":    the same noise without the filter;
   "knots":     N(0, 1) at a knot every 5 steps, linearly interpolated (``samplers.knots(5)``), no filter.
-The ``thrown-box`` command and ``reproduce`` name the sampling explicitly (their default is chosen in
-docs/thrown-box.md); ``describe()`` records it with the sampler's and filter's repr, and the CLI
-refuses to resume a results folder made with another sampling.
+``describe()`` records the preset's name and the repr of the very sampler and filter the controllers
+get; the ``thrown-box`` command names the sampling in the results header and refuses to resume a
+folder made with another. Measured per preset, and why white is the default: docs/thrown-box.md.
 
 Metrics per run:
   collision:     the robot disc overlapped the true box at some instant (checked on 10 sub-steps per
@@ -68,13 +69,12 @@ import numpy as np
 
 from biased_mppi.core import Controller, EtaBand, MPPIConfig, constant
 from biased_mppi.core.controller import ControllerState
-from biased_mppi.core.filters import SavitzkyGolay
-from biased_mppi.core.samplers import halton_spline, knots, white
 from biased_mppi.models import unicycle
+from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
            "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",
-           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING", "sampling_setup"]
+           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING"]
 
 X0 = np.array([-5.0, 0.0, 0.0])
 GOAL = np.array([2.7, 0.0])
@@ -91,7 +91,7 @@ START_Y = (1.5, 2.5)  # m
 THROW_SPEED = (1.5, 3.0)  # m/s
 LANDING_TIME = (2.2, 2.9)  # s
 
-SAMPLING = ("white", "halton-sg", "knots")  # the presets of ThrownBoxScenario.sampling
+SAMPLING = SAMPLING_PRESETS  # the names ThrownBoxScenario.sampling accepts
 
 METRICS = ("min_clearance", "time_to_goal")
 RATE_METRICS = ("collision", "reached")
@@ -173,17 +173,6 @@ def clearances(states: np.ndarray, throw: Throw, substeps: int = SUBSTEPS):
     return times, gaps
 
 
-def sampling_setup(sampling: str):
-    """(sampler, plan_filter) of a sampling preset (module docstring); ValueError for an unknown name."""
-    if sampling == "white":
-        return white(), None
-    if sampling == "halton-sg":
-        return halton_spline(reuse=True), SavitzkyGolay(window=9, order=2)
-    if sampling == "knots":
-        return knots(5, kind="linear"), None
-    raise ValueError(f"unknown sampling {sampling!r} for the thrown box; choose from {list(SAMPLING)}")
-
-
 class EpisodeRecord(NamedTuple):
     """One closed-loop run of N steps.
 
@@ -222,11 +211,11 @@ class ThrownBoxScenario:
     def __post_init__(self):
         # built once (an unknown preset fails here, before anything compiles); the controllers and
         # describe() use these very objects
-        object.__setattr__(self, "_setup", sampling_setup(self.sampling))
+        object.__setattr__(self, "_setup", sampling_preset(self.sampling))
 
     # ------------------------------------------------------------------ recipes
     def sampler_and_filter(self):
-        """The (sampler, plan_filter) both methods' controllers get (``sampling_setup(self.sampling)``)."""
+        """The (sampler, plan_filter or None) both methods' controllers get (``sampling_preset``)."""
         return self._setup
 
     def uses_samples(self, method: str) -> bool:

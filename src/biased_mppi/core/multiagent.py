@@ -1,0 +1,676 @@
+"""Two-stage multi-agent sampling (IA-MPPI, Streichenberg et al. 2023, Alg. 1) with ancillary proposals.
+
+A agents with the same dynamics own slices of the joint state and input: agent a owns state rows
+[a n_a, (a + 1) n_a) and inputs [a m_a, (a + 1) m_a) (n = A n_a, m = A m_a). The cost splits into a
+per-agent part, charged on the agent's own rollout, and an interaction part on the joint state.
+Rationale, diagnostics and measurements: ``docs/multiagent.md``.
+
+One step of ``TwoStageController`` (K = ``config.num_samples``, J ancillary controllers):
+  1. the joint plan U [T, m] (shifted after every step, as in ``Controller``);
+  2. stage 1, per agent a, a pool of K per-agent samples: pool index j < J is ancillary controller j
+     serving agent a (``AgentFeedbackPolicy`` evaluated closed loop on agent a's own rollout, or
+     ``AgentOpenLoop``), index J the agent's slice of U, the rest U_a + L_a z (z from the config's
+     sampler, L_a L_a' = agent a's block of Sigma_s), all clipped to the agent's bounds. Every agent
+     is rolled out alone (agents and samples batched, one ``lax.scan`` over T) and charged its own
+     cost S_{a,k} = sum_t agent_cost(x_{a,t+1}, u_{a,t}, t, a, params) + agent_terminal_cost(x_{a,T}).
+     (a, k) is *discarded* when S_{a,k} is not finite or >= ``discard_threshold``, when ``discard``
+     is true at some step (e.g. on land), or when its inputs are not all finite (an ancillary policy
+     returned NaN or inf). The others are agent a's survivors.
+  3. stage 2, K joint samples. Samples 0..J-1: ancillary controller j for every agent (pool index j
+     for all agents); sample J: the plan (pool index J for all); samples J+1..K-1 are recombinations:
+     each agent's pool index is drawn independently and uniformly among that agent's survivors
+     (ancillary and plan parts included, so one agent's braking can meet another's go-to-goal). A
+     joint sample stacks the stored per-agent rollouts: nothing is simulated again.
+  4. S_k = sum_a S_{a, k_a} + sum_t interaction_cost(x_{t+1}, t, params)
+     + interaction_terminal_cost(x_T, params), x the stacked joint state [n]. A fixed sample
+     (0..J) with a discarded part costs +inf (weight 0); NaN counts as +inf.
+  5. Biased weights (``normalized_weights``), lambda by the temperature rule, U* = sum_k w_k V_k with
+     V_k the chosen (clipped, actually applied) per-agent sequences, optional ``plan_filter``; U*[0]
+     is applied. The classic weighting is refused: a recombined sample has no simple density.
+
+No survivor: if every pool sample of agent a is discarded, agent a is *pinned* to its un-perturbed
+plan slice (pool index J) in every joint sample that can still be valid (sample J and all
+recombinations), ``info.agent_fallback[a]`` is set, and its own cost enters S_k as S_{a,J} where
+finite and 0 otherwise. Being the same in all those samples, that term cannot change the weights, so
+the others still plan around agent a's shifted plan. If no joint sample is valid, or the average is
+not finite, the step keeps the shifted plan and sets ``info.fallback``, as ``Controller`` does.
+Nothing returned is NaN.
+
+Conventions: ``agent_dynamics(x_a [n_a], u_a [m_a], params) -> [n_a]``; ``agent_cost(x_a_next,
+u_a, t, agent, params) -> []`` (agent: int32 [], which agent; t: 0..T-1);
+``agent_terminal_cost(x_a_T, agent, params)``; ``discard(x_a_next, u_a, t, agent, params) -> bool``;
+``interaction_cost(x_next [n], t, params) -> []``; ``interaction_terminal_cost(x_T [n], params)``.
+Internally per-agent arrays are [A, ..., K] (agents leading, samples last).
+
+``step`` behaves like ``Controller.step``: pure, jit / vmap / scan-able, and called eagerly it returns
+NumPy arrays read from two packed buffers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biased_mppi.core.config import MPPIConfig
+from biased_mppi.core.controller import ControllerState
+from biased_mppi.core.noise import step_key
+from biased_mppi.core.samplers import sample_noise
+from biased_mppi.core.weighting import normalized_weights, sanitize_costs
+
+__all__ = ["TwoStageController", "TwoStageInfo", "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant",
+           "AgentAncillary"]
+
+
+# ---------------------------------------------------------------------------------------------- proposals
+@dataclasses.dataclass(frozen=True)
+class AgentFeedbackPolicy:
+    """A closed-loop ancillary controller for one agent, evaluated on that agent's own rollout.
+
+    Stateless: ``policy(x_a, t, agent, params) -> u_a``.
+    Stateful (``init`` given): ``policy(x_a, t, agent, params, state) -> (u_a, state)`` and
+    ``init(x_a0, agent, params) -> state``, called at every plan's start with the agent's state.
+
+    x_a: [n_a] the agent's state at horizon step t (int32 [], 0..T-1); agent: int32 [], the agent served
+    (index into the params' per-agent data, e.g. its goal); u_a: [m_a], clipped to the agent's bounds.
+    """
+
+    policy: Callable[..., Any]
+    name: str = "feedback"
+    init: Callable[[Any, Any, Any], Any] | None = None
+
+    @property
+    def stateful(self) -> bool:
+        return self.init is not None
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentOpenLoop:
+    """An open-loop ancillary controller for one agent: ``sequence(x_a0, agent, params) -> [T, m_a]``
+    (or [m_a], held constant)."""
+
+    sequence: Callable[[Any, Any, Any], Any]
+    name: str = "open_loop"
+
+
+def agent_constant(u, name: str = "constant") -> AgentOpenLoop:
+    """Every agent holds the input u [m_a] over the whole horizon."""
+    u = jnp.asarray(u)
+
+    def sequence(x0, agent, params):
+        del x0, agent, params
+        return u
+
+    return AgentOpenLoop(sequence=sequence, name=name)
+
+
+AgentAncillary = AgentFeedbackPolicy | AgentOpenLoop
+
+
+# ---------------------------------------------------------------------------------------------- info
+class TwoStageInfo(NamedTuple):
+    """What one two-stage step saw and decided. The first fields are ``StepInfo``'s, with the same
+    meaning for the K joint samples; the rest describe the two stages.
+
+    costs: [K] joint costs S_k (+inf: invalid).   control_costs: [K] zeros (biased weighting only).
+    weights: [K]; eta: []; temperature: []; best_index: [] int32 (as ``StepInfo``).
+    sources: [K] int32 into ``source_names``: ancillary j (sample j), 'plan' (sample J), 'recombined'.
+    shares: [P] total weight of each source.
+    plan: [T, m] the new joint plan.   planned_states: [T + 1, n] or None.   fallback: [] bool.
+    sampled_controls: [K, T, m], sampled_states: [K, T + 1, n] the joint samples (record_samples).
+    agent_costs: [A, K] S_{a,k} of every pool sample (NaN -> +inf; discarded ones too).
+    agent_valid: [A, K] bool, the survivors of stage 1.
+    survivors: [A] int32, survivors per agent.
+    agent_fallback: [A] bool, agent a had no survivor and was pinned to its plan slice.
+    choices: [K, A] int32, the pool index of agent a's part of joint sample k.
+    interaction_costs: [K] the interaction part of S_k.
+    agent_shares: [A, P] agent a's weight by the source of its part (``agent_source_names``:
+      ancillary j, 'plan', 'gaussian'): how much its braking, go-to-goal, ... sequences count,
+      alone or recombined.
+    agent_controls: [A, K, T, m_a], agent_states: [A, K, T + 1, n_a] the stage-1 pools (record_samples).
+    """
+
+    costs: jax.Array
+    control_costs: jax.Array
+    weights: jax.Array
+    eta: jax.Array
+    temperature: jax.Array
+    best_index: jax.Array
+    sources: jax.Array
+    shares: jax.Array
+    plan: jax.Array
+    planned_states: jax.Array | None
+    fallback: jax.Array
+    sampled_controls: jax.Array | None
+    sampled_states: jax.Array | None
+    agent_costs: jax.Array
+    agent_valid: jax.Array
+    survivors: jax.Array
+    agent_fallback: jax.Array
+    choices: jax.Array
+    interaction_costs: jax.Array
+    agent_shares: jax.Array
+    agent_controls: jax.Array | None
+    agent_states: jax.Array | None
+
+
+_INT_FIELDS = ("best_index", "sources", "fallback", "agent_valid", "survivors", "agent_fallback", "choices")
+_BOOL_FIELDS = ("fallback", "agent_valid", "agent_fallback")
+
+
+def _is_tracer(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
+# ---------------------------------------------------------------------------------------------- planner
+@dataclasses.dataclass(frozen=True, eq=False)
+class TwoStageController:
+    """A two-stage multi-agent Biased-MPPI planner (module docstring), with ``Controller``'s interface.
+
+    Args:
+      config: the joint problem (state_dim = A n_a, control_dim = A m_a, Sigma_s block-diagonal by
+        agent, joint bounds); weighting must be 'biased' and include_plan True.
+      num_agents: A.
+      agent_dynamics: ``f(x_a [n_a], u_a [m_a], params) -> [n_a]``, the same for every agent.
+      agent_cost: ``c(x_a_next, u_a, t, agent, params) -> []``.
+      interaction_cost: optional ``c(x_next [n], t, params) -> []`` on the stacked joint state.
+      agent_terminal_cost: optional ``phi(x_a_T, agent, params) -> []``.
+      interaction_terminal_cost: optional ``phi(x_T [n], params) -> []``.
+      discard: optional ``d(x_a_next, u_a, t, agent, params) -> bool``; true at any step discards the
+        agent's sample (a hard constraint, e.g. a vessel on land).
+      discard_threshold: a pool sample with S_{a,k} >= this is discarded (IA-MPPI: the map collision
+        cost); default +inf (only non-finite costs).
+      ancillary: the J ``AgentFeedbackPolicy`` / ``AgentOpenLoop`` controllers, one per-agent sample
+        each for every agent, and one joint sample each (every agent on it).
+
+    Use: ``state = ctrl.init(key)``; ``u, state, info = ctrl.step(state, x, params)`` (u [m], info a
+    ``TwoStageInfo``). ``dynamics`` is the joint model ``f(x [n], u [m], params)`` (for closed loops).
+    """
+
+    config: MPPIConfig
+    num_agents: int
+    agent_dynamics: Callable[[Any, Any, Any], Any]
+    agent_cost: Callable[..., Any]
+    interaction_cost: Callable[..., Any] | None = None
+    agent_terminal_cost: Callable[..., Any] | None = None
+    interaction_terminal_cost: Callable[..., Any] | None = None
+    discard: Callable[..., Any] | None = None
+    discard_threshold: float = math.inf
+    ancillary: Sequence[AgentAncillary] = ()
+
+    def __post_init__(self):
+        cfg = self.config
+        if not isinstance(cfg, MPPIConfig):
+            raise TypeError("config must be an MPPIConfig")
+        a = self.num_agents
+        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or a < 1:
+            raise ValueError(f"num_agents must be a positive integer, got {a!r}")
+        a = int(a)
+        object.__setattr__(self, "num_agents", a)
+        if cfg.state_dim % a or cfg.control_dim % a:
+            raise ValueError(
+                f"the joint state_dim ({cfg.state_dim}) and control_dim ({cfg.control_dim}) must be num_agents "
+                f"({a}) times the per-agent sizes; they do not divide evenly: make them A * n_a and A * m_a"
+            )
+        for name in ("agent_dynamics", "agent_cost"):
+            if not callable(getattr(self, name)):
+                raise TypeError(f"{name} must be callable")
+        for name in ("interaction_cost", "agent_terminal_cost", "interaction_terminal_cost", "discard"):
+            if getattr(self, name) is not None and not callable(getattr(self, name)):
+                raise TypeError(f"{name} must be callable or None")
+        if cfg.weighting != "biased":
+            raise ValueError(
+                "TwoStageController needs weighting='biased': a recombined joint sample stacks parts chosen among "
+                "each agent's survivors, so it has no simple density for the classic importance term"
+            )
+        if not cfg.include_plan:
+            raise ValueError("TwoStageController needs include_plan=True: the plan sample is what an agent without "
+                             "survivors is pinned to")
+        threshold = float(self.discard_threshold)
+        if math.isnan(threshold):
+            raise ValueError("discard_threshold must be a number (use math.inf to discard only non-finite costs)")
+        object.__setattr__(self, "discard_threshold", threshold)
+        m_a = cfg.control_dim // a
+        cov = cfg.sampling_cov
+        block = np.kron(np.eye(a), np.ones((m_a, m_a))).astype(bool)
+        if np.any(cov[~block] != 0):
+            raise ValueError(
+                "noise_cov (Sigma_s) must be block-diagonal by agent (agents are perturbed independently in "
+                f"stage 1): it has non-zero entries between agents' {m_a}-input blocks"
+            )
+        anc = tuple(self.ancillary)
+        for p in anc:
+            if not isinstance(p, (AgentFeedbackPolicy, AgentOpenLoop)):
+                hint = " (a joint FeedbackPolicy / OpenLoop serves the single joint stage, Controller)" \
+                    if type(p).__name__ in ("FeedbackPolicy", "OpenLoop") else ""
+                raise TypeError(f"ancillary controllers must be AgentFeedbackPolicy or AgentOpenLoop, got "
+                                f"{type(p).__name__}{hint}")
+        names = [p.name for p in anc]
+        if len(set(names)) != len(names) or {"plan", "gaussian", "recombined"} & set(names):
+            raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian'/'recombined': {names}")
+        j = len(anc)
+        if cfg.num_samples < j + 1:
+            raise ValueError(
+                f"num_samples K={cfg.num_samples} is too small for {j} ancillary controllers: K must be at least "
+                f"J + 1 = {j + 1} (one joint sample each, plus the plan sample)"
+            )
+        object.__setattr__(self, "ancillary", anc)
+        object.__setattr__(self, "source_names", (*names, "plan", "recombined"))
+        object.__setattr__(self, "agent_source_names", (*names, "plan", "gaussian"))
+        sources = np.full(cfg.num_samples, j + 1, np.int32)
+        sources[: j + 1] = np.arange(j + 1)
+        object.__setattr__(self, "_sources", sources)
+        object.__setattr__(self, "_jit_step", jax.jit(self._step))
+        object.__setattr__(self, "_layout", self._packing_layout())
+        object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def num_ancillary(self) -> int:
+        """J."""
+        return len(self.ancillary)
+
+    @property
+    def agent_state_dim(self) -> int:
+        """n_a."""
+        return self.config.state_dim // self.num_agents
+
+    @property
+    def agent_control_dim(self) -> int:
+        """m_a."""
+        return self.config.control_dim // self.num_agents
+
+    @property
+    def dynamics(self):
+        """The joint model ``f(x [n], u [m], params) -> [n]`` (every agent's dynamics on its slice)."""
+        a, n, m = self.num_agents, self.agent_state_dim, self.agent_control_dim
+        f = jax.vmap(self.agent_dynamics, in_axes=(0, 0, None))
+
+        def joint(x, u, params=None):
+            return f(jnp.reshape(x, (a, n)), jnp.reshape(u, (a, m)), params).reshape(a * n)
+
+        return joint
+
+    def init(self, key, plan=None) -> ControllerState:
+        """The initial state (as ``Controller.init``): key a PRNG key; plan an optional [T, m] joint warm
+        start (default zeros clipped into the bounds)."""
+        cfg = self.config
+        dtype = jnp.dtype(cfg.dtype)
+        lo, hi = cfg.bounds
+        shape = (cfg.horizon, cfg.control_dim)
+        if plan is None:
+            plan = np.clip(np.zeros(shape), lo, hi)
+        else:
+            if np.shape(plan) != shape:
+                raise ValueError(f"plan must have shape (T, m) = {shape}, got {np.shape(plan)}")
+            if not _is_tracer(plan) and not np.all(np.isfinite(np.asarray(plan))):
+                raise ValueError("plan contains NaN or inf")
+            plan = jnp.clip(jnp.asarray(plan), lo, hi)
+        key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+        return ControllerState(plan=jnp.asarray(plan, dtype), temperature=jnp.asarray(cfg.temperature, dtype),
+                               key=key, step=jnp.zeros((), jnp.int32))
+
+    def step(self, state: ControllerState, x, params=None):
+        """One control step. x: [n] the joint state. Returns (u [m], next state, TwoStageInfo)."""
+        n = self.config.state_dim
+        if np.shape(x) != (n,):
+            raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {np.shape(x)}")
+        if not _is_tracer(x):
+            dtype = np.dtype(self.config.dtype)
+            if isinstance(x, jax.Array):
+                host = np.asarray(x)
+                x = x if x.dtype == dtype else x.astype(dtype)
+            else:
+                host = x = np.asarray(x, dtype=dtype)
+            bad = ~np.isfinite(host)
+            if bad.any():
+                raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {host}")
+            if not any(_is_tracer(leaf) for leaf in jax.tree.leaves((state, params))):
+                return self._unpack(*self._jit_packed(state, x, params))
+        return self._jit_step(state, x, params)
+
+    # ------------------------------------------------------------------ checks (trace time)
+    def _check_model(self, xa, ua, params):
+        n, m = self.agent_state_dim, self.agent_control_dim
+        agent = jax.ShapeDtypeStruct((), jnp.int32)
+        t = jax.ShapeDtypeStruct((), jnp.int32)
+        out = jax.eval_shape(self.agent_dynamics, xa, ua, params)
+        if getattr(out, "shape", None) != (n,):
+            raise ValueError(f"agent_dynamics(x_a, u_a, params) must return one agent's state of shape ({n},) "
+                             f"(state_dim / num_agents), got {getattr(out, 'shape', out)}")
+        scalars = [("agent_cost(x_a, u_a, t, agent, params)", self.agent_cost, (xa, ua, t, agent, params))]
+        if self.agent_terminal_cost is not None:
+            scalars.append(("agent_terminal_cost(x_a, agent, params)", self.agent_terminal_cost, (xa, agent, params)))
+        if self.discard is not None:
+            scalars.append(("discard(x_a, u_a, t, agent, params)", self.discard, (xa, ua, t, agent, params)))
+        xj = jax.ShapeDtypeStruct((self.config.state_dim,), xa.dtype)
+        if self.interaction_cost is not None:
+            scalars.append(("interaction_cost(x, t, params)", self.interaction_cost, (xj, t, params)))
+        if self.interaction_terminal_cost is not None:
+            scalars.append(("interaction_terminal_cost(x, params)", self.interaction_terminal_cost, (xj, params)))
+        for what, fn, args in scalars:
+            c = jax.eval_shape(fn, *args)
+            if getattr(c, "shape", None) != ():
+                raise ValueError(f"{what} must return a scalar, got shape {getattr(c, 'shape', c)}")
+        allowed = ((m,), ()) if m == 1 else ((m,),)
+        for p in self.ancillary:
+            if not isinstance(p, AgentFeedbackPolicy):
+                continue
+            what = f"AgentFeedbackPolicy {p.name!r}"
+            try:
+                if p.stateful:
+                    ps = jax.eval_shape(p.init, xa, agent, params)
+                    out = jax.eval_shape(p.policy, xa, t, agent, params, ps)
+                    if not (isinstance(out, tuple) and len(out) == 2):
+                        raise ValueError(f"{what} is stateful (init given): policy(x_a, t, agent, params, state) "
+                                         f"must return (u_a, state), got {out}")
+                    u, ps_next = out
+                    same = jax.tree.structure(ps) == jax.tree.structure(ps_next) and all(
+                        a_.shape == b_.shape for a_, b_ in zip(jax.tree.leaves(ps), jax.tree.leaves(ps_next)))
+                    if not same:
+                        raise ValueError(f"{what}: the state it returns must have the structure and shapes of "
+                                         f"init(x_a0, agent, params): got {ps_next}, expected {ps}")
+                else:
+                    u = jax.eval_shape(p.policy, xa, t, agent, params)
+            except ValueError:
+                raise
+            except Exception as e:
+                e.add_note(f"(raised while tracing the ancillary {what})")
+                raise
+            shape = getattr(u, "shape", None)
+            if shape not in allowed:
+                raise ValueError(f"{what} must return one agent's input of shape ({m},) (control_dim / num_agents), "
+                                 f"got {shape if shape is not None else type(u).__name__}")
+
+    # ------------------------------------------------------------------ stage 1
+    def _pools(self, key, plan, xa, params):
+        """Every agent's K clipped pool sequences [T, A, m_a, K] (feedback columns hold placeholders) and
+        whether each open-loop column is finite [A, J] (feedback columns: True here)."""
+        cfg = self.config
+        T, K, J, A = cfg.horizon, cfg.num_samples, self.num_ancillary, self.num_agents
+        m = self.agent_control_dim
+        dtype = plan.dtype
+        agents = jnp.arange(A, dtype=jnp.int32)
+        plan_a = plan.reshape(T, A, m)
+        columns, finite = [], []
+        for p in self.ancillary:
+            if isinstance(p, AgentOpenLoop):
+                seq = jnp.asarray(jax.vmap(p.sequence, in_axes=(0, 0, None))(xa, agents, params), dtype)
+                shapes = ((A, m), (A, T, m), (A,)) if m == 1 else ((A, m), (A, T, m))
+                if seq.shape not in shapes:
+                    raise ValueError(f"AgentOpenLoop {p.name!r} must return [m_a] or [T, m_a] = {(T, m)} per agent, "
+                                     f"got {seq.shape[1:]}")
+                seq = seq.reshape(A, -1, m)
+                seq = jnp.broadcast_to(jnp.transpose(seq, (1, 0, 2)), (T, A, m))
+                ok = jnp.all(jnp.isfinite(seq), axis=(0, 2))
+                columns.append(jnp.where(ok[None, :, None], seq, 0.0))
+                finite.append(ok)
+            else:
+                columns.append(jnp.zeros((T, A, m), dtype))
+                finite.append(jnp.ones((A,), bool))
+        columns.append(plan_a)
+        parts = [jnp.stack(columns, axis=-1)]
+        num_noise = K - J - 1
+        if num_noise > 0:
+            # One draw for the joint input (the config validated the sampler for m = A m_a), split by agent:
+            # the same perturbations the single joint stage draws from this key.
+            z = sample_noise(cfg.sampler, key, T, cfg.control_dim, num_noise).astype(dtype)
+            cov = cfg.sampling_cov
+            if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
+                eps = jnp.asarray(np.sqrt(np.diag(cov)), dtype)[None, :, None] * z
+            else:
+                chol = jnp.asarray(np.linalg.cholesky(cov), dtype)  # block-diagonal: per-agent factors
+                eps = jnp.einsum("ij,tjk->tik", chol, z)
+            parts.append(plan_a[..., None] + eps.reshape(T, A, m, num_noise))
+        controls = jnp.concatenate(parts, axis=-1)
+        lo, hi = (jnp.asarray(b, dtype).reshape(A, m)[None, :, :, None] for b in cfg.bounds)
+        controls = jnp.clip(controls, lo, hi)
+        return controls, (jnp.stack(finite, axis=1) if finite else jnp.zeros((A, 0), bool))
+
+    def _stage1(self, xa, controls, params):
+        """Every agent alone over its pool. xa [A, n_a]; controls [T, A, m_a, K]. Returns (own costs [A, K],
+        feedback inputs [T, A, m_a, Jfb] or None, trajectories: n_a rows [T, A, K] of x_1..x_T, flagged
+        [A, K]: discarded by ``discard``, fb_ok [A, Jfb]: feedback inputs all finite)."""
+        cfg = self.config
+        T, K, A = cfg.horizon, cfg.num_samples, self.num_agents
+        n, m = self.agent_state_dim, self.agent_control_dim
+        dtype = controls.dtype
+        lo, hi = (jnp.asarray(b, dtype).reshape(A, m) for b in cfg.bounds)
+        zero = jnp.clip(jnp.zeros_like(lo), lo, hi)  # [A, m]
+        agents = jnp.arange(A, dtype=jnp.int32)
+        feedback = [(i, p) for i, p in enumerate(self.ancillary) if isinstance(p, AgentFeedbackPolicy)]
+        fb_index = np.asarray([i for i, _ in feedback], dtype=np.int32)
+        # [A, n, K] states, [A, m, K] inputs: samples vmapped on the last axis, agents on the first.
+        f = jax.vmap(jax.vmap(self.agent_dynamics, in_axes=(1, 1, None), out_axes=1), in_axes=(0, 0, None))
+        c = jax.vmap(jax.vmap(self.agent_cost, in_axes=(1, 1, None, None, None)), in_axes=(0, 0, None, 0, None))
+        d = None if self.discard is None else jax.vmap(
+            jax.vmap(self.discard, in_axes=(1, 1, None, None, None)), in_axes=(0, 0, None, 0, None))
+        pstates0 = tuple(jax.vmap(p.init, in_axes=(0, 0, None))(xa, agents, params) if p.stateful else None
+                         for _, p in feedback)
+        # The n state components as separate [A, K] rows in the carry (see ``Controller._rollout``: XLA then
+        # never materialises the model's stack).
+        rows0 = tuple(jnp.broadcast_to(xa[:, i, None], (A, K)) for i in range(n))
+
+        def body(carry, inputs):
+            rows, pstates, cost, flagged, fb_ok = carry
+            states = jnp.stack(rows, axis=1)  # [A, n, K]
+            u, t = inputs
+            fb_u, new_pstates = [], []
+            for (i, p), ps in zip(feedback, pstates):
+                xs = states[:, :, i]
+                if p.stateful:
+                    ui, ps = jax.vmap(lambda x_, a_, s_, p=p: p.policy(x_, t, a_, params, s_))(xs, agents, ps)
+                else:
+                    ui = jax.vmap(lambda x_, a_, p=p: p.policy(x_, t, a_, params))(xs, agents)
+                fb_u.append(jnp.clip(jnp.asarray(ui, dtype).reshape(A, m), lo, hi))
+                new_pstates.append(ps)
+            if feedback:
+                fb_u = jnp.stack(fb_u, axis=-1)  # [A, m, Jfb]
+                finite = jnp.isfinite(fb_u)
+                fb_ok = fb_ok & jnp.all(finite, axis=1)
+                fb_u = jnp.where(finite, fb_u, zero[:, :, None])
+                u = u.at[:, :, fb_index].set(fb_u)
+            nxt = f(states, u, params)
+            cost = cost + c(nxt, u, t, agents, params)
+            if d is not None:
+                flagged = flagged | d(nxt, u, t, agents, params)
+            new_rows = tuple(nxt[:, i] for i in range(n))
+            return (new_rows, tuple(new_pstates), cost, flagged, fb_ok), (fb_u if feedback else None, new_rows)
+
+        carry0 = (rows0, pstates0, jnp.zeros((A, K), dtype), jnp.zeros((A, K), bool),
+                  jnp.ones((A, len(feedback)), bool))
+        (final, _, cost, flagged, fb_ok), (fb_seq, rows) = jax.lax.scan(
+            body, carry0, (controls, jnp.arange(T, dtype=jnp.int32)))
+        if self.agent_terminal_cost is not None:
+            phi = jax.vmap(jax.vmap(self.agent_terminal_cost, in_axes=(1, None, None)), in_axes=(0, 0, None))
+            cost = cost + phi(jnp.stack(final, axis=1), agents, params)
+        return cost, fb_seq, rows, flagged, fb_ok
+
+    # ------------------------------------------------------------------ stage 2
+    def _choose(self, key, usable):
+        """Pool indices [A, K]: j for the fixed samples j <= J, then each agent's draws uniform among its
+        usable pool indices (usable [A, K], at least one True per agent)."""
+        K, J, A = self.config.num_samples, self.num_ancillary, self.num_agents
+        fixed = jnp.broadcast_to(jnp.arange(J + 1, dtype=jnp.int32)[None], (A, J + 1))
+        num = K - J - 1
+        if num == 0:
+            return fixed
+        count = jnp.sum(usable, axis=1, dtype=jnp.int32)  # [A], >= 1
+        # The usable indices of each agent first, in order (a scatter of K per agent; no sort).
+        slot = jnp.where(usable, jnp.cumsum(usable, axis=1, dtype=jnp.int32) - 1, K)
+        rows = jnp.broadcast_to(jnp.arange(A)[:, None], (A, K))
+        compact = jnp.zeros((A, K), jnp.int32).at[rows, slot].set(
+            jnp.broadcast_to(jnp.arange(K, dtype=jnp.int32), (A, K)), mode="drop")
+        draw = jax.random.randint(key, (A, num), 0, count[:, None], dtype=jnp.int32)
+        return jnp.concatenate([fixed, jnp.take_along_axis(compact, draw, axis=1)], axis=1)
+
+    def _interaction(self, rows, choices, x, params):
+        """The interaction cost [K] of the joint samples: rows are the n_a trajectories [T, A, K],
+        choices [A, K] the pool index of each agent in each joint sample."""
+        cfg = self.config
+        T, K, A, n = cfg.horizon, cfg.num_samples, self.num_agents, self.agent_state_dim
+        dtype = x.dtype
+        if self.interaction_cost is None and self.interaction_terminal_cost is None:
+            return jnp.zeros((K,), dtype)
+        picked = [jnp.take_along_axis(r, choices[None], axis=2) for r in rows]  # n x [T, A, K]
+        joint = jnp.stack(picked, axis=2).reshape(T, A * n, K)  # agent-major joint state
+        total = jnp.zeros((K,), dtype)
+        if self.interaction_cost is not None:
+            ic = jax.vmap(jax.vmap(self.interaction_cost, in_axes=(1, None, None)), in_axes=(0, 0, None))
+            total = total + jnp.sum(ic(joint, jnp.arange(T, dtype=jnp.int32), params), axis=0)
+        if self.interaction_terminal_cost is not None:
+            total = total + jax.vmap(self.interaction_terminal_cost, in_axes=(1, None))(joint[-1], params)
+        return total
+
+    # ------------------------------------------------------------------ the step
+    def _shift(self, plan):
+        cfg = self.config
+        if cfg.fill_value is not None:
+            last = jnp.asarray(cfg.fill_value, plan.dtype)
+        elif cfg.shift_fill == "zero":
+            lo, hi = cfg.bounds
+            last = jnp.asarray(np.clip(np.zeros(cfg.control_dim), lo, hi), plan.dtype)
+        else:
+            last = plan[-1]
+        return jnp.concatenate([plan[1:], last[None]], axis=0)
+
+    def _plan_rollout(self, x, plan, params):
+        f = self.dynamics
+
+        def body(xt, u):
+            nxt = f(xt, u, params)
+            return nxt, nxt
+
+        _, xs = jax.lax.scan(body, x, plan)
+        return jnp.concatenate([x[None], xs], axis=0)
+
+    def _step(self, state: ControllerState, x, params):
+        cfg = self.config
+        T, K, J, A = cfg.horizon, cfg.num_samples, self.num_ancillary, self.num_agents
+        n, m = self.agent_state_dim, self.agent_control_dim
+        dtype = jnp.dtype(cfg.dtype)
+        x = jnp.asarray(x, dtype)
+        plan = jnp.asarray(state.plan, dtype)
+        if plan.shape != (T, cfg.control_dim):
+            raise ValueError(f"state.plan must have shape {(T, cfg.control_dim)}, got {plan.shape}")
+        temperature = jnp.asarray(state.temperature, dtype)
+        xa = x.reshape(A, n)
+        self._check_model(xa[0], plan[0, :m], params)
+
+        noise_key = step_key(state.key, state.step)
+        choice_key = step_key(noise_key, jnp.asarray(-1, jnp.int32))
+        controls, open_ok = self._pools(noise_key, plan, xa, params)
+        own, fb_seq, rows, flagged, fb_ok = self._stage1(xa, controls, params)
+        own = sanitize_costs(own)
+        fb_index = np.asarray([i for i, p in enumerate(self.ancillary) if isinstance(p, AgentFeedbackPolicy)],
+                              np.int32)
+        inputs_ok = jnp.ones((A, K), bool)
+        if J:
+            anc_ok = open_ok.at[:, fb_index].set(fb_ok) if fb_index.size else open_ok
+            inputs_ok = inputs_ok.at[:, :J].set(anc_ok)
+        valid = inputs_ok & ~flagged & (own < self.discard_threshold)  # own < inf also drops +inf (and NaN)
+        survivors = jnp.sum(valid, axis=1, dtype=jnp.int32)
+        agent_fallback = survivors == 0
+        pinned = agent_fallback[:, None] & (jnp.arange(K) == J)[None, :]  # [A, K]: the plan slice, pinned
+        usable = valid | pinned
+        charged = jnp.where(valid, own, jnp.where(pinned, jnp.where(jnp.isfinite(own), own, 0.0), jnp.inf))
+
+        choices = self._choose(choice_key, usable)  # [A, K]
+        interaction = sanitize_costs(self._interaction(rows, choices, x, params))
+        costs = sanitize_costs(jnp.sum(jnp.take_along_axis(charged, choices, axis=1), axis=0) + interaction)
+
+        weights, eta, ok = normalized_weights(costs, temperature)
+        # Each pool sample's total weight over the joint samples that chose it: [A, K].
+        agent_weights = jnp.zeros((A, K), dtype).at[jnp.arange(A)[:, None], choices].add(weights[None, :])
+        average = jnp.einsum("tamk,ak->tam", controls, agent_weights)
+        lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
+        if fb_index.size:  # the feedback columns' true inputs in place of their placeholders
+            placeholder = jnp.clip(jnp.zeros_like(lo), lo, hi).reshape(A, m)
+            average = average + jnp.einsum("tamj,aj->tam", fb_seq - placeholder[None, :, :, None],
+                                           agent_weights[:, fb_index])
+        average = average.reshape(T, cfg.control_dim)
+        if cfg.plan_filter is not None:
+            average = jnp.clip(cfg.plan_filter.apply(average), lo, hi)
+        ok = ok & jnp.all(jnp.isfinite(average))
+        weights = jnp.where(ok, weights, 0.0)
+        agent_weights = jnp.where(ok, agent_weights, 0.0)
+        new_plan = jnp.where(ok, average, plan)
+        next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
+
+        shares = jnp.concatenate([weights[: J + 1], jnp.sum(weights[J + 1:], keepdims=True)])
+        agent_shares = jnp.concatenate([agent_weights[:, : J + 1], jnp.sum(agent_weights[:, J + 1:], axis=1,
+                                                                           keepdims=True)], axis=1)
+        planned = self._plan_rollout(x, new_plan, params) if cfg.plan_states else None
+        if cfg.record_samples:
+            if fb_index.size:
+                controls = controls.at[:, :, :, fb_index].set(fb_seq)
+            agent_controls = jnp.transpose(controls, (1, 3, 0, 2))  # [A, K, T, m]
+            traj = jnp.transpose(jnp.stack(rows, axis=-1), (1, 2, 0, 3))  # [A, K, T, n]
+            agent_states = jnp.concatenate([jnp.broadcast_to(xa[:, None, None, :], (A, K, 1, n)), traj], axis=2)
+            pick = jax.vmap(lambda arr, idx: arr[idx])  # per agent: [K, ...] gathered by choices [K]
+            sampled_controls = jnp.transpose(pick(agent_controls, choices), (1, 2, 0, 3)).reshape(K, T, A * m)
+            sampled_states = jnp.transpose(pick(agent_states, choices), (1, 2, 0, 3)).reshape(K, T + 1, A * n)
+        else:
+            agent_controls = agent_states = sampled_controls = sampled_states = None
+        info = TwoStageInfo(
+            costs=costs, control_costs=jnp.zeros_like(costs), weights=weights, eta=eta, temperature=temperature,
+            best_index=jnp.argmin(costs).astype(jnp.int32), sources=jnp.asarray(self._sources), shares=shares,
+            plan=new_plan, planned_states=planned, fallback=~ok, sampled_controls=sampled_controls,
+            sampled_states=sampled_states, agent_costs=own, agent_valid=valid, survivors=survivors,
+            agent_fallback=agent_fallback, choices=choices.T, interaction_costs=interaction,
+            agent_shares=agent_shares, agent_controls=agent_controls, agent_states=agent_states,
+        )
+        next_state = ControllerState(plan=self._shift(new_plan), temperature=next_temperature, key=state.key,
+                                     step=state.step + 1)
+        return new_plan[0], next_state, info
+
+    # ------------------------------------------------------------------ eager fast path
+    def _packing_layout(self):
+        """name -> (buffer, start, stop, shape): buffer 0 holds the float fields, 1 the int / bool ones."""
+        cfg = self.config
+        T, K, A = cfg.horizon, cfg.num_samples, self.num_agents
+        n, m, P = self.agent_state_dim, self.agent_control_dim, len(self.source_names)
+        shapes = {
+            "costs": (K,), "control_costs": (K,), "weights": (K,), "eta": (), "temperature": (),
+            "best_index": (), "sources": (K,), "shares": (P,), "plan": (T, A * m), "fallback": (),
+            "agent_costs": (A, K), "agent_valid": (A, K), "survivors": (A,), "agent_fallback": (A,),
+            "choices": (K, A), "interaction_costs": (K,), "agent_shares": (A, P),
+        }
+        if cfg.plan_states:
+            shapes["planned_states"] = (T + 1, A * n)
+        if cfg.record_samples:
+            shapes.update(sampled_controls=(K, T, A * m), sampled_states=(K, T + 1, A * n),
+                          agent_controls=(A, K, T, m), agent_states=(A, K, T + 1, n))
+        layout, offsets = {}, [0, 0]
+        for name in TwoStageInfo._fields:
+            if name not in shapes:
+                continue
+            buffer = int(name in _INT_FIELDS)
+            size = math.prod(shapes[name])
+            layout[name] = (buffer, offsets[buffer], offsets[buffer] + size, shapes[name])
+            offsets[buffer] += size
+        return layout
+
+    def _step_packed(self, state, x, params):
+        _, next_state, info = self._step(state, x, params)
+        fields = info._asdict()
+        floats, ints = [], []
+        for name, (buffer, *_) in self._layout.items():
+            value = fields[name]
+            (ints if buffer else floats).append(jnp.ravel(value).astype(jnp.int32 if buffer else value.dtype))
+        return next_state, jnp.concatenate(floats), jnp.concatenate(ints)
+
+    def _unpack(self, next_state, floats, ints):
+        buffers = (np.asarray(floats), np.asarray(ints))
+        fields = dict.fromkeys(TwoStageInfo._fields)
+        for name, (buffer, start, stop, shape) in self._layout.items():
+            fields[name] = buffers[buffer][start:stop].reshape(shape)
+        for name in _BOOL_FIELDS:
+            fields[name] = fields[name] != 0
+        info = TwoStageInfo(**fields)
+        return info.plan[0], next_state, info

@@ -1,0 +1,64 @@
+"""Replayed runs saved beside an experiment's figures (``replay.npz``), so that ``biased-mppi report``
+can redraw the figures from the files alone, without simulating again.
+
+A replayed run is a dict of arrays (states, plans, ...) and small JSON-able values (method, seed, K,
+metrics, ...). Arrays named in ``half`` are stored as float16 (plans and predictions: ~5 cm at 100 m,
+the same figures, files several times smaller). While the file is there and covers the same methods
+it is reused; delete it to choose and replay a run again.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["REPLAY_FILE", "save_replays", "load_replays", "replayed_runs"]
+
+REPLAY_FILE = "replay.npz"
+
+
+def save_replays(path: Path, runs: list[dict], arrays: Sequence[str], half: Sequence[str] = ()) -> None:
+    """Write ``runs``: the entries named in ``arrays`` as arrays (None skipped), every other entry as JSON."""
+    data, meta = {}, []
+    for i, r in enumerate(runs):
+        for name in arrays:
+            if r.get(name) is not None:
+                data[f"{i}_{name}"] = np.asarray(r[name], np.float16 if name in half else None)
+        meta.append({k: v for k, v in r.items() if k not in arrays})
+    data["meta"] = np.asarray(json.dumps(meta))
+    np.savez_compressed(path, **data)
+
+
+def load_replays(path: Path, arrays: Sequence[str]) -> list[dict]:
+    """The runs written by ``save_replays`` (float16 arrays come back as float32; absent ones as None)."""
+    with np.load(path) as data:
+        meta = json.loads(str(data["meta"]))
+        runs = []
+        for i, m in enumerate(meta):
+            r = dict(m)
+            for name in arrays:
+                key = f"{i}_{name}"
+                value = data[key] if key in data else None
+                r[name] = value.astype(np.float32) if value is not None and value.dtype == np.float16 else value
+            runs.append(r)
+    return runs
+
+
+def replayed_runs(out: Path, methods: Sequence[str], replay: Callable[[str], dict], arrays: Sequence[str],
+                  half: Sequence[str] = (), replay_runs: bool = True) -> tuple[list[dict] | None, bool]:
+    """(the runs the figures show, whether they were replayed now): those saved in ``out/REPLAY_FILE``
+    when they cover ``methods``, else, if ``replay_runs``, ``replay(method)`` for each method, saved;
+    else (None, False)."""
+    cache = Path(out) / REPLAY_FILE
+    if cache.exists():
+        runs = load_replays(cache, arrays)
+        if [r["method"] for r in runs] == list(methods):
+            return runs, False
+    if not (replay_runs and methods):
+        return None, False
+    runs = [replay(m) for m in methods]
+    save_replays(cache, runs, arrays, half)
+    return runs, True
