@@ -1,14 +1,19 @@
 """The thrown-box experiment: the box's motion, the cost's prediction, the collision metric, braking
-against classic MPPI (the mechanism and a seeded closed loop), and the CLI."""
+against classic MPPI (the mechanism and a seeded closed loop), the sampling presets, and the CLI."""
 
+import json
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from biased_mppi.cli import app
+from biased_mppi.core import samplers
+from biased_mppi.core.filters import SavitzkyGolay
+from biased_mppi.models import unicycle
 from biased_mppi.scenarios import thrown_box as tb
 from biased_mppi.scenarios.thrown_box import BoxEstimate, ThrownBoxScenario, Throw
 
@@ -134,16 +139,97 @@ def test_braking_sample_gets_the_weight_once_every_other_sample_collides():
 
 
 def test_seeded_run_braking_avoids_a_box_that_classic_mppi_hits():
-    # Seed 3: the box lands ~1.8 m in front of the robot 2.5 s in. Measured: classic MPPI overlaps the
-    # box by 0.7 m, Biased-MPPI stops 0.27 m clear and reaches the goal later.
+    # Seed 4 (white noise): the box lands ~1.2 m in front of the robot 2.7 s in. Measured (the same with
+    # XLA on one thread or several): classic MPPI overlaps the box by 0.61 m and reaches the goal at
+    # 4.8 s, Biased-MPPI stops 0.28 m clear and reaches it at 8.0 s.
     sc = ThrownBoxScenario()
-    biased = sc.make_runner("biased", 300)(3)
-    classic = sc.make_runner("classic", 300)(3)
+    biased = sc.make_runner("biased", 300)(4)
+    classic = sc.make_runner("classic", 300)(4)
     assert classic["collision"] and classic["min_clearance"] < -0.3, classic
     assert not biased["collision"] and biased["min_clearance"] > 0.1, biased
     assert biased["reached"] and classic["reached"]
     assert biased["time_to_goal"] > classic["time_to_goal"]  # the price of braking
     assert biased["fallbacks"] == 0 and classic["fallbacks"] == 0
+
+
+# ---------------------------------------------------------------------- sampling presets
+def test_sampling_presets_give_both_methods_the_same_sampler_and_filter():
+    expected = {
+        "white": (samplers.white(), None),
+        "halton-sg": (samplers.halton_spline(reuse=True), SavitzkyGolay(window=9, order=2)),
+        "halton": (samplers.halton_spline(reuse=True), None),
+        "knots": (samplers.knots(5, kind="linear"), None),
+    }
+    assert set(expected) <= set(tb.SAMPLING)
+    assert ThrownBoxScenario().sampling == "white"  # the default: what every run before the option used
+    assert ThrownBoxScenario().controller("classic", 16).config.sampler == samplers.white()
+    for name, (sampler, plan_filter) in expected.items():
+        sc = ThrownBoxScenario(sampling=name)
+        for method in ("biased", "classic"):
+            cfg = sc.controller(method, 16).config
+            assert cfg.sampler == sampler and cfg.plan_filter == plan_filter, (name, method)
+            # describe() records the objects the controller got, not a name alone
+            d = sc.describe(method, 16)
+            assert d["sampling"] == name and d["sampler"] == repr(cfg.sampler)
+            assert d["plan_filter"] == (None if plan_filter is None else repr(cfg.plan_filter))
+    assert ThrownBoxScenario(sampling="halton-sg").describe("biased", 300)["plan_filter"] == \
+        "SavitzkyGolay(window=9, order=2)"
+
+
+def test_descriptions_differ_between_presets_and_unknown_presets_are_refused():
+    described = {name: ThrownBoxScenario(sampling=name).describe("biased", 300) for name in tb.SAMPLING}
+    assert len({json.dumps(d, sort_keys=True) for d in described.values()}) == len(tb.SAMPLING)
+    for name in tb.SAMPLING:  # the two methods of one preset differ only in their ancillary samples
+        b, c = (ThrownBoxScenario(sampling=name).describe(m, 300) for m in ("biased", "classic"))
+        assert {k for k in b if b[k] != c[k]} == {"ancillary"}
+    with pytest.raises(ValueError) as err:
+        ThrownBoxScenario(sampling="pink")
+    assert "'pink'" in str(err.value) and all(name in str(err.value) for name in tb.SAMPLING)
+
+
+def test_a_short_seeded_halton_sg_episode_runs_and_is_finite():
+    sc = ThrownBoxScenario(sampling="halton-sg", num_steps=12)
+    ctrl, fn = sc.episode_fn("biased", 32)
+    assert ctrl.config.plan_filter == SavitzkyGolay(9, 2)
+    ep = fn(jax.random.key(0), sc.throw(0))
+    states, controls = np.asarray(ep.states), np.asarray(ep.controls)
+    assert states.shape == (13, 3) and np.all(np.isfinite(states)) and np.all(np.isfinite(controls))
+    lower, upper = np.asarray(unicycle.LOWER), np.asarray(unicycle.UPPER)
+    assert np.all(controls >= lower - 1e-6) and np.all(controls <= upper + 1e-6)
+    assert not np.any(np.asarray(ep.fallback)) and states[-1, 0] > tb.X0[0] + 0.5  # it drives off
+    again = fn(jax.random.key(0), sc.throw(0))
+    np.testing.assert_array_equal(np.asarray(again.states), states)  # seeded: the same run again
+
+
+def test_the_report_refuses_rows_of_another_sampling(tmp_path):
+    from biased_mppi.reports.thrown_box import render
+
+    row = {"method": "biased", "K": 16, "seed": 0, "collision": False, "min_clearance": 0.3, "time_to_goal": 5.0,
+           "reached": True, "config": {"sampling": "white"}}
+    with pytest.raises(ValueError, match="one folder, one sampling"):
+        render(tmp_path, [row], ThrownBoxScenario(sampling="halton-sg"), replay_runs=False)
+    assert not (tmp_path / "table.md").exists()
+    render(tmp_path, [dict(row, config={})], ThrownBoxScenario(), replay_runs=False)  # no "sampling": white
+    assert "sampling white" in (tmp_path / "table.md").read_text()
+
+
+def test_reproduce_and_the_command_default_to_the_same_sampling():
+    from biased_mppi import cli
+    from biased_mppi.reports.registry import EXPERIMENTS, THROWN_BOX_SAMPLING
+
+    assert cli.THROWN_BOX_SAMPLING == THROWN_BOX_SAMPLING == "white"
+    for preset in EXPERIMENTS["thrown-box"].presets.values():
+        assert preset.options["sampling"] == THROWN_BOX_SAMPLING
+
+
+def test_same_options_counts_an_option_at_its_default_as_left_out():
+    from biased_mppi.experiments.campaign import same_options
+
+    assert same_options("thrown-box", {}, {"sampling": "white"})
+    assert same_options("thrown-box", {"sampling": "knots"}, {"sampling": "knots"})
+    assert not same_options("thrown-box", {}, {"sampling": "halton-sg"})
+    assert not same_options("thrown-box", {"sampling": "white"}, {"sampling": "knots"})
+    assert not same_options("thrown-box", {"num_steps": 40}, {"sampling": "white"})
 
 
 # ---------------------------------------------------------------------- CLI
@@ -153,7 +239,30 @@ def test_cli_writes_the_table_the_figure_and_the_animations(tmp_path):
     assert res.exit_code == 0, res.output
     table = (out / "table.md").read_text()
     assert "| biased | 300 |" in table and "| classic | 300 |" in table and "6/10" in table and "0/10" in table
+    assert "sampling white" in table.splitlines()[0]  # the default, named in the title
+    header = json.loads((out / "results.jsonl").read_text().splitlines()[0])
+    assert header["options"] == {"sampling": "white"}
     assert (out / "fig8.png").stat().st_size > 20_000
     for method in ("biased", "classic"):
         gif = out / f"run_{method}.gif"
         assert 5_000 < gif.stat().st_size < 1_500_000
+
+
+def _results_header(folder, options):
+    folder.mkdir()
+    header = {"format": "biased-mppi-results", "format_version": 1, "experiment": "thrown-box", "options": options}
+    (folder / "results.jsonl").write_text(json.dumps(header) + "\n")
+
+
+def test_cli_refuses_an_unknown_sampling_and_a_folder_of_another_sampling(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(app, ["thrown-box", "--sampling", "pink", "--out", str(tmp_path / "a")])
+    assert res.exit_code == 2 and "unknown --sampling 'pink'" in " ".join(res.output.split())
+    assert "halton-sg" in res.output and not (tmp_path / "a").exists()
+    _results_header(tmp_path / "old", {})  # a folder from before the option: white noise
+    _results_header(tmp_path / "knots", {"sampling": "knots"})
+    for folder, asked in (("old", "halton-sg"), ("knots", "white"), ("knots", "halton-sg")):
+        res = runner.invoke(app, ["thrown-box", "--sampling", asked, "--runs", "1", "--out", str(tmp_path / folder)])
+        flat = " ".join(res.output.replace("│", " ").split())
+        assert res.exit_code == 2 and "choose another --out" in flat, (folder, asked, res.output)
+        assert len((tmp_path / folder / "results.jsonl").read_text().splitlines()) == 1  # nothing ran

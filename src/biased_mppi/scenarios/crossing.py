@@ -5,14 +5,19 @@ Setup: two identical quarter-scale Roboats (``models.roboat``, exact model for p
   vessel 0 (give-way): from (-D, 0) heading +x (psi = 0) to its goal (D, 0);
   vessel 1 (stand-on): from (0, -D) heading +y (psi = pi/2) to its goal (0, D);   D = 8.5 m.
 Vessel 1 comes from vessel 0's starboard (right) side, so it has the right of way and vessel 0 must
-give way. The goals are the true local goals of both (a straight global path each, ~17 m: the
-paper's vessels travel 17-22 m). Each seed jitters both starts (what the paper leaves free):
+give way. Each vessel has a global path, the straight line from its (jittered) start to its goal
+(~17 m: the paper's vessels travel 17-22 m), and follows its true local goal LOOKAHEAD m ahead of
+its nearest path point (``maps.local_goal``, re-computed every control period, as the paper's Fig. 4
+and our canal). With the canal's 20 m lookahead and a 17 m path the local goal is the path's end
+from the start; a shorter lookahead throttles the 10 s horizon (in the canal 8 m held the vessels to
+~0.9 m/s), so we keep the canal's. Each seed jitters both starts (what the paper leaves free):
 along the path U(START_ALONG) m, across it U(START_LATERAL) m, heading U(START_HEADING) rad;
 and it seeds both planners' sampling noise. Identical seeds give identical starts for both methods.
 
 Planners (``scenarios.ia_mppi``, single joint sampling stage, every vessel plans for both and applies
-its own first input; other vessel's goal estimated at constant velocity, clipped at 3 m):
-  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 0.1,
+its own first input; other vessel's goal estimated at constant velocity, clipped at 10 m; noise from
+the ``sampling`` preset and costs from the ``costs`` variant, both shared by the two methods):
+  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
            eta in [5, 10], the paper's weighting (no importance term), plus the four ancillary
            controllers Go-Slow, Go-Fast, Braking, Go-to-Goal (``ancillary.vessels``), one joint sample
            each, every vessel on the same controller.
@@ -58,6 +63,7 @@ import numpy as np
 from biased_mppi.ancillary import vessels
 from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
+from biased_mppi.maps import local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
 from biased_mppi.scenarios.sampling import describe_sampling, sampling_preset
@@ -77,6 +83,9 @@ START_ALONG = (-1.0, 1.0)  # m
 START_LATERAL = (-0.2, 0.2)  # m
 START_HEADING = (-0.05, 0.05)  # rad
 ARRIVAL_RADIUS = 0.5  # m
+LOOKAHEAD = 20.0  # m, as the canal's
+PATH_SPACING = 0.5  # m between global-path points
+PATH_POINTS = 64  # global paths are padded to this many points (32 m)
 AHEAD = ia_mppi.RuleGeometry().give_way_ahead  # m, 6
 SUBSTEPS = 10
 NUM_STEPS = 300
@@ -106,7 +115,7 @@ class CrossingRecord(NamedTuple):
     states: [N + 1, A*6] the joint plant state.  controls: [N, A*4] the applied thrusts.
     planned_states: [N, A, T + 1, A*6] each planner's new joint plan rolled out (its own plan and
       its prediction of the others), or None unless recorded.
-    estimated_goals: [N, A, A, 2] planner a's goals for every vessel (its own: the true one).
+    estimated_goals: [N, A, A, 2] planner a's goals for every vessel (its own: its true local goal).
     priority: [N, A, A] the right-of-way flags (held, ``ia_mppi.hold_right_of_way``) at each step.  shares: [N, A, P] weight share of each
     proposal per planner.  eta: [N, A].  fallback: [N, A] bool.
     """
@@ -154,7 +163,9 @@ class CrossingScenario:
     temperature: float = 10.0
     coriolis: bool = False
     chunk: int = CHUNK
+    lookahead: float = LOOKAHEAD
     sampling: str = "white"  # a preset of ``scenarios.sampling``, the same for both methods
+    costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), both methods
     name: str = "crossing"
     methods: tuple[str, ...] = ("biased", "classic")
 
@@ -177,9 +188,10 @@ class CrossingScenario:
         anc = self.ancillary() if method == "biased" else ()
         sampler, plan_filter = sampling_preset(self.sampling)
         overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
+        weights, geometry = ia_mppi.cost_variant(self.costs)
         return ia_mppi.make_controller(NUM_AGENTS, num_samples, anc, horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
-                                       model=self.model, **overrides)
+                                       weights=weights, geometry=geometry, model=self.model, **overrides)
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         return {
@@ -189,9 +201,25 @@ class CrossingScenario:
             "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
             "sampling": "single joint stage", "noise": describe_sampling(self.sampling),
             "ancillary": [a.name for a in self.ancillary()] if method == "biased" else [],
-            "weights": ia_mppi.CostWeights()._asdict(), "geometry": ia_mppi.RuleGeometry()._asdict(),
+            "costs": self.costs, "weights": ia_mppi.cost_variant(self.costs)[0]._asdict(),
+            "geometry": ia_mppi.cost_variant(self.costs)[1]._asdict(),
             "coriolis": self.coriolis, "arrival_radius": ARRIVAL_RADIUS, "hull": [roboat.LENGTH, roboat.WIDTH],
+            "global_paths": "straight, start to goal", "lookahead": self.lookahead,
         }
+
+    def paths(self, start: np.ndarray) -> np.ndarray:
+        """Global paths [A, PATH_POINTS, 2]: straight from each vessel's start position (x0 [A*6]) to its
+        goal, a point every PATH_SPACING m, padded with the goal."""
+        positions = np.asarray(start, np.float64).reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
+        out = np.empty((NUM_AGENTS, PATH_POINTS, 2))
+        for a in range(NUM_AGENTS):
+            length = float(np.linalg.norm(GOALS[a] - positions[a]))
+            count = int(np.ceil(length / PATH_SPACING)) + 1
+            if count > PATH_POINTS:
+                raise ValueError(f"a global path of {count} points exceeds PATH_POINTS = {PATH_POINTS}")
+            frac = np.minimum(np.arange(PATH_POINTS) / (count - 1), 1.0)[:, None]
+            out[a] = positions[a] + frac * (GOALS[a] - positions[a])
+        return out.astype(np.float32)
 
     def start(self, seed: int) -> np.ndarray:
         """The joint start state [A*6] of one seed (at rest; the same for every method)."""
@@ -206,23 +234,26 @@ class CrossingScenario:
 
     # ------------------------------------------------------------------ episodes
     def chunk_fn(self, ctrl: Controller, record_plans: bool = False):
-        """A jitted ``carry -> (carry, outputs)`` running ``chunk`` closed-loop steps; carry = (controller
-        states [A], joint state [A*6], held right-of-way flags [A, A])."""
-        goals = jnp.asarray(GOALS, jnp.float32)
+        """A jitted ``(carry, paths [A, P, 2]) -> (carry, outputs)`` running ``chunk`` closed-loop steps;
+        carry = (controller states [A], joint state [A*6], held right-of-way flags [A, A])."""
         dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
+        geometry = ia_mppi.cost_variant(self.costs)[1]
+        lookahead = self.lookahead
 
-        def body(carry, _):
+        def body(carry, _, paths):
             cstates, x, held = carry
-            held = ia_mppi.hold_right_of_way(held, x)
-            u, cstates, infos, params = ia_mppi.plan_all(ctrl, cstates, x, goals, priority=held)
+            positions = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
+            goals = jax.vmap(local_goal, (0, 0, None))(paths, positions, lookahead)
+            held = ia_mppi.hold_right_of_way(held, x, geometry)
+            u, cstates, infos, params = ia_mppi.plan_all(ctrl, cstates, x, goals, geometry, priority=held)
             x_next = dyn(x, u, None)
             out = _ChunkOutputs(x_next, u, infos.planned_states if record_plans else None, params.goals, held,
                                 infos.shares, infos.eta, infos.fallback)
             return (cstates, x_next, held), out
 
-        def run(carry):
-            """carry: (cstates, x [A*6], held right of way [A, A])."""
-            return jax.lax.scan(body, carry, None, length=self.chunk)
+        def run(carry, paths):
+            """carry: (cstates, x [A*6], held right of way [A, A]); paths [A, P, 2]."""
+            return jax.lax.scan(functools.partial(body, paths=paths), carry, None, length=self.chunk)
 
         return jax.jit(run)
 
@@ -236,7 +267,8 @@ class CrossingScenario:
             cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, 1 + a)))(jnp.arange(NUM_AGENTS))
             x = jnp.asarray(self.start(seed))
             carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
-            states, out = run_in_chunks(chunk, carry, x, self.num_steps, self.chunk, self._finished)
+            states, out = run_in_chunks(chunk, carry, x, self.num_steps, self.chunk, self._finished,
+                                        jnp.asarray(self.paths(self.start(seed))))
             return CrossingRecord(**{**out._asdict(), "states": states})
 
         return ctrl, run
@@ -249,7 +281,8 @@ class CrossingScenario:
         key = jax.random.key(0)
         cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(key, a)))(jnp.arange(NUM_AGENTS))
         x = jnp.asarray(self.start(0))
-        return time_chunk(fn, ((cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype)),), steps)
+        carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
+        return time_chunk(fn, (carry, jnp.asarray(self.paths(self.start(0)))), steps)
 
     def make_runner(self, method: str, num_samples: int | None):
         _, run = self.episode_fn(method, num_samples)

@@ -69,7 +69,11 @@ the rule switches off as soon as the give-way vessel has stopped to give way, an
 
 Goal estimation (``estimate_goals``): the ego vessel uses its true local goal; any other j is
 expected at g_j = p_j + v_j T DT (world velocity, constant over the horizon), clipped to within
-goal_clip = 3 m of p_j [C]. A vessel at rest is therefore expected to stay where it is.
+``RuleGeometry.goal_clip`` = 10 m of p_j [S; the authors clip at 3 m, the ``authors`` cost variant].
+Measured (crossing, K = 500, knots every 10 steps, 4 seeds per method): with 3 m both methods broke
+the give-way rule in 2-3 of 4 runs and arrived in 20-29 s; with 10 m none did, in 15-17 s. A 3 m
+clip makes a planner expect the other vessel to stop 3 m ahead, well short of the intersection it
+is heading for. A vessel at rest is expected to stay where it is.
 """
 
 from __future__ import annotations
@@ -429,3 +433,22 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
     u_all = u_all.reshape(a, a, roboat.INPUT_DIM)
     applied = u_all[jnp.arange(a), jnp.arange(a)].reshape(a * roboat.INPUT_DIM)
     return applied, cstates, infos, params
+
+
+# The cost settings a scenario can run with, by name, the same for both methods [S]: ``ours`` (the
+# module docstring's re-tuned weights and ranges) and ``authors`` (the PyTorch re-implementation's:
+# collision 100 within 1.0 m, head-on and right of way 20, stand-on 5, head-on range 2 m, right of
+# way 5 m, other vessels' goals clipped at 3 m).
+COST_VARIANTS = {
+    "ours": (CostWeights(), RuleGeometry()),
+    "authors": (CostWeights(collision=100.0, head_on=20.0, give_way=20.0, stand_on=5.0),
+                RuleGeometry(collision_radius=1.0, head_on_range=2.0, row_range=5.0, goal_clip=3.0)),
+}
+
+
+def cost_variant(name: str) -> tuple[CostWeights, RuleGeometry]:
+    """(weights, geometry) of a named cost variant (``COST_VARIANTS``)."""
+    if name not in COST_VARIANTS:
+        raise ValueError(f"unknown cost variant {name!r}; choose from {list(COST_VARIANTS)}")
+    return COST_VARIANTS[name]
+
