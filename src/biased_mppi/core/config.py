@@ -163,7 +163,8 @@ class MPPIConfig:
             if precision is None:
                 raise ValueError(
                     f"weighting='classic' needs the density the samples are drawn from, and {type(sampler).__name__} "
-                    "has none on R^T (knot noise lives in a subspace; Halton points are deterministic). Use "
+                    "has no usable one on R^T (knot noise lives in a subspace, Halton points are deterministic, "
+                    "coloured noise with a large beta has a numerically singular covariance). Use "
                     "weighting='biased' (no importance term, valid for any sampler) or a white/coloured sampler"
                 )
             precision = np.asarray(precision, dtype=np.float64)

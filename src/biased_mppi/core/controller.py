@@ -10,8 +10,8 @@ One step (paper Sec. III, notes in ``config``):
      sequences), optionally filtered (``plan_filter``); apply U*[0]; lambda follows the temperature
      rule; the plan is shifted one step.
 
-Never NaN: a sample whose inputs are not all finite (an ancillary policy returned NaN or inf, or its
-internal state went NaN) is excluded (cost +inf, weight 0, and its inputs take no part in the
+Never NaN: a sample whose inputs are not all finite (an ancillary policy returned NaN or inf, checked
+before clipping to the bounds) or whose stateful policy's state went non-finite is excluded (cost +inf, weight 0, and its inputs take no part in the
 average); NaN costs count as +inf. If no sample is left, or the average is not finite, the step falls
 back to the previous (shifted) plan and flags ``info.fallback``.
 
@@ -330,18 +330,23 @@ class Controller:
             states = jnp.stack(rows)  # [n, K]
             u, t = inputs
             fb_u, new_pstates = [], []
+            state_ok = []
             for (i, a), ps in zip(feedback, pstates):
                 if a.stateful:
                     ui, ps = a.policy(states[:, i], t, params, ps)
+                    leaves = [jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(ps)
+                              if jnp.issubdtype(jnp.result_type(leaf), jnp.inexact)]
+                    state_ok.append(jnp.all(jnp.stack(leaves)) if leaves else jnp.asarray(True))
                 else:
                     ui = a.policy(states[:, i], t, params)
-                fb_u.append(jnp.clip(jnp.asarray(ui, u.dtype).reshape(u.shape[0]), lo, hi))
+                    state_ok.append(jnp.asarray(True))
+                fb_u.append(jnp.asarray(ui, u.dtype).reshape(u.shape[0]))
                 new_pstates.append(ps)
             if feedback:
-                fb_u = jnp.stack(fb_u, axis=-1)  # [m, Jfb]
+                fb_u = jnp.stack(fb_u, axis=-1)  # [m, Jfb], before clipping: an inf must not become a bound
                 finite = jnp.isfinite(fb_u)
-                fb_ok = fb_ok & jnp.all(finite, axis=0)
-                fb_u = jnp.where(finite, fb_u, zero[:, None])
+                fb_ok = fb_ok & jnp.all(finite, axis=0) & jnp.stack(state_ok)
+                fb_u = jnp.where(finite, jnp.clip(fb_u, lo[:, None], hi[:, None]), zero[:, None])
                 u = u.at[:, fb_index].set(fb_u)
             nxt = f(states, u, params)
             cost = cost + c(nxt, u, t, params)

@@ -28,6 +28,11 @@ def _savgol_matrix(horizon: int, window: int, order: int) -> np.ndarray:
     return savgol_filter(np.eye(horizon), window, order, axis=0, mode="interp")  # column j: response to e_j
 
 
+def _is_int(value) -> bool:
+    """A Python or NumPy integer (not a bool)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 @dataclasses.dataclass(frozen=True)
 class SavitzkyGolay:
     """Savitzky-Golay smoothing of the plan along the horizon (``window`` odd, ``order < window``)."""
@@ -37,9 +42,9 @@ class SavitzkyGolay:
 
     def validate(self, horizon: int) -> None:
         w, p = self.window, self.order
-        if not (isinstance(w, int) and w >= 3 and w % 2 == 1):
+        if not (_is_int(w) and w >= 3 and w % 2 == 1):
             raise ValueError(f"SavitzkyGolay.window must be an odd integer >= 3, got {w!r}")
-        if not (isinstance(p, int) and 0 <= p < w):
+        if not (_is_int(p) and 0 <= p < w):
             raise ValueError(f"SavitzkyGolay.order must be an integer in [0, window - 1] = [0, {w - 1}], got {p!r}")
         if w > horizon:
             raise ValueError(f"SavitzkyGolay.window ({w}) is longer than the horizon T = {horizon}; use window <= T")

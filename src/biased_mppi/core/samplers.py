@@ -77,6 +77,11 @@ class Sampler(Protocol):
     def validate(self, horizon: int, control_dim: int) -> None: ...
 
 
+def _is_int(value) -> bool:
+    """A Python or NumPy integer (not a bool): what a step count or a knot count may be."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_generator(generator: str) -> None:
     if generator not in NOISE_GENERATORS:
         raise ValueError(f"generator must be one of {NOISE_GENERATORS}, got {generator!r}")
@@ -185,9 +190,9 @@ class Knots:
         _check_generator(self.generator)
         if (self.spacing is None) == (self.num_knots is None):
             raise ValueError("knots: give exactly one of spacing (steps between knots) or num_knots")
-        if self.spacing is not None and not (isinstance(self.spacing, int) and 1 <= self.spacing < horizon):
+        if self.spacing is not None and not (_is_int(self.spacing) and 1 <= self.spacing < horizon):
             raise ValueError(f"knots: spacing must be an integer in [1, T - 1] = [1, {horizon - 1}], got {self.spacing!r}")
-        if self.num_knots is not None and not (isinstance(self.num_knots, int) and 2 <= self.num_knots <= horizon):
+        if self.num_knots is not None and not (_is_int(self.num_knots) and 2 <= self.num_knots <= horizon):
             raise ValueError(f"knots: num_knots must be an integer in [2, T] = [2, {horizon}], got {self.num_knots!r}")
         if self.kind not in ("linear", "cubic", "rbf"):
             raise ValueError(f"knots: kind must be 'linear', 'cubic' or 'rbf', got {self.kind!r}")
@@ -329,7 +334,7 @@ class HaltonSpline:
 
     def validate(self, horizon, control_dim):
         n = self.knot_count(horizon)
-        if not (isinstance(n, int) and 2 <= n <= horizon):
+        if not (_is_int(n) and 2 <= n <= horizon):
             raise ValueError(f"halton_spline: num_knots must be an integer in [2, T] = [2, {horizon}], got {n!r}")
         if not (math.isfinite(self.smoothing) and self.smoothing >= 0):
             raise ValueError(f"halton_spline: smoothing must be >= 0, got {self.smoothing!r}")
