@@ -399,21 +399,32 @@ def _duration(seconds: float) -> str:
 def _print_estimate(scenario, ks: list[int], num_methods: int, runs: int, jobs: int, typical_steps: int,
                     what: str) -> None:
     """Time a few closed-loop steps at the smallest and largest K (``scenario.step_seconds``), interpolate
-    linearly in K and print the campaign's estimated duration."""
+    linearly in K and print the campaign's estimated duration: the steps of every run on ``jobs`` workers,
+    plus compiling every (method, K) once per worker (measured at the probes), and a penalty for workers
+    sharing the machine: on this project's 2-core machines two concurrent workers each ran a crossing
+    step 1.5-2x slower than one alone (12 ms alone, 18-26 ms each side by side, K = 500), so two workers
+    gain ~1.15x, not 2x; fewer cores than workers serialise."""
     with console.status("timing a few closed-loop steps to estimate the duration..."):
         probe = sorted({min(ks), max(ks)})
-        per_step = {k: scenario.step_seconds("biased", k) for k in probe}
+        timing = {k: scenario.step_seconds("biased", k) for k in probe}
+    per_step = {k: v[0] for k, v in timing.items()}
+    compile_s = max(v[1] for v in timing.values())
     if len(probe) == 1:
         at = lambda k: per_step[probe[0]] * k / probe[0]  # noqa: E731
     else:
         slope = (per_step[probe[1]] - per_step[probe[0]]) / (probe[1] - probe[0])
         at = lambda k: per_step[probe[0]] + slope * (k - probe[0])  # noqa: E731
-    workers = max(1, min(jobs, os.cpu_count() or 1))
-    total = sum(runs * typical_steps * at(k) for k in ks) * num_methods / workers
+    cores = os.cpu_count() or 1
+    workers = max(1, min(jobs, runs * len(ks) * num_methods))
+    slowdown = 1.0 if min(workers, cores) == 1 else 1.75
+    speedup = min(workers, cores) / slowdown
+    steps_s = sum(runs * typical_steps * at(k) for k in ks) * num_methods / speedup
+    total = steps_s + compile_s * len(ks) * num_methods * slowdown
     timed = ", ".join(f"K={k}: {1e3 * v:.0f} ms" for k, v in per_step.items())
-    console.print(f"one closed-loop step ({what}) takes {timed}; with ~{typical_steps} steps per run the "
-                  f"campaign should take about {_duration(total)} on {jobs} worker(s) (plus compilation; runs "
-                  "already in the results file are skipped)")
+    console.print(f"one closed-loop step ({what}) takes {timed} (compiling ~{compile_s:.0f} s per K and method); "
+                  f"with ~{typical_steps} steps per run the campaign should take about {_duration(total)} on "
+                  f"{workers} worker(s) (runs already in the results file are skipped; the progress bar's "
+                  "remaining time, from the runs finished, is the better figure once it runs)")
 
 
 @app.command("crossing")
@@ -428,6 +439,10 @@ def crossing(
     frames: int = typer.Option(50, min=2, help="Frames per animation (GIF)."),
     estimate: bool = typer.Option(True, help="Time a few steps at the smallest and largest K first and print the "
                                              "campaign's estimated duration."),
+    sampling: str | None = typer.Option(None, help="How both methods sample (a preset of scenarios/sampling.py: "
+                                                   "white, knots, halton, halton-sg); default: the scenario's."),
+    costs: str | None = typer.Option(None, help="Cost weights and ranges of both methods: ours or authors (the "
+                                                "authors' code's); default: the scenario's. Give each its own --out."),
 ):
     """The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure and
     one GIF per method."""
@@ -435,14 +450,26 @@ def crossing(
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     out = _out_dir(out)
     from biased_mppi.scenarios.crossing import TYPICAL_STEPS, CrossingScenario
+    from biased_mppi.scenarios.ia_mppi import COST_VARIANTS
+    from biased_mppi.scenarios.sampling import SAMPLING_PRESETS
 
-    scenario = CrossingScenario()
+    options = {}
+    if sampling is not None:
+        if sampling not in SAMPLING_PRESETS:
+            raise typer.BadParameter(f"unknown --sampling {sampling!r}; choose from {list(SAMPLING_PRESETS)}")
+        options["sampling"] = sampling
+    if costs is not None:
+        if costs not in COST_VARIANTS:
+            raise typer.BadParameter(f"unknown --costs {costs!r}; choose from {list(COST_VARIANTS)}")
+        options["costs"] = costs
+    scenario = CrossingScenario(**options)
     unknown = [m for m in method_list if m not in scenario.methods]
     if unknown:
         raise typer.BadParameter(f"unknown method(s) {unknown}; choose from {list(scenario.methods)}")
+    _refuse_other_settings(out, "crossing", options)
     if estimate:
         _print_estimate(scenario, ks, len(method_list), runs, jobs, TYPICAL_STEPS, "both planners")
-    rows = _run_campaign_cli("crossing", {}, method_list, ks, runs, out, jobs)
+    rows = _run_campaign_cli("crossing", options, method_list, ks, runs, out, jobs)
     from biased_mppi.reports.crossing import render
 
     _render_and_show(lambda: render(out, rows, scenario, frames=frames), out,

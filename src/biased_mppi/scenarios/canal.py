@@ -386,8 +386,9 @@ class CanalScenario:
 
         return ctrl, run
 
-    def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> float:
-        """Wall seconds of one closed-loop step (all four planners), timed after compiling."""
+    def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> tuple[float, float]:
+        """(Wall seconds of one closed-loop step (all four planners), timed after compiling; seconds
+        compiling took)."""
         ctrl = self.controller(method, num_samples)
         fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl, method)
         layout = self.layout(0)

@@ -273,9 +273,9 @@ class CrossingScenario:
 
         return ctrl, run
 
-    def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> float:
+    def step_seconds(self, method: str, num_samples: int, steps: int = 5) -> tuple[float, float]:
         """Wall seconds of one closed-loop step (both planners), timed over ``steps`` steps after
-        compiling (for the CLI's duration estimate)."""
+        compiling, and the seconds compiling took (for the CLI's duration estimate)."""
         ctrl = self.controller(method, num_samples)
         fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl)
         key = jax.random.key(0)

@@ -94,11 +94,15 @@ def path_length(positions: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
 
 
-def time_chunk(fn: Callable, args: tuple, steps: int) -> float:
-    """Wall seconds per closed-loop step of a jitted ``fn(*args)`` that runs ``steps`` steps: called
-    once to compile, then the mean of two timed calls (for the CLI's duration estimates)."""
+def time_chunk(fn: Callable, args: tuple, steps: int) -> tuple[float, float]:
+    """(wall seconds per closed-loop step, seconds to compile) of a jitted ``fn(*args)`` that runs
+    ``steps`` steps: the first call compiles (its time minus one timed call), then the mean of two
+    timed calls (for the CLI's duration estimates)."""
+    t0 = time.perf_counter()
     jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
     t0 = time.perf_counter()
     for _ in range(2):
         jax.block_until_ready(fn(*args))
-    return (time.perf_counter() - t0) / (2 * steps)
+    run = (time.perf_counter() - t0) / 2
+    return run / steps, max(first - run, 0.0)
