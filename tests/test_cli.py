@@ -96,3 +96,19 @@ def test_canal_bad_arguments_give_one_clear_line(tmp_path):
     assert res.exit_code == 2 and "greedy" in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["canal", "--samples", "50,x", "--out", str(tmp_path), "--no-estimate"])
     assert res.exit_code == 2 and "Traceback" not in res.output
+
+
+def test_crossing_rejects_unknown_sampling_and_costs(tmp_path):
+    res = runner.invoke(app, ["crossing", "--sampling", "pink", "--out", str(tmp_path / "c"), "--no-estimate"])
+    assert res.exit_code != 0 and "unknown --sampling" in flat(res.output)
+    res = runner.invoke(app, ["crossing", "--costs", "mine", "--out", str(tmp_path / "c"), "--no-estimate"])
+    assert res.exit_code != 0 and "unknown --costs" in flat(res.output)
+
+
+def test_crossing_refuses_a_folder_made_with_other_settings(tmp_path):
+    out = tmp_path / "c"
+    out.mkdir()
+    header = {"format": "biased-mppi-results", "experiment": "crossing", "options": {"sampling": "knots"}}
+    (out / "results.jsonl").write_text(json.dumps(header) + "\n")
+    res = runner.invoke(app, ["crossing", "--sampling", "white", "--out", str(out), "--no-estimate", "--runs", "1"])
+    assert res.exit_code != 0 and "choose another --out" in flat(res.output)
