@@ -161,6 +161,10 @@ class Controller:
         object.__setattr__(self, "_sources", np.asarray(sources, dtype=np.int32))
         object.__setattr__(self, "_jit_step", jax.jit(self._step))
         object.__setattr__(self, "_layout", self._packing_layout())
+        object.__setattr__(self, "_slices", tuple((StepInfo._fields.index(name), *where)
+                                                  for name, where in self._layout.items()))
+        object.__setattr__(self, "_fallback_index", StepInfo._fields.index("fallback"))
+        object.__setattr__(self, "_np_dtype", np.dtype(cfg.dtype))
         object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
 
     # ------------------------------------------------------------------ public API
@@ -194,24 +198,28 @@ class Controller:
 
     def step(self, state: ControllerState, x, params=None):
         """One control step. x: [n] the current state. Returns (u [m], next state, StepInfo)."""
+        if _is_tracer(x):
+            return self._jit_step(state, x, params)
+        # Eager: the checks below are a visible share of a small step (~1 us each), hence the plain code.
         n = self.config.state_dim
-        if np.shape(x) != (n,):
-            raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {np.shape(x)}")
-        if not _is_tracer(x):
+        dtype = self._np_dtype
+        if isinstance(x, jax.Array):
+            host = np.asarray(x)
+            x = x if x.dtype == dtype else x.astype(dtype)
+        else:
             # One dtype for every call (a float64 NumPy state must not compile a second version);
             # NumPy stays NumPy here: jnp.asarray would cost ~30 us per call, more than a small step.
-            dtype = np.dtype(self.config.dtype)
-            if isinstance(x, jax.Array):
-                host = np.asarray(x)
-                x = x if x.dtype == dtype else x.astype(dtype)
-            else:
-                host = x = np.asarray(x, dtype=dtype)
-            bad = ~np.isfinite(host)
-            if bad.any():
-                raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {host}")
-            if not any(_is_tracer(leaf) for leaf in jax.tree.leaves((state, params))):
-                return self._unpack(*self._jit_packed(state, x, params))
-        return self._jit_step(state, x, params)
+            host = x = np.asarray(x, dtype=dtype)
+        if host.shape != (n,):
+            raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {host.shape}")
+        if not np.isfinite(host).all():
+            bad = np.flatnonzero(~np.isfinite(host)).tolist()
+            raise ValueError(f"state x has NaN or inf at index {bad}: {host}")
+        traced = any(_is_tracer(leaf) for leaf in state) or (
+            params is not None and any(_is_tracer(leaf) for leaf in jax.tree.leaves(params)))
+        if traced:
+            return self._jit_step(state, x, params)
+        return self._unpack(*self._jit_packed(state, x, params))
 
     # ------------------------------------------------------------------ internals
     def _check_ancillary(self, x, params):
@@ -500,9 +508,9 @@ class Controller:
 
     def _unpack(self, next_state, floats, ints):
         buffers = (np.asarray(floats), np.asarray(ints))
-        fields = dict.fromkeys(StepInfo._fields)
-        for name, (buffer, start, stop, shape) in self._layout.items():
-            fields[name] = buffers[buffer][start:stop].reshape(shape)
-        fields["fallback"] = fields["fallback"] != 0
-        info = StepInfo(**fields)
+        fields = [None] * len(StepInfo._fields)
+        for index, buffer, start, stop, shape in self._slices:
+            fields[index] = buffers[buffer][start:stop].reshape(shape)
+        fields[self._fallback_index] = fields[self._fallback_index] != 0
+        info = StepInfo(*fields)
         return info.plan[0], next_state, info
