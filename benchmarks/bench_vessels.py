@@ -7,11 +7,16 @@ One IA-MPPI planner step over the joint state of A vessels, T = 100, one XLA thr
   classic: IA-MPPI, Gaussian samples only;
   all:     every vessel's planner at once (``ia_mppi.plan_all``, vmapped over the A egos, biased),
            i.e. one closed-loop control period of the whole decentralised system on one core.
+Sampling (``--sampling``): ``joint`` (the single joint stage, ``Controller``) and/or ``two-stage``
+(IA-MPPI's per-vessel stage 1 and recombined stage 2, ``core.multiagent.TwoStageController``, with the
+per-vessel ancillary controllers ``vessels.agent_ancillaries``).
+The process is pinned to one core (``benchmarking.pin_to_one_core``).
 Targets (the issue): 2 vessels at K = 2000 well inside the 100 ms of a 10 Hz period; 4 vessels at
-K = 2000 within 50 ms. Wall and process CPU time are both printed (CPU time is robust to other
-processes on a shared machine).
+K = 2000 within 50 ms; two-stage: 2 vessels within 25 ms, 4 within 50 ms. Wall and process CPU time
+are both printed (CPU time is robust to other processes on a shared machine).
 
-  python benchmarks/bench_vessels.py [--samples 2000] [--agents 2,4] [--warmup 5] [--timed 30]
+  python benchmarks/bench_vessels.py [--samples 2000] [--agents 2,4] [--sampling joint,two-stage]
+                                     [--warmup 5] [--timed 30]
 """
 
 from __future__ import annotations
@@ -24,9 +29,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from biased_mppi.benchmarking import single_thread_env  # noqa: E402
+from biased_mppi.benchmarking import pin_to_one_core, single_thread_env  # noqa: E402
 
 single_thread_env()
+# XLA's CPU runtime splits large loops over the cores it sees whatever the flags say (measured: CPU time
+# 1.8x wall on 2 cores); pinned before JAX starts, every thread it creates shares this one core.
+CORE = pin_to_one_core()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -36,6 +44,7 @@ from biased_mppi.ancillary import vessels  # noqa: E402
 from biased_mppi.scenarios import ia_mppi  # noqa: E402
 
 TARGET_MS = {2: 100.0, 4: 50.0}
+TARGET_TWO_STAGE_MS = {2: 25.0, 4: 50.0}
 
 
 def _encounter(num_agents: int, seed: int = 0):
@@ -63,9 +72,14 @@ def _time(fn, warmup: int, timed: int):
     return statistics.median(walls), statistics.median(cpus), p10, p90
 
 
-def bench(num_agents: int, num_samples: int, mode: str, warmup: int, timed: int) -> dict:
-    anc = vessels.vessel_ancillaries(num_agents) if mode in ("biased", "all") else ()
-    ctrl = ia_mppi.make_controller(num_agents, num_samples, anc)
+def bench(num_agents: int, num_samples: int, mode: str, warmup: int, timed: int, sampling: str = "joint") -> dict:
+    if mode not in ("biased", "all"):
+        anc = ()
+    elif sampling == "two-stage":
+        anc = vessels.agent_ancillaries()
+    else:
+        anc = vessels.vessel_ancillaries(num_agents)
+    ctrl = ia_mppi.make_controller(num_agents, num_samples, anc, sampling=sampling)
     x, goals = _encounter(num_agents)
     xj = jnp.asarray(x)
     if mode == "all":
@@ -88,7 +102,8 @@ def bench(num_agents: int, num_samples: int, mode: str, warmup: int, timed: int)
     jax.block_until_ready(call())
     compile_s = time.perf_counter() - t0
     wall, cpu, p10, p90 = _time(call, warmup, timed)
-    return dict(A=num_agents, K=num_samples, mode=mode, wall=wall, cpu=cpu, p10=p10, p90=p90, compile=compile_s)
+    return dict(A=num_agents, K=num_samples, mode=mode, sampling=sampling, wall=wall, cpu=cpu, p10=p10, p90=p90,
+                compile=compile_s)
 
 
 def main(argv=None):
@@ -96,22 +111,25 @@ def main(argv=None):
     parser.add_argument("--samples", default="2000")
     parser.add_argument("--agents", default="2,4")
     parser.add_argument("--modes", default="biased,classic,all")
+    parser.add_argument("--sampling", default="joint", help="comma-separated: joint, two-stage")
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--timed", type=int, default=30)
     args = parser.parse_args(argv)
     rows = []
-    print(f"IA-MPPI planner step, T = 100, one XLA thread, jax {jax.__version__}")
-    print(f"{'A':>2} {'K':>6} {'mode':>8} {'median ms':>10} {'CPU ms':>8} {'p10-p90 ms':>14} {'target':>8} "
-          f"{'compile s':>10}")
+    print(f"IA-MPPI planner step, T = 100, one XLA thread, pinned to core {CORE}, jax {jax.__version__}")
+    print(f"{'A':>2} {'K':>6} {'sampling':>9} {'mode':>8} {'median ms':>10} {'CPU ms':>8} {'p10-p90 ms':>14} "
+          f"{'target':>8} {'compile s':>10}")
     for a in (int(v) for v in args.agents.split(",")):
         for k in (int(v) for v in args.samples.split(",")):
-            for mode in args.modes.split(","):
-                r = bench(a, k, mode, args.warmup, args.timed)
-                rows.append(r)
-                target = TARGET_MS.get(a) if mode != "all" else None
-                tgt = f"{target:.0f} ms" if target else "-"
-                print(f"{a:>2} {k:>6} {mode:>8} {r['wall']:>10.1f} {r['cpu']:>8.1f} "
-                      f"{r['p10']:>6.1f}-{r['p90']:<7.1f} {tgt:>8} {r['compile']:>10.1f}", flush=True)
+            for sampling in args.sampling.split(","):
+                for mode in args.modes.split(","):
+                    r = bench(a, k, mode, args.warmup, args.timed, sampling)
+                    rows.append(r)
+                    targets = TARGET_TWO_STAGE_MS if sampling == "two-stage" else TARGET_MS
+                    target = targets.get(a) if mode != "all" else None
+                    tgt = f"{target:.0f} ms" if target else "-"
+                    print(f"{a:>2} {k:>6} {sampling:>9} {mode:>8} {r['wall']:>10.1f} {r['cpu']:>8.1f} "
+                          f"{r['p10']:>6.1f}-{r['p90']:<7.1f} {tgt:>8} {r['compile']:>10.1f}", flush=True)
     return rows
 
 

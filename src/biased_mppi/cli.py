@@ -443,6 +443,8 @@ def crossing(
                                                    "white, knots, halton, halton-sg); default: the scenario's."),
     costs: str | None = typer.Option(None, help="Cost weights and ranges of both methods: ours or authors (the "
                                                 "authors' code's); default: the scenario's. Give each its own --out."),
+    stages: str | None = typer.Option(None, help="Sampling stages of both methods: joint (one stage over the joint "
+                                                 "state) or two-stage (IA-MPPI's); default: the scenario's."),
 ):
     """The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure and
     one GIF per method."""
@@ -462,6 +464,10 @@ def crossing(
         if costs not in COST_VARIANTS:
             raise typer.BadParameter(f"unknown --costs {costs!r}; choose from {list(COST_VARIANTS)}")
         options["costs"] = costs
+    if stages is not None:
+        if stages not in ("joint", "two-stage"):
+            raise typer.BadParameter(f"unknown --stages {stages!r}; choose from ['joint', 'two-stage']")
+        options["stages"] = stages
     scenario = CrossingScenario(**options)
     unknown = [m for m in method_list if m not in scenario.methods]
     if unknown:

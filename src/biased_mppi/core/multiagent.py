@@ -15,7 +15,8 @@ One step of ``TwoStageController`` (K = ``config.num_samples``, J ancillary cont
      cost S_{a,k} = sum_t agent_cost(x_{a,t+1}, u_{a,t}, t, a, params) + agent_terminal_cost(x_{a,T}).
      (a, k) is *discarded* when S_{a,k} is not finite or >= ``discard_threshold``, when ``discard``
      is true at some step (e.g. on land), or when its inputs are not all finite (an ancillary policy
-     returned NaN or inf). The others are agent a's survivors.
+     returned NaN or inf, checked before clipping) or its stateful policy's state went non-finite
+     (as in ``Controller``). The others are agent a's survivors.
   3. stage 2, K joint samples. Samples 0..J-1: ancillary controller j for every agent (pool index j
      for all agents); sample J: the plan (pool index J for all); samples J+1..K-1 are recombinations:
      each agent's pool index is drawn independently and uniformly among that agent's survivors
@@ -34,13 +35,14 @@ recombinations), ``info.agent_fallback[a]`` is set, and its own cost enters S_k 
 finite and 0 otherwise. Being the same in all those samples, that term cannot change the weights, so
 the others still plan around agent a's shifted plan. If no joint sample is valid, or the average is
 not finite, the step keeps the shifted plan and sets ``info.fallback``, as ``Controller`` does.
-Nothing returned is NaN.
+No cost, weight, input or plan returned is NaN.
 
 Conventions: ``agent_dynamics(x_a [n_a], u_a [m_a], params) -> [n_a]``; ``agent_cost(x_a_next,
 u_a, t, agent, params) -> []`` (agent: int32 [], which agent; t: 0..T-1);
 ``agent_terminal_cost(x_a_T, agent, params)``; ``discard(x_a_next, u_a, t, agent, params) -> bool``;
 ``interaction_cost(x_next [n], t, params) -> []``; ``interaction_terminal_cost(x_T [n], params)``.
-Internally per-agent arrays are [A, ..., K] (agents leading, samples last).
+Per-agent outputs are [A, K] (agents leading, samples last); inside, the stage-1 rollout batches the
+(agent, sample) pairs as the columns a K + k of [n_a, A K], the layout of ``Controller``'s rollout.
 
 ``step`` behaves like ``Controller.step``: pure, jit / vmap / scan-able, and called eagerly it returns
 NumPy arrays read from two packed buffers.
@@ -389,14 +391,17 @@ class TwoStageController:
 
     # ------------------------------------------------------------------ stage 1
     def _pools(self, key, plan, xa, params):
-        """Every agent's K clipped pool sequences [T, A, m_a, K] (feedback columns hold placeholders) and
-        whether each open-loop column is finite [A, J] (feedback columns: True here)."""
+        """Every agent's K clipped pool sequences in two parts: the J + 1 fixed ones [T, A, m_a, J + 1]
+        (ancillary, feedback columns holding placeholders, then the plan) and the K - J - 1 perturbed ones
+        [T, A, m_a, K - J - 1] (None if K = J + 1); and whether each open-loop column is finite [A, J]
+        (feedback columns: True here). The parts stay apart: the rollout joins them one step at a time,
+        where the join costs nothing; joining [T, A m, K] up front was a 13 MB copy at 4 vessels."""
         cfg = self.config
         T, K, J, A = cfg.horizon, cfg.num_samples, self.num_ancillary, self.num_agents
         m = self.agent_control_dim
         dtype = plan.dtype
         agents = jnp.arange(A, dtype=jnp.int32)
-        plan_a = plan.reshape(T, A, m)
+        lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
         columns, finite = [], []
         for p in self.ancillary:
             if isinstance(p, AgentOpenLoop):
@@ -405,91 +410,110 @@ class TwoStageController:
                 if seq.shape not in shapes:
                     raise ValueError(f"AgentOpenLoop {p.name!r} must return [m_a] or [T, m_a] = {(T, m)} per agent, "
                                      f"got {seq.shape[1:]}")
-                seq = seq.reshape(A, -1, m)
-                seq = jnp.broadcast_to(jnp.transpose(seq, (1, 0, 2)), (T, A, m))
+                seq = jnp.broadcast_to(jnp.transpose(seq.reshape(A, -1, m), (1, 0, 2)), (T, A, m))
                 ok = jnp.all(jnp.isfinite(seq), axis=(0, 2))
-                columns.append(jnp.where(ok[None, :, None], seq, 0.0))
+                columns.append(jnp.where(ok[None, :, None], seq, 0.0).reshape(T, A * m))
                 finite.append(ok)
             else:
-                columns.append(jnp.zeros((T, A, m), dtype))
+                columns.append(jnp.zeros((T, A * m), dtype))
                 finite.append(jnp.ones((A,), bool))
-        columns.append(plan_a)
-        parts = [jnp.stack(columns, axis=-1)]
-        num_noise = K - J - 1
-        if num_noise > 0:
+        columns.append(plan)
+        fixed = jnp.clip(jnp.stack(columns, axis=-1), lo[None, :, None], hi[None, :, None])  # [T, A m, J + 1]
+        noisy = None
+        if K > J + 1:
             # One draw for the joint input (the config validated the sampler for m = A m_a), split by agent:
-            # the same perturbations the single joint stage draws from this key.
-            z = sample_noise(cfg.sampler, key, T, cfg.control_dim, num_noise).astype(dtype)
+            # the same perturbations the single joint stage draws from this key. The layout [T, A m, K] is the
+            # sampler's: writing the noise in any other order (e.g. [T, m, A, K]) made XLA evaluate the
+            # generator in that order, 2x slower (measured at 4 vessels, K = 2000).
+            z = sample_noise(cfg.sampler, key, T, cfg.control_dim, K - J - 1).astype(dtype)
             cov = cfg.sampling_cov
             if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
                 eps = jnp.asarray(np.sqrt(np.diag(cov)), dtype)[None, :, None] * z
             else:
                 chol = jnp.asarray(np.linalg.cholesky(cov), dtype)  # block-diagonal: per-agent factors
                 eps = jnp.einsum("ij,tjk->tik", chol, z)
-            parts.append(plan_a[..., None] + eps.reshape(T, A, m, num_noise))
-        controls = jnp.concatenate(parts, axis=-1)
-        lo, hi = (jnp.asarray(b, dtype).reshape(A, m)[None, :, :, None] for b in cfg.bounds)
-        controls = jnp.clip(controls, lo, hi)
-        return controls, (jnp.stack(finite, axis=1) if finite else jnp.zeros((A, 0), bool))
+            noisy = jnp.clip(plan[:, :, None] + eps, lo[None, :, None], hi[None, :, None])  # [T, A m, K - J - 1]
+        open_ok = jnp.stack(finite, axis=1) if finite else jnp.zeros((A, 0), bool)
+        return fixed.reshape(T, A, m, J + 1), noisy, open_ok
 
-    def _stage1(self, xa, controls, params):
-        """Every agent alone over its pool. xa [A, n_a]; controls [T, A, m_a, K]. Returns (own costs [A, K],
-        feedback inputs [T, A, m_a, Jfb] or None, trajectories: n_a rows [T, A, K] of x_1..x_T, flagged
+    def _stage1(self, xa, fixed, noisy, params):
+        """Every agent alone over its pool. xa [A, n_a]; fixed, noisy: the pool's parts (``_pools``). Returns
+        (own costs [A, K], the fixed columns' applied inputs [T, A, m_a, J + 1] (feedback ones filled in),
+        trajectories: n_a rows [T, A K] of x_1..x_T (column a K + k: agent a, pool sample k), flagged
         [A, K]: discarded by ``discard``, fb_ok [A, Jfb]: feedback inputs all finite)."""
         cfg = self.config
         T, K, A = cfg.horizon, cfg.num_samples, self.num_agents
         n, m = self.agent_state_dim, self.agent_control_dim
-        dtype = controls.dtype
+        dtype = fixed.dtype
         lo, hi = (jnp.asarray(b, dtype).reshape(A, m) for b in cfg.bounds)
         zero = jnp.clip(jnp.zeros_like(lo), lo, hi)  # [A, m]
         agents = jnp.arange(A, dtype=jnp.int32)
         feedback = [(i, p) for i, p in enumerate(self.ancillary) if isinstance(p, AgentFeedbackPolicy)]
         fb_index = np.asarray([i for i, _ in feedback], dtype=np.int32)
-        # [A, n, K] states, [A, m, K] inputs: samples vmapped on the last axis, agents on the first.
-        f = jax.vmap(jax.vmap(self.agent_dynamics, in_axes=(1, 1, None), out_axes=1), in_axes=(0, 0, None))
-        c = jax.vmap(jax.vmap(self.agent_cost, in_axes=(1, 1, None, None, None)), in_axes=(0, 0, None, 0, None))
-        d = None if self.discard is None else jax.vmap(
-            jax.vmap(self.discard, in_axes=(1, 1, None, None, None)), in_axes=(0, 0, None, 0, None))
+        # The model sees every (agent, sample) pair as one column of [n, A K], exactly the layout of
+        # ``Controller._rollout``; costs see [n, A, K], vmapped over samples and agents with the agent
+        # index. Vmapping the model over two axes instead made XLA transpose and copy the [A, n, K] state
+        # at every RK stage (measured: ~15 % of the 4-vessel step).
+        f = jax.vmap(self.agent_dynamics, in_axes=(1, 1, None), out_axes=1)
+
+        def per_agent(fn):
+            return jax.vmap(jax.vmap(fn, in_axes=(1, 1, None, None, None)), in_axes=(1, 1, None, 0, None))
+
+        c = per_agent(self.agent_cost)
+        d = None if self.discard is None else per_agent(self.discard)
         pstates0 = tuple(jax.vmap(p.init, in_axes=(0, 0, None))(xa, agents, params) if p.stateful else None
                          for _, p in feedback)
-        # The n state components as separate [A, K] rows in the carry (see ``Controller._rollout``: XLA then
-        # never materialises the model's stack).
-        rows0 = tuple(jnp.broadcast_to(xa[:, i, None], (A, K)) for i in range(n))
+        # The n state components as separate [A K] rows in the carry (see ``Controller._rollout``).
+        rows0 = tuple(jnp.repeat(xa[:, i], K) for i in range(n))
 
         def body(carry, inputs):
             rows, pstates, cost, flagged, fb_ok = carry
-            states = jnp.stack(rows, axis=1)  # [A, n, K]
-            u, t = inputs
-            fb_u, new_pstates = [], []
+            states = jnp.stack(rows)  # [n, A K]
+            fixed_t, t = inputs  # [A, m, J + 1]
+            # Read in place rather than scanned over: batched, the pool is ego-major and scanning over T
+            # first copied all of it into T-major order.
+            noisy_t = None if noisy is None else jax.lax.dynamic_index_in_dim(noisy, t, 0, keepdims=False)  # [A m, N]
+            fb_u, new_pstates, state_ok = [], [], []
             for (i, p), ps in zip(feedback, pstates):
-                xs = states[:, :, i]
+                xs = states.reshape(n, A, K)[:, :, i].T  # [A, n]
                 if p.stateful:
                     ui, ps = jax.vmap(lambda x_, a_, s_, p=p: p.policy(x_, t, a_, params, s_))(xs, agents, ps)
+                    leaves = [jnp.all(jnp.isfinite(leaf.reshape(A, -1)), axis=1) for leaf in jax.tree.leaves(ps)
+                              if jnp.issubdtype(jnp.result_type(leaf), jnp.inexact)]
+                    state_ok.append(jnp.all(jnp.stack(leaves), axis=0) if leaves else jnp.ones((A,), bool))
                 else:
                     ui = jax.vmap(lambda x_, a_, p=p: p.policy(x_, t, a_, params))(xs, agents)
-                fb_u.append(jnp.clip(jnp.asarray(ui, dtype).reshape(A, m), lo, hi))
+                    state_ok.append(jnp.ones((A,), bool))
+                fb_u.append(jnp.asarray(ui, dtype).reshape(A, m))
                 new_pstates.append(ps)
             if feedback:
-                fb_u = jnp.stack(fb_u, axis=-1)  # [A, m, Jfb]
+                fb_u = jnp.stack(fb_u, axis=-1)  # [A, m, Jfb], before clipping: an inf must not become a bound
                 finite = jnp.isfinite(fb_u)
-                fb_ok = fb_ok & jnp.all(finite, axis=1)
-                fb_u = jnp.where(finite, fb_u, zero[:, :, None])
-                u = u.at[:, :, fb_index].set(fb_u)
-            nxt = f(states, u, params)
-            cost = cost + c(nxt, u, t, agents, params)
+                fb_ok = fb_ok & jnp.all(finite, axis=1) & jnp.stack(state_ok, axis=1)
+                fb_u = jnp.where(finite, jnp.clip(fb_u, lo[:, :, None], hi[:, :, None]), zero[:, :, None])
+                fixed_t = fixed_t.at[:, :, fb_index].set(fb_u)
+            u = fixed_t if noisy_t is None else jnp.concatenate([fixed_t, noisy_t.reshape(A, m, -1)], axis=-1)
+            u_rows = [u[:, j].reshape(A * K) for j in range(m)]
+            nxt = f(states, jnp.stack(u_rows), params)  # [n, A K]
+            new_rows = tuple(nxt[i] for i in range(n))
+            # The costs see [n, A, K] and [m, A, K] stacked from the rows (not reshaped from nxt): XLA then
+            # cancels every slice against its stack and never materialises the state; a reshape of nxt made
+            # it write nxt and slice the rows out again at every step (measured: ~15 % of the 4-vessel step).
+            x3 = jnp.stack([r.reshape(A, K) for r in new_rows])
+            u3 = jnp.stack([r.reshape(A, K) for r in u_rows])
+            cost = cost + c(x3, u3, t, agents, params)
             if d is not None:
-                flagged = flagged | d(nxt, u, t, agents, params)
-            new_rows = tuple(nxt[:, i] for i in range(n))
-            return (new_rows, tuple(new_pstates), cost, flagged, fb_ok), (fb_u if feedback else None, new_rows)
+                flagged = flagged | d(x3, u3, t, agents, params)
+            return (new_rows, tuple(new_pstates), cost, flagged, fb_ok), (fixed_t, new_rows)
 
         carry0 = (rows0, pstates0, jnp.zeros((A, K), dtype), jnp.zeros((A, K), bool),
                   jnp.ones((A, len(feedback)), bool))
-        (final, _, cost, flagged, fb_ok), (fb_seq, rows) = jax.lax.scan(
-            body, carry0, (controls, jnp.arange(T, dtype=jnp.int32)))
+        (final, _, cost, flagged, fb_ok), (fixed_seq, rows) = jax.lax.scan(
+            body, carry0, (fixed, jnp.arange(T, dtype=jnp.int32)))
         if self.agent_terminal_cost is not None:
-            phi = jax.vmap(jax.vmap(self.agent_terminal_cost, in_axes=(1, None, None)), in_axes=(0, 0, None))
-            cost = cost + phi(jnp.stack(final, axis=1), agents, params)
-        return cost, fb_seq, rows, flagged, fb_ok
+            phi = jax.vmap(jax.vmap(self.agent_terminal_cost, in_axes=(1, None, None)), in_axes=(1, 0, None))
+            cost = cost + phi(jnp.stack(final).reshape(n, A, K), agents, params)
+        return cost, fixed_seq, rows, flagged, fb_ok
 
     # ------------------------------------------------------------------ stage 2
     def _choose(self, key, usable):
@@ -510,21 +534,36 @@ class TwoStageController:
         return jnp.concatenate([fixed, jnp.take_along_axis(compact, draw, axis=1)], axis=1)
 
     def _interaction(self, rows, choices, x, params):
-        """The interaction cost [K] of the joint samples: rows are the n_a trajectories [T, A, K],
+        """The interaction cost [K] of the joint samples: rows are the n_a trajectories [T, A K],
         choices [A, K] the pool index of each agent in each joint sample."""
         cfg = self.config
         T, K, A, n = cfg.horizon, cfg.num_samples, self.num_agents, self.agent_state_dim
         dtype = x.dtype
         if self.interaction_cost is None and self.interaction_terminal_cost is None:
             return jnp.zeros((K,), dtype)
-        picked = [jnp.take_along_axis(r, choices[None], axis=2) for r in rows]  # n x [T, A, K]
-        joint = jnp.stack(picked, axis=2).reshape(T, A * n, K)  # agent-major joint state
+        # A 1-D gather per state row and step (flat index a K + k_a): measured 30 % cheaper than
+        # take_along_axis on [A, K]; rows the cost never reads are dropped with their stage-1 outputs.
+        flat = (choices + K * jnp.arange(A, dtype=jnp.int32)[:, None]).reshape(A * K)
+
+        def joint_at(step_rows):  # n x [A K] -> [A n, K], agent-major
+            picked = [jnp.take(r, flat, mode="clip") for r in step_rows]
+            # One stack of A n separate [K] rows: XLA cancels the cost's slices against it (as in the rollout),
+            # so rows the cost never reads are not gathered; stacking [A, K] blocks materialised it twice.
+            return jnp.stack([picked[i][a * K:(a + 1) * K] for a in range(A) for i in range(n)])
+
         total = jnp.zeros((K,), dtype)
         if self.interaction_cost is not None:
-            ic = jax.vmap(jax.vmap(self.interaction_cost, in_axes=(1, None, None)), in_axes=(0, 0, None))
-            total = total + jnp.sum(ic(joint, jnp.arange(T, dtype=jnp.int32), params), axis=0)
+            ic = jax.vmap(self.interaction_cost, in_axes=(1, None, None))
+
+            # One step at a time, like the stage-1 rollout: the whole [T, n, K] at once measured slower.
+            def body(acc, inputs):
+                step_rows, t = inputs
+                return acc + ic(joint_at(step_rows), t, params), None
+
+            total, _ = jax.lax.scan(body, total, (rows, jnp.arange(T, dtype=jnp.int32)))
         if self.interaction_terminal_cost is not None:
-            total = total + jax.vmap(self.interaction_terminal_cost, in_axes=(1, None))(joint[-1], params)
+            last = joint_at(tuple(r[-1] for r in rows))
+            total = total + jax.vmap(self.interaction_terminal_cost, in_axes=(1, None))(last, params)
         return total
 
     # ------------------------------------------------------------------ the step
@@ -564,8 +603,8 @@ class TwoStageController:
 
         noise_key = step_key(state.key, state.step)
         choice_key = step_key(noise_key, jnp.asarray(-1, jnp.int32))
-        controls, open_ok = self._pools(noise_key, plan, xa, params)
-        own, fb_seq, rows, flagged, fb_ok = self._stage1(xa, controls, params)
+        fixed, noisy, open_ok = self._pools(noise_key, plan, xa, params)
+        own, fixed_seq, rows, flagged, fb_ok = self._stage1(xa, fixed, noisy, params)
         own = sanitize_costs(own)
         fb_index = np.asarray([i for i, p in enumerate(self.ancillary) if isinstance(p, AgentFeedbackPolicy)],
                               np.int32)
@@ -581,18 +620,31 @@ class TwoStageController:
         charged = jnp.where(valid, own, jnp.where(pinned, jnp.where(jnp.isfinite(own), own, 0.0), jnp.inf))
 
         choices = self._choose(choice_key, usable)  # [A, K]
-        interaction = sanitize_costs(self._interaction(rows, choices, x, params))
+        # Batched (``plan_all`` vmaps the planner over the egos), stage 2 runs one planner at a time: batched
+        # gathers were fused into the interaction cost and repeated for every use of a row (measured: 2 egos
+        # at 2 vessels, 64 -> 57 ms with the next comment's change).
+        interaction = sanitize_costs(jax.custom_batching.sequential_vmap(self._interaction)(rows, choices, x, params))
         costs = sanitize_costs(jnp.sum(jnp.take_along_axis(charged, choices, axis=1), axis=0) + interaction)
 
         weights, eta, ok = normalized_weights(costs, temperature)
         # Each pool sample's total weight over the joint samples that chose it: [A, K].
         agent_weights = jnp.zeros((A, K), dtype).at[jnp.arange(A)[:, None], choices].add(weights[None, :])
-        average = jnp.einsum("tamk,ak->tam", controls, agent_weights)
+        # The fixed columns (their applied inputs), then the perturbed ones as matrix products [A m, K - J - 1]
+        # x [K - J - 1, A], one per step, and their diagonal in the agents (the A - 1 unused columns cost
+        # little). Per step, in a scan: a whole-array product made XLA fuse a second copy of the clip into
+        # its operand (the rollout, a loop, cannot take it in), 9 ms at 4 vessels, K = 2000; a batched einsum
+        # ("tamk,ak->tam") transposed the whole pool first, and a multiply-reduce was slower still.
+        average = jnp.einsum("tamj,aj->tam", fixed_seq, agent_weights[:, : J + 1])
+        if noisy is not None:
+            w_noise = agent_weights[:, J + 1:].T  # [K - J - 1, A]
+
+            def weighted(carry, t):  # the pool read in place, as in the rollout
+                return carry, jax.lax.dynamic_index_in_dim(noisy, t, 0, keepdims=False) @ w_noise
+
+            _, product = jax.lax.scan(weighted, None, jnp.arange(T))  # [T, A m, A]
+            product = product.reshape(T, A, m, A)
+            average = average + jnp.transpose(jnp.diagonal(product, axis1=1, axis2=3), (0, 2, 1))
         lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
-        if fb_index.size:  # the feedback columns' true inputs in place of their placeholders
-            placeholder = jnp.clip(jnp.zeros_like(lo), lo, hi).reshape(A, m)
-            average = average + jnp.einsum("tamj,aj->tam", fb_seq - placeholder[None, :, :, None],
-                                           agent_weights[:, fb_index])
         average = average.reshape(T, cfg.control_dim)
         if cfg.plan_filter is not None:
             average = jnp.clip(cfg.plan_filter.apply(average), lo, hi)
@@ -607,10 +659,9 @@ class TwoStageController:
                                                                            keepdims=True)], axis=1)
         planned = self._plan_rollout(x, new_plan, params) if cfg.plan_states else None
         if cfg.record_samples:
-            if fb_index.size:
-                controls = controls.at[:, :, :, fb_index].set(fb_seq)
+            controls = fixed_seq if noisy is None else jnp.concatenate([fixed_seq, noisy.reshape(T, A, m, -1)], -1)
             agent_controls = jnp.transpose(controls, (1, 3, 0, 2))  # [A, K, T, m]
-            traj = jnp.transpose(jnp.stack(rows, axis=-1), (1, 2, 0, 3))  # [A, K, T, n]
+            traj = jnp.transpose(jnp.stack(rows, axis=-1).reshape(T, A, K, n), (1, 2, 0, 3))  # [A, K, T, n]
             agent_states = jnp.concatenate([jnp.broadcast_to(xa[:, None, None, :], (A, K, 1, n)), traj], axis=2)
             pick = jax.vmap(lambda arr, idx: arr[idx])  # per agent: [K, ...] gathered by choices [K]
             sampled_controls = jnp.transpose(pick(agent_controls, choices), (1, 2, 0, 3)).reshape(K, T, A * m)

@@ -14,13 +14,16 @@ from the start; a shorter lookahead throttles the 10 s horizon (in the canal 8 m
 along the path U(START_ALONG) m, across it U(START_LATERAL) m, heading U(START_HEADING) rad;
 and it seeds both planners' sampling noise. Identical seeds give identical starts for both methods.
 
-Planners (``scenarios.ia_mppi``, single joint sampling stage, every vessel plans for both and applies
-its own first input; other vessel's goal estimated at constant velocity, clipped at 10 m; noise from
-the ``sampling`` preset and costs from the ``costs`` variant, both shared by the two methods):
+Planners (``scenarios.ia_mppi``; every vessel plans for both and applies its own first input; the
+other vessel's goal estimated at constant velocity, clipped at 10 m). Shared by the two methods:
+the sampling stages (``stages``: IA-MPPI's two stages by default, ``core.multiagent``; or one joint
+stage), the noise (``sampling``: a knot every 10 steps by default, ``scenarios.sampling``) and the
+costs (``costs``: our weights and ranges by default, or the authors'):
   biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
            eta in [5, 10], the paper's weighting (no importance term), plus the four ancillary
-           controllers Go-Slow, Go-Fast, Braking, Go-to-Goal (``ancillary.vessels``), one joint sample
-           each, every vessel on the same controller.
+           controllers Go-Slow, Go-Fast, Braking, Go-to-Goal (``ancillary.vessels``): with two stages,
+           each vessel's own version joins its pool and one joint sample per controller has every
+           vessel on it; with one joint stage, that joint sample only.
   classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
 Episodes last until both vessels have arrived, a collision, or NUM_STEPS (300 steps = 30 s);
 they are simulated in chunks of 50 steps and stop after the chunk in which that happens.
@@ -164,8 +167,9 @@ class CrossingScenario:
     coriolis: bool = False
     chunk: int = CHUNK
     lookahead: float = LOOKAHEAD
-    sampling: str = "white"  # a preset of ``scenarios.sampling``, the same for both methods
+    sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for both methods
     costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), both methods
+    stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), both methods
     name: str = "crossing"
     methods: tuple[str, ...] = ("biased", "classic")
 
@@ -180,6 +184,10 @@ class CrossingScenario:
 
     @functools.cache
     def ancillary(self):
+        """The four ancillary controllers: joint proposals (every vessel on one controller) for the joint
+        stage, per-vessel ones for the two-stage sampler."""
+        if self.stages == "two-stage":
+            return vessels.agent_ancillaries()
         return vessels.vessel_ancillaries(NUM_AGENTS)
 
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
@@ -191,7 +199,8 @@ class CrossingScenario:
         weights, geometry = ia_mppi.cost_variant(self.costs)
         return ia_mppi.make_controller(NUM_AGENTS, num_samples, anc, horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
-                                       weights=weights, geometry=geometry, model=self.model, **overrides)
+                                       weights=weights, geometry=geometry, model=self.model,
+                                       sampling=self.stages, **overrides)
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         return {
@@ -199,7 +208,7 @@ class CrossingScenario:
             "jitter": {"along": START_ALONG, "lateral": START_LATERAL, "heading": START_HEADING},
             "horizon": self.horizon, "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)),
             "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
-            "sampling": "single joint stage", "noise": describe_sampling(self.sampling),
+            "sampling": self.stages, "noise": describe_sampling(self.sampling),
             "ancillary": [a.name for a in self.ancillary()] if method == "biased" else [],
             "costs": self.costs, "weights": ia_mppi.cost_variant(self.costs)[0]._asdict(),
             "geometry": ia_mppi.cost_variant(self.costs)[1]._asdict(),

@@ -412,8 +412,8 @@ def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = Ru
     )
 
 
-def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(), priority=None,
-             predicted=None):
+def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(),
+             priority=None, predicted=None):
     """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
     leading [A] axis) and applies only its own first input (``priority``, ``predicted``: as in
     ``planner_params``; priority e.g. from ``hold_right_of_way``). ``true_goals`` [A, 2]: every

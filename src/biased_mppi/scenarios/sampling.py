@@ -7,6 +7,7 @@ mix in one folder.
 
   white      white noise, no filter (what the peers use; our default before smooth sampling)
   knots      N(0, Sigma_s) at a knot every 5 steps, linear interpolation, unit per-step variance
+  knots10    the same with a knot every 10 steps (1 s for the vessels): the vessel experiments' choice
   halton     the authors' Halton-spline noise (mppi_torch "halton"), one set reused every step
   halton-sg  the same plus their Savitzky-Golay filter (window 9, order 2) on each new plan
 """
@@ -18,7 +19,7 @@ from biased_mppi.core.samplers import halton_spline, knots, white
 
 __all__ = ["SAMPLING_PRESETS", "sampling_preset", "describe_sampling"]
 
-SAMPLING_PRESETS = ("white", "knots", "halton", "halton-sg")
+SAMPLING_PRESETS = ("white", "knots", "knots10", "halton", "halton-sg")
 
 
 def sampling_preset(name: str):
@@ -27,6 +28,8 @@ def sampling_preset(name: str):
         return white(), None
     if name == "knots":
         return knots(5), None
+    if name == "knots10":
+        return knots(10), None
     if name == "halton":
         return halton_spline(reuse=True), None
     if name == "halton-sg":
