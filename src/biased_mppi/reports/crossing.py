@@ -24,7 +24,9 @@ import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
 from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.scenarios import ia_mppi
 from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
+from biased_mppi.scenarios.sampling import describe_sampling
 from biased_mppi.scenarios.vessel_base import hulls_overlap
 
 __all__ = ["render", "table_one", "choose_seed", "replay", "PAPER_TABLE_I"]
@@ -123,6 +125,7 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     out = Path(out)
     scenario = scenario or CrossingScenario()
     written = {}
+    noise = describe_sampling(scenario.sampling)
     header = (
         "# Crossing (paper Sec. V-A, Table I), two simulated quarter-scale Roboats\n\n"
         "Collision: the 0.90 m x 0.45 m hulls overlap (checked 10 times per control period). Rule violation: "
@@ -130,9 +133,12 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
         "term), or a head-on encounter with the other on the starboard side. Collisions and violations are "
         "counted over all runs; time to arrival (both within 0.5 m of their goals) and distance travelled "
         "(mean per vessel) are mean +- std over the successful runs (arrived, no collision). The paper's "
-        "numbers are from 50 runs per K with its own vessel simulator; ours differ in the model (no Coriolis "
-        "term, see `models.roboat`), the noise (white Gaussian, no splines or smoothing), the rule ranges and "
-        "the start jitter (see `scenarios.crossing` and `scenarios.ia_mppi`).\n\n"
+        "numbers are from 50 runs per K with its own vessel simulator.\n\n"
+        f"Both methods ran with: sampling stages `{scenario.stages}`, noise `{noise['preset']}` "
+        f"({noise['sampler']}, plan filter {noise['plan_filter']}), costs `{scenario.costs}` "
+        f"({ia_mppi.cost_variant(scenario.costs)[0]._asdict()}; {ia_mppi.cost_variant(scenario.costs)[1]._asdict()}). "
+        "Where this differs from the paper and the authors' code, and why: `docs/deviations.md`; how the "
+        "sampling was chosen: `docs/vessels.md`.\n\n"
     )
     summary = markdown_table(rows, METRICS, RATE_METRICS)
     (out / "table.md").write_text(header + table_one(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
