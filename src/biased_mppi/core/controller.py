@@ -28,7 +28,6 @@ samples (internally states are [n, K], samples last, which is ~2x faster on the 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -40,6 +39,8 @@ from biased_mppi.core.config import MPPIConfig
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
+from biased_mppi.core.stepping import (ControllerState, Packing, any_tracer, check_policy_output, check_policy_state,
+                                       eager_state, initial_state, is_tracer)
 from biased_mppi.core.weighting import classic_control_cost_of_samples, normalized_weights, sanitize_costs
 
 __all__ = ["Controller", "ControllerState", "StepInfo"]
@@ -47,22 +48,6 @@ __all__ = ["Controller", "ControllerState", "StepInfo"]
 Dynamics = Callable[[Any, Any, Any], Any]
 RunningCost = Callable[[Any, Any, Any, Any], Any]
 TerminalCost = Callable[[Any, Any], Any]
-
-
-class ControllerState(NamedTuple):
-    """What carries from one step to the next (a pytree; vmap it for many controllers).
-
-    plan: [T, m] the shifted plan, mean of the next step's Gaussian samples.
-    temperature: [] lambda for the next step.
-    key: PRNG key of the controller; step t's noise comes from (key, t) (``noise.step_key``), so the key
-      itself never changes.
-    step: [] int32, number of steps taken.
-    """
-
-    plan: jax.Array
-    temperature: jax.Array
-    key: jax.Array
-    step: jax.Array
 
 
 class StepInfo(NamedTuple):
@@ -101,8 +86,6 @@ class StepInfo(NamedTuple):
     sampled_states: jax.Array | None
 
 
-def _is_tracer(x) -> bool:
-    return isinstance(x, jax.core.Tracer)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -160,10 +143,7 @@ class Controller:
         object.__setattr__(self, "source_names", tuple(source_names))
         object.__setattr__(self, "_sources", np.asarray(sources, dtype=np.int32))
         object.__setattr__(self, "_jit_step", jax.jit(self._step))
-        object.__setattr__(self, "_layout", self._packing_layout())
-        object.__setattr__(self, "_slices", tuple((StepInfo._fields.index(name), *where)
-                                                  for name, where in self._layout.items()))
-        object.__setattr__(self, "_fallback_index", StepInfo._fields.index("fallback"))
+        object.__setattr__(self, "_packing", self._make_packing())
         object.__setattr__(self, "_np_dtype", np.dtype(cfg.dtype))
         object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
 
@@ -176,57 +156,24 @@ class Controller:
     def init(self, key, plan=None) -> ControllerState:
         """The initial state. key: a PRNG key; plan: optional [T, m] warm start (default zeros,
         clipped into the bounds)."""
-        cfg = self.config
-        dtype = jnp.dtype(cfg.dtype)
-        lo, hi = cfg.bounds
-        shape = (cfg.horizon, cfg.control_dim)
-        if plan is None:
-            plan = np.clip(np.zeros(shape), lo, hi)
-        else:
-            if np.shape(plan) != shape:
-                raise ValueError(f"plan must have shape (T, m) = {shape}, got {np.shape(plan)}")
-            if not _is_tracer(plan) and not np.all(np.isfinite(np.asarray(plan))):
-                raise ValueError("plan contains NaN or inf")
-            plan = jnp.clip(jnp.asarray(plan), lo, hi)
-        key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-        return ControllerState(
-            plan=jnp.asarray(plan, dtype),
-            temperature=jnp.asarray(cfg.temperature, dtype),
-            key=key,
-            step=jnp.zeros((), jnp.int32),
-        )
+        return initial_state(self.config, key, plan)
 
     def step(self, state: ControllerState, x, params=None):
         """One control step. x: [n] the current state. Returns (u [m], next state, StepInfo)."""
-        if _is_tracer(x):
+        if is_tracer(x):
             return self._jit_step(state, x, params)
-        # Eager: the checks below are a visible share of a small step (~1 us each), hence the plain code.
-        n = self.config.state_dim
-        dtype = self._np_dtype
-        if isinstance(x, jax.Array):
-            host = np.asarray(x)
-            x = x if x.dtype == dtype else x.astype(dtype)
-        else:
-            # One dtype for every call (a float64 NumPy state must not compile a second version);
-            # NumPy stays NumPy here: jnp.asarray would cost ~30 us per call, more than a small step.
-            host = x = np.asarray(x, dtype=dtype)
-        if host.shape != (n,):
-            raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {host.shape}")
-        if not np.isfinite(host).all():
-            bad = np.flatnonzero(~np.isfinite(host)).tolist()
-            raise ValueError(f"state x has NaN or inf at index {bad}: {host}")
-        traced = any(_is_tracer(leaf) for leaf in state) or (
-            params is not None and any(_is_tracer(leaf) for leaf in jax.tree.leaves(params)))
-        if traced:
+        x = eager_state(x, self.config.state_dim, self._np_dtype)
+        if any_tracer(state, params):
             return self._jit_step(state, x, params)
-        return self._unpack(*self._jit_packed(state, x, params))
+        next_state, floats, ints = self._jit_packed(state, x, params)
+        info = self._packing.unpack(floats, ints)
+        return info.plan[0], next_state, info
 
     # ------------------------------------------------------------------ internals
     def _check_ancillary(self, x, params):
         """Trace-time checks of every FeedbackPolicy's output (shape, and a stateful policy's state)."""
         m = self.config.control_dim
         t = jax.ShapeDtypeStruct((), jnp.int32)
-        allowed = ((m,), ()) if m == 1 else ((m,),)
         for a in self.ancillary:
             if not isinstance(a, FeedbackPolicy):
                 continue
@@ -239,11 +186,7 @@ class Controller:
                         raise ValueError(f"{what} is stateful (init given): policy(x, t, params, state) must return "
                                          f"(u, state), got {out}")
                     u, ps_next = out
-                    same = jax.tree.structure(ps) == jax.tree.structure(ps_next) and all(
-                        a_.shape == b_.shape for a_, b_ in zip(jax.tree.leaves(ps), jax.tree.leaves(ps_next)))
-                    if not same:
-                        raise ValueError(f"{what}: the policy state it returns must have the structure and shapes of "
-                                         f"init(x0, params): got {ps_next}, expected {ps}")
+                    check_policy_state(what, ps, ps_next, "init(x0, params)")
                 else:
                     u = jax.eval_shape(a.policy, x, t, params)
             except ValueError:
@@ -251,11 +194,7 @@ class Controller:
             except Exception as e:
                 e.add_note(f"(raised while tracing the ancillary {what})")
                 raise
-            shape = getattr(u, "shape", None)
-            if shape not in allowed:
-                scalar = " (a scalar is accepted only when m = 1)" if shape == () else ""
-                raise ValueError(f"{what} must return one input of shape ({m},) (control_dim={m}), got "
-                                 f"{shape if shape is not None else type(u).__name__}{scalar}")
+            check_policy_output(what, u, m)
 
     def _check_model(self, x, u, params):
         n = self.config.state_dim
@@ -477,40 +416,17 @@ class Controller:
         return new_plan[0], next_state, info
 
     # ------------------------------------------------------------------ eager fast path
-    def _packing_layout(self):
-        """Where each StepInfo field sits in the packed float / int buffers: name -> (buffer, offset, shape)."""
+    def _make_packing(self) -> Packing:
         cfg = self.config
         T, m, n, K, P = cfg.horizon, cfg.control_dim, cfg.state_dim, cfg.num_samples, len(self.source_names)
-        floats = [("costs", (K,)), ("control_costs", (K,)), ("weights", (K,)), ("eta", ()), ("temperature", ()),
-                  ("shares", (P,)), ("plan", (T, m))]
+        shapes = {"costs": (K,), "control_costs": (K,), "weights": (K,), "eta": (), "temperature": (),
+                  "best_index": (), "sources": (K,), "shares": (P,), "plan": (T, m), "fallback": ()}
         if cfg.plan_states:
-            floats.append(("planned_states", (T + 1, n)))
+            shapes["planned_states"] = (T + 1, n)
         if cfg.record_samples:
-            floats += [("sampled_controls", (K, T, m)), ("sampled_states", (K, T + 1, n))]
-        ints = [("best_index", ()), ("sources", (K,)), ("fallback", ())]
-        layout = {}
-        for buffer, fields in ((0, floats), (1, ints)):
-            offset = 0
-            for name, shape in fields:
-                size = math.prod(shape)
-                layout[name] = (buffer, offset, offset + size, shape)
-                offset += size
-        return layout
+            shapes.update(sampled_controls=(K, T, m), sampled_states=(K, T + 1, n))
+        return Packing(StepInfo, shapes, integer=("best_index", "sources"), boolean=("fallback",))
 
     def _step_packed(self, state, x, params):
         _, next_state, info = self._step(state, x, params)
-        fields = info._asdict()
-        floats, ints = [], []
-        for name, (buffer, *_) in self._layout.items():
-            value = fields[name]
-            (floats if buffer == 0 else ints).append(jnp.ravel(value).astype(jnp.int32 if buffer else value.dtype))
-        return next_state, jnp.concatenate(floats), jnp.concatenate(ints)
-
-    def _unpack(self, next_state, floats, ints):
-        buffers = (np.asarray(floats), np.asarray(ints))
-        fields = [None] * len(StepInfo._fields)
-        for index, buffer, start, stop, shape in self._slices:
-            fields[index] = buffers[buffer][start:stop].reshape(shape)
-        fields[self._fallback_index] = fields[self._fallback_index] != 0
-        info = StepInfo(*fields)
-        return info.plan[0], next_state, info
+        return (next_state, *self._packing.pack(info))

@@ -60,7 +60,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
-from biased_mppi.core.controller import ControllerState
+from biased_mppi.core.stepping import (ControllerState, Packing, any_tracer, check_policy_output, check_policy_state,
+                                       eager_state, initial_state, is_tracer)
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
 from biased_mppi.core.weighting import normalized_weights, sanitize_costs
@@ -165,10 +166,6 @@ _INT_FIELDS = ("best_index", "sources", "fallback", "agent_valid", "survivors", 
 _BOOL_FIELDS = ("fallback", "agent_valid", "agent_fallback")
 
 
-def _is_tracer(x) -> bool:
-    return isinstance(x, jax.core.Tracer)
-
-
 # ---------------------------------------------------------------------------------------------- planner
 @dataclasses.dataclass(frozen=True, eq=False)
 class TwoStageController:
@@ -268,7 +265,8 @@ class TwoStageController:
         sources[: j + 1] = np.arange(j + 1)
         object.__setattr__(self, "_sources", sources)
         object.__setattr__(self, "_jit_step", jax.jit(self._step))
-        object.__setattr__(self, "_layout", self._packing_layout())
+        object.__setattr__(self, "_packing", self._make_packing())
+        object.__setattr__(self, "_np_dtype", np.dtype(cfg.dtype))
         object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
 
     # ------------------------------------------------------------------ public API
@@ -301,40 +299,18 @@ class TwoStageController:
     def init(self, key, plan=None) -> ControllerState:
         """The initial state (as ``Controller.init``): key a PRNG key; plan an optional [T, m] joint warm
         start (default zeros clipped into the bounds)."""
-        cfg = self.config
-        dtype = jnp.dtype(cfg.dtype)
-        lo, hi = cfg.bounds
-        shape = (cfg.horizon, cfg.control_dim)
-        if plan is None:
-            plan = np.clip(np.zeros(shape), lo, hi)
-        else:
-            if np.shape(plan) != shape:
-                raise ValueError(f"plan must have shape (T, m) = {shape}, got {np.shape(plan)}")
-            if not _is_tracer(plan) and not np.all(np.isfinite(np.asarray(plan))):
-                raise ValueError("plan contains NaN or inf")
-            plan = jnp.clip(jnp.asarray(plan), lo, hi)
-        key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-        return ControllerState(plan=jnp.asarray(plan, dtype), temperature=jnp.asarray(cfg.temperature, dtype),
-                               key=key, step=jnp.zeros((), jnp.int32))
+        return initial_state(self.config, key, plan)
 
     def step(self, state: ControllerState, x, params=None):
         """One control step. x: [n] the joint state. Returns (u [m], next state, TwoStageInfo)."""
-        n = self.config.state_dim
-        if np.shape(x) != (n,):
-            raise ValueError(f"state x must have shape ({n},) (state_dim={n}), got {np.shape(x)}")
-        if not _is_tracer(x):
-            dtype = np.dtype(self.config.dtype)
-            if isinstance(x, jax.Array):
-                host = np.asarray(x)
-                x = x if x.dtype == dtype else x.astype(dtype)
-            else:
-                host = x = np.asarray(x, dtype=dtype)
-            bad = ~np.isfinite(host)
-            if bad.any():
-                raise ValueError(f"state x has NaN or inf at index {np.flatnonzero(bad).tolist()}: {host}")
-            if not any(_is_tracer(leaf) for leaf in jax.tree.leaves((state, params))):
-                return self._unpack(*self._jit_packed(state, x, params))
-        return self._jit_step(state, x, params)
+        if is_tracer(x):
+            return self._jit_step(state, x, params)
+        x = eager_state(x, self.config.state_dim, self._np_dtype)
+        if any_tracer(state, params):
+            return self._jit_step(state, x, params)
+        next_state, floats, ints = self._jit_packed(state, x, params)
+        info = self._packing.unpack(floats, ints)
+        return info.plan[0], next_state, info
 
     # ------------------------------------------------------------------ checks (trace time)
     def _check_model(self, xa, ua, params):
@@ -359,7 +335,6 @@ class TwoStageController:
             c = jax.eval_shape(fn, *args)
             if getattr(c, "shape", None) != ():
                 raise ValueError(f"{what} must return a scalar, got shape {getattr(c, 'shape', c)}")
-        allowed = ((m,), ()) if m == 1 else ((m,),)
         for p in self.ancillary:
             if not isinstance(p, AgentFeedbackPolicy):
                 continue
@@ -372,11 +347,7 @@ class TwoStageController:
                         raise ValueError(f"{what} is stateful (init given): policy(x_a, t, agent, params, state) "
                                          f"must return (u_a, state), got {out}")
                     u, ps_next = out
-                    same = jax.tree.structure(ps) == jax.tree.structure(ps_next) and all(
-                        a_.shape == b_.shape for a_, b_ in zip(jax.tree.leaves(ps), jax.tree.leaves(ps_next)))
-                    if not same:
-                        raise ValueError(f"{what}: the state it returns must have the structure and shapes of "
-                                         f"init(x_a0, agent, params): got {ps_next}, expected {ps}")
+                    check_policy_state(what, ps, ps_next, "init(x_a0, agent, params)")
                 else:
                     u = jax.eval_shape(p.policy, xa, t, agent, params)
             except ValueError:
@@ -384,10 +355,7 @@ class TwoStageController:
             except Exception as e:
                 e.add_note(f"(raised while tracing the ancillary {what})")
                 raise
-            shape = getattr(u, "shape", None)
-            if shape not in allowed:
-                raise ValueError(f"{what} must return one agent's input of shape ({m},) (control_dim / num_agents), "
-                                 f"got {shape if shape is not None else type(u).__name__}")
+            check_policy_output(what, u, m, "one agent's input")
 
     # ------------------------------------------------------------------ stage 1
     def _pools(self, key, plan, xa, params):
@@ -681,8 +649,7 @@ class TwoStageController:
         return new_plan[0], next_state, info
 
     # ------------------------------------------------------------------ eager fast path
-    def _packing_layout(self):
-        """name -> (buffer, start, stop, shape): buffer 0 holds the float fields, 1 the int / bool ones."""
+    def _make_packing(self) -> Packing:
         cfg = self.config
         T, K, A = cfg.horizon, cfg.num_samples, self.num_agents
         n, m, P = self.agent_state_dim, self.agent_control_dim, len(self.source_names)
@@ -697,31 +664,8 @@ class TwoStageController:
         if cfg.record_samples:
             shapes.update(sampled_controls=(K, T, A * m), sampled_states=(K, T + 1, A * n),
                           agent_controls=(A, K, T, m), agent_states=(A, K, T + 1, n))
-        layout, offsets = {}, [0, 0]
-        for name in TwoStageInfo._fields:
-            if name not in shapes:
-                continue
-            buffer = int(name in _INT_FIELDS)
-            size = math.prod(shapes[name])
-            layout[name] = (buffer, offsets[buffer], offsets[buffer] + size, shapes[name])
-            offsets[buffer] += size
-        return layout
+        return Packing(TwoStageInfo, shapes, integer=_INT_FIELDS, boolean=_BOOL_FIELDS)
 
     def _step_packed(self, state, x, params):
         _, next_state, info = self._step(state, x, params)
-        fields = info._asdict()
-        floats, ints = [], []
-        for name, (buffer, *_) in self._layout.items():
-            value = fields[name]
-            (ints if buffer else floats).append(jnp.ravel(value).astype(jnp.int32 if buffer else value.dtype))
-        return next_state, jnp.concatenate(floats), jnp.concatenate(ints)
-
-    def _unpack(self, next_state, floats, ints):
-        buffers = (np.asarray(floats), np.asarray(ints))
-        fields = dict.fromkeys(TwoStageInfo._fields)
-        for name, (buffer, start, stop, shape) in self._layout.items():
-            fields[name] = buffers[buffer][start:stop].reshape(shape)
-        for name in _BOOL_FIELDS:
-            fields[name] = fields[name] != 0
-        info = TwoStageInfo(**fields)
-        return info.plan[0], next_state, info
+        return (next_state, *self._packing.pack(info))

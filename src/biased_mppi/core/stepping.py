@@ -1,0 +1,142 @@
+"""What every controller of the core shares around its pure step: the initial state, the checks of an
+eager call, the packed eager fast path, and the trace-time checks of a policy's output.
+
+The packed fast path: a jitted call costs ~2 us of dispatch per output array, and a step info has a
+dozen or more, which at K = 100 was a third of the step. Eagerly, a step therefore returns its info
+packed in two buffers (floats; ints and bools as int32), and ``Packing.unpack`` cuts them into NumPy
+views on the host. Under ``jit``, ``vmap`` or ``scan`` nothing is packed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["ControllerState", "is_tracer", "initial_state", "eager_state", "any_tracer", "Packing", "check_policy_output",
+           "check_policy_state"]
+
+
+class ControllerState(NamedTuple):
+    """What carries from one step to the next (a pytree; vmap it for many controllers).
+
+    plan: [T, m] the shifted plan, mean of the next step's Gaussian samples.
+    temperature: [] lambda for the next step.
+    key: PRNG key of the controller; step t's noise comes from (key, t) (``noise.step_key``), so the key
+      itself never changes.
+    step: [] int32, number of steps taken.
+    """
+
+    plan: jax.Array
+    temperature: jax.Array
+    key: jax.Array
+    step: jax.Array
+
+
+def is_tracer(x) -> bool:
+    """Whether x is being traced (inside jit, vmap, scan, grad)."""
+    return isinstance(x, jax.core.Tracer)
+
+
+def initial_state(config, key, plan=None) -> ControllerState:
+    """The initial state of a controller with ``config``: key a PRNG key; plan an optional [T, m] warm
+    start (default zeros, clipped into the bounds)."""
+    dtype = jnp.dtype(config.dtype)
+    lo, hi = config.bounds
+    shape = (config.horizon, config.control_dim)
+    if plan is None:
+        plan = np.clip(np.zeros(shape), lo, hi)
+    else:
+        if np.shape(plan) != shape:
+            raise ValueError(f"plan must have shape (T, m) = {shape}, got {np.shape(plan)}")
+        if not is_tracer(plan) and not np.all(np.isfinite(np.asarray(plan))):
+            raise ValueError("plan contains NaN or inf")
+        plan = jnp.clip(jnp.asarray(plan), lo, hi)
+    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+    return ControllerState(plan=jnp.asarray(plan, dtype), temperature=jnp.asarray(config.temperature, dtype),
+                           key=key, step=jnp.zeros((), jnp.int32))
+
+
+def eager_state(x, state_dim: int, dtype: np.dtype):
+    """An eager call's state x in the config's dtype, checked: shape (n,), finite. A NumPy x stays NumPy
+    (``jnp.asarray`` would cost ~30 us per call, more than a small step); one dtype for every call, so
+    that a float64 NumPy state never compiles a second version."""
+    if isinstance(x, jax.Array):
+        host = np.asarray(x)
+        x = x if x.dtype == dtype else x.astype(dtype)
+    else:
+        host = x = np.asarray(x, dtype=dtype)
+    if host.shape != (state_dim,):
+        raise ValueError(f"state x must have shape ({state_dim},) (state_dim={state_dim}), got {host.shape}")
+    if not np.isfinite(host).all():
+        bad = np.flatnonzero(~np.isfinite(host)).tolist()
+        raise ValueError(f"state x has NaN or inf at index {bad}: {host}")
+    return x
+
+
+def any_tracer(state, params) -> bool:
+    """Whether a controller state (a flat NamedTuple) or the params hold a tracer."""
+    return any(is_tracer(leaf) for leaf in state) or (
+        params is not None and any(is_tracer(leaf) for leaf in jax.tree.leaves(params)))
+
+
+class Packing:
+    """The layout of a step info's fields in the two eager buffers.
+
+    info_type: the info NamedTuple; shapes: {field: shape} of the fields present (absent fields are
+    None in the info); integer: the fields held as int32 (bools among them listed in ``boolean``).
+    """
+
+    def __init__(self, info_type, shapes: dict[str, tuple], integer=(), boolean=()):
+        self.info_type = info_type
+        self.boolean = tuple(info_type._fields.index(b) for b in boolean)
+        offsets = [0, 0]
+        self.slices = []  # (field index, buffer, start, stop, shape)
+        for name in info_type._fields:
+            if name not in shapes:
+                continue
+            buffer = int(name in integer or name in boolean)
+            size = math.prod(shapes[name])
+            self.slices.append((info_type._fields.index(name), buffer, offsets[buffer], offsets[buffer] + size,
+                                tuple(shapes[name])))
+            offsets[buffer] += size
+
+    def pack(self, info) -> tuple[Any, Any]:
+        """(floats [F], ints [I] int32) of a traced info."""
+        floats, ints = [], []
+        for index, buffer, *_ in self.slices:
+            value = info[index]
+            (ints if buffer else floats).append(jnp.ravel(value).astype(jnp.int32 if buffer else value.dtype))
+        return jnp.concatenate(floats), jnp.concatenate(ints)
+
+    def unpack(self, floats, ints):
+        """The info, every field a NumPy view of the host buffers (bools compared to 0)."""
+        buffers = (np.asarray(floats), np.asarray(ints))
+        fields = [None] * len(self.info_type._fields)
+        for index, buffer, start, stop, shape in self.slices:
+            fields[index] = buffers[buffer][start:stop].reshape(shape)
+        for index in self.boolean:
+            fields[index] = fields[index] != 0
+        return self.info_type(*fields)
+
+
+def check_policy_output(what: str, u, control_dim: int, what_input: str = "one input") -> None:
+    """A policy's traced output u must have shape (m,); a scalar only when m = 1."""
+    allowed = ((control_dim,), ()) if control_dim == 1 else ((control_dim,),)
+    shape = getattr(u, "shape", None)
+    if shape not in allowed:
+        scalar = " (a scalar is accepted only when m = 1)" if shape == () else ""
+        raise ValueError(f"{what} must return {what_input} of shape ({control_dim},), got "
+                         f"{shape if shape is not None else type(u).__name__}{scalar}")
+
+
+def check_policy_state(what: str, init_state, next_state, signature: str) -> None:
+    """A stateful policy must return a state with the structure and shapes of its ``init``'s."""
+    same = jax.tree.structure(init_state) == jax.tree.structure(next_state) and all(
+        a.shape == b.shape for a, b in zip(jax.tree.leaves(init_state), jax.tree.leaves(next_state)))
+    if not same:
+        raise ValueError(f"{what}: the policy state it returns must have the structure and shapes of "
+                         f"{signature}: got {next_state}, expected {init_state}")
