@@ -401,9 +401,9 @@ def _print_estimate(scenario, ks: list[int], num_methods: int, runs: int, jobs: 
     """Time a few closed-loop steps at the smallest and largest K (``scenario.step_seconds``), interpolate
     linearly in K and print the campaign's estimated duration: the steps of every run on ``jobs`` workers,
     plus compiling every (method, K) once per worker (measured at the probes), and a penalty for workers
-    sharing the machine: on this project's 2-core machines two concurrent workers each ran a crossing
-    step 1.5-2x slower than one alone (12 ms alone, 18-26 ms each side by side, K = 500), so two workers
-    gain ~1.15x, not 2x; fewer cores than workers serialise."""
+    sharing the machine: in the committed crossing campaign (2 workers on a 2-core machine) a K = 2000
+    step took 54 ms against 46 ms timed alone, so each worker runs ~1.2x slower; fewer cores than
+    workers serialise. (That campaign ran 19 min; its probe timings give ~18 min with these numbers.)"""
     with console.status("timing a few closed-loop steps to estimate the duration..."):
         probe = sorted({min(ks), max(ks)})
         timing = {k: scenario.step_seconds("biased", k) for k in probe}
@@ -416,7 +416,7 @@ def _print_estimate(scenario, ks: list[int], num_methods: int, runs: int, jobs: 
         at = lambda k: per_step[probe[0]] + slope * (k - probe[0])  # noqa: E731
     cores = os.cpu_count() or 1
     workers = max(1, min(jobs, runs * len(ks) * num_methods))
-    slowdown = 1.0 if min(workers, cores) == 1 else 1.75
+    slowdown = 1.0 if min(workers, cores) == 1 else 1.2
     speedup = min(workers, cores) / slowdown
     steps_s = sum(runs * typical_steps * at(k) for k in ks) * num_methods / speedup
     total = steps_s + compile_s * len(ks) * num_methods * slowdown

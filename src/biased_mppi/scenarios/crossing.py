@@ -93,7 +93,7 @@ AHEAD = ia_mppi.RuleGeometry().give_way_ahead  # m, 6
 SUBSTEPS = 10
 NUM_STEPS = 300
 CHUNK = 50
-TYPICAL_STEPS = 220  # a typical episode's length (for duration estimates)
+TYPICAL_STEPS = 180  # the mean episode length of the committed Table I campaign (for duration estimates)
 
 METRICS = ("time_to_arrival", "distance_travelled", "min_distance")
 RATE_METRICS = ("collision", "rule_violation", "success")
