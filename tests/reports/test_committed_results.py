@@ -16,7 +16,7 @@ def _no_simulation(*args, **kwargs):
     raise AssertionError("the report simulated an episode; it must redraw from replay.npz")
 
 
-@pytest.mark.parametrize("experiment", ["crossing"])
+@pytest.mark.parametrize("experiment", ["crossing", "crossing-authors-costs"])
 def test_committed_results_rerender_without_simulating(experiment, tmp_path, monkeypatch):
     source = RESULTS / experiment
     assert (source / "results.jsonl").is_file() and (source / "replay.npz").is_file(), \
