@@ -220,3 +220,30 @@ def test_a_short_seeded_biased_episode_runs_end_to_end():
     assert not m["collision"] and m["fallbacks"] == 0 and m["steps"] == 40
     again = run(0)
     np.testing.assert_array_equal(again.states, rec.states)  # same seed, same run
+
+
+def test_the_planners_follow_local_goals_on_straight_global_paths():
+    # A short lookahead makes the local goal visibly move along the path as the vessels advance.
+    sc = CrossingScenario(num_steps=60, chunk=30, lookahead=4.0)
+    x0 = sc.start(1)
+    paths = sc.paths(x0)
+    start = x0.reshape(2, 6)[:, :2]
+    np.testing.assert_allclose(paths[:, 0], start, atol=1e-5)
+    np.testing.assert_allclose(paths[:, -1], crossing.GOALS, atol=1e-5)
+    for a in range(2):  # straight: every point on the start-goal line, in order
+        d = (crossing.GOALS[a] - start[a]) / np.linalg.norm(crossing.GOALS[a] - start[a])
+        rel = paths[a] - start[a]
+        np.testing.assert_allclose(rel[:, 0] * d[1] - rel[:, 1] * d[0], 0.0, atol=1e-4)
+        assert np.all(np.diff(rel @ d) >= -1e-6)
+    _, run = sc.episode_fn("classic", 64)
+    rec = run(1)
+    own = rec.estimated_goals[:, np.arange(2), np.arange(2)]  # [N, A, 2]: each planner's own (true) goal
+    for k in (0, len(own) - 1):
+        pos = rec.states[k].reshape(2, 6)[:, :2]
+        for a in range(2):
+            nearest = paths[a][np.argmin(np.linalg.norm(paths[a] - pos[a], axis=1))]
+            # 4 m further along the path than the path point nearest the vessel
+            assert abs(np.linalg.norm(own[k, a] - nearest) - 4.0) < 1e-3
+    travelled = np.linalg.norm(rec.states[-2].reshape(2, 6)[0, :2] - start[0])
+    assert travelled > 1.0 and abs(np.linalg.norm(own[-1, 0] - own[0, 0]) - travelled) < 0.6  # moved with it
+    assert CrossingScenario(lookahead=4.0).describe("classic", 16)["lookahead"] == 4.0
