@@ -39,8 +39,8 @@ from biased_mppi.core.config import MPPIConfig
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
-from biased_mppi.core.stepping import (ControllerState, Packing, any_tracer, check_policy_output, check_policy_state,
-                                       eager_state, initial_state, is_tracer)
+from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_policy_output,
+                                       perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.weighting import classic_control_cost_of_samples, normalized_weights, sanitize_costs
 
 __all__ = ["Controller", "ControllerState", "StepInfo"]
@@ -86,10 +86,8 @@ class StepInfo(NamedTuple):
     sampled_states: jax.Array | None
 
 
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
-class Controller:
+class Controller(SteppingController):
     """A Biased-MPPI (or classic MPPI) controller for one model and cost.
 
     Args:
@@ -142,32 +140,15 @@ class Controller:
         sources += [len(source_names) - 1] * (cfg.num_samples - len(sources))
         object.__setattr__(self, "source_names", tuple(source_names))
         object.__setattr__(self, "_sources", np.asarray(sources, dtype=np.int32))
-        object.__setattr__(self, "_jit_step", jax.jit(self._step))
-        object.__setattr__(self, "_packing", self._make_packing())
-        object.__setattr__(self, "_np_dtype", np.dtype(cfg.dtype))
-        object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
+        object.__setattr__(self, "_feedback_index", np.asarray(
+            [i for i, a in enumerate(anc) if isinstance(a, FeedbackPolicy)], np.int32))
+        self._setup_stepping()
 
     # ------------------------------------------------------------------ public API
     @property
     def num_ancillary(self) -> int:
         """J."""
         return len(self.ancillary)
-
-    def init(self, key, plan=None) -> ControllerState:
-        """The initial state. key: a PRNG key; plan: optional [T, m] warm start (default zeros,
-        clipped into the bounds)."""
-        return initial_state(self.config, key, plan)
-
-    def step(self, state: ControllerState, x, params=None):
-        """One control step. x: [n] the current state. Returns (u [m], next state, StepInfo)."""
-        if is_tracer(x):
-            return self._jit_step(state, x, params)
-        x = eager_state(x, self.config.state_dim, self._np_dtype)
-        if any_tracer(state, params):
-            return self._jit_step(state, x, params)
-        next_state, floats, ints = self._jit_packed(state, x, params)
-        info = self._packing.unpack(floats, ints)
-        return info.plan[0], next_state, info
 
     # ------------------------------------------------------------------ internals
     def _check_ancillary(self, x, params):
@@ -178,22 +159,8 @@ class Controller:
             if not isinstance(a, FeedbackPolicy):
                 continue
             what = f"FeedbackPolicy {a.name!r}"
-            try:
-                if a.stateful:
-                    ps = jax.eval_shape(a.init, x, params)
-                    out = jax.eval_shape(a.policy, x, t, params, ps)
-                    if not (isinstance(out, tuple) and len(out) == 2):
-                        raise ValueError(f"{what} is stateful (init given): policy(x, t, params, state) must return "
-                                         f"(u, state), got {out}")
-                    u, ps_next = out
-                    check_policy_state(what, ps, ps_next, "init(x0, params)")
-                else:
-                    u = jax.eval_shape(a.policy, x, t, params)
-            except ValueError:
-                raise
-            except Exception as e:
-                e.add_note(f"(raised while tracing the ancillary {what})")
-                raise
+            u = traced_policy_output(what, a.policy, a.init, (x, t, params), (x, params),
+                                     "policy(x, t, params, state)", "init(x0, params)")
             check_policy_output(what, u, m)
 
     def _check_model(self, x, u, params):
@@ -236,13 +203,7 @@ class Controller:
         parts = [jnp.stack(columns, axis=-1)] if columns else []
         if num_noise > 0:
             z = sample_noise(cfg.sampler, key, T, m, num_noise).astype(dtype)
-            cov = cfg.sampling_cov
-            if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
-                eps = jnp.asarray(np.sqrt(np.diag(cov)), dtype)[None, :, None] * z
-            else:
-                chol = jnp.asarray(np.linalg.cholesky(cov), dtype)
-                eps = jnp.einsum("ij,tjk->tik", chol, z)
-            parts.append(plan[:, :, None] + eps)
+            parts.append(plan[:, :, None] + perturbations(cfg, z))
         controls = jnp.concatenate(parts, axis=-1)
         lo, hi = cfg.bounds
         controls = jnp.clip(controls, jnp.asarray(lo, dtype)[None, :, None], jnp.asarray(hi, dtype)[None, :, None])
@@ -258,8 +219,8 @@ class Controller:
         cfg = self.config
         T, K = cfg.horizon, cfg.num_samples
         lo, hi = (jnp.asarray(b, controls.dtype) for b in cfg.bounds)
-        feedback = [(i, a) for i, a in enumerate(self.ancillary) if isinstance(a, FeedbackPolicy)]
-        fb_index = np.asarray([i for i, _ in feedback], dtype=np.int32)
+        fb_index = self._feedback_index
+        feedback = [(int(i), self.ancillary[i]) for i in fb_index]
         f = jax.vmap(self.dynamics, in_axes=(1, 1, None), out_axes=1)
         c = jax.vmap(self.running_cost, in_axes=(1, 1, None, None))
         pstates0 = tuple(a.init(x, params) if a.stateful else None for _, a in feedback)
@@ -319,17 +280,6 @@ class Controller:
         _, xs = jax.lax.scan(body, tuple(x[i] for i in range(n)), plan)
         return jnp.concatenate([x[None], xs], axis=0)
 
-    def _shift(self, plan):
-        cfg = self.config
-        if cfg.fill_value is not None:
-            last = jnp.asarray(cfg.fill_value, plan.dtype)
-        elif cfg.shift_fill == "zero":
-            lo, hi = cfg.bounds
-            last = jnp.asarray(np.clip(np.zeros(cfg.control_dim), lo, hi), plan.dtype)
-        else:
-            last = plan[-1]
-        return jnp.concatenate([plan[1:], last[None]], axis=0)
-
     def _step(self, state: ControllerState, x, params):
         cfg = self.config
         dtype = jnp.dtype(cfg.dtype)
@@ -344,7 +294,7 @@ class Controller:
         controls, open_ok = self._sample_controls(noise_key, plan, x, params)
         costs, fb_seq, states, fb_ok = self._rollout(x, controls, params)
         costs = sanitize_costs(costs)
-        fb_index = np.asarray([i for i, a in enumerate(self.ancillary) if isinstance(a, FeedbackPolicy)], np.int32)
+        fb_index = self._feedback_index
         if self.num_ancillary:
             anc_ok = open_ok.at[fb_index].set(fb_ok) if fb_index.size else open_ok
             costs = costs.at[: self.num_ancillary].set(jnp.where(anc_ok, costs[: self.num_ancillary], jnp.inf))
@@ -411,7 +361,7 @@ class Controller:
             sampled_states=sampled_states,
         )
         next_state = ControllerState(
-            plan=self._shift(new_plan), temperature=next_temperature, key=state.key, step=state.step + 1
+            plan=shift_plan(cfg, new_plan), temperature=next_temperature, key=state.key, step=state.step + 1
         )
         return new_plan[0], next_state, info
 
@@ -426,7 +376,3 @@ class Controller:
         if cfg.record_samples:
             shapes.update(sampled_controls=(K, T, m), sampled_states=(K, T + 1, n))
         return Packing(StepInfo, shapes, integer=("best_index", "sources"), boolean=("fallback",))
-
-    def _step_packed(self, state, x, params):
-        _, next_state, info = self._step(state, x, params)
-        return (next_state, *self._packing.pack(info))

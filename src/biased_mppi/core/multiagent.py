@@ -60,8 +60,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
-from biased_mppi.core.stepping import (ControllerState, Packing, any_tracer, check_policy_output, check_policy_state,
-                                       eager_state, initial_state, is_tracer)
+from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_policy_output,
+                                       perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
 from biased_mppi.core.weighting import normalized_weights, sanitize_costs
@@ -168,7 +168,7 @@ _BOOL_FIELDS = ("fallback", "agent_valid", "agent_fallback")
 
 # ---------------------------------------------------------------------------------------------- planner
 @dataclasses.dataclass(frozen=True, eq=False)
-class TwoStageController:
+class TwoStageController(SteppingController):
     """A two-stage multi-agent Biased-MPPI planner (module docstring), with ``Controller``'s interface.
 
     Args:
@@ -264,10 +264,9 @@ class TwoStageController:
         sources = np.full(cfg.num_samples, j + 1, np.int32)
         sources[: j + 1] = np.arange(j + 1)
         object.__setattr__(self, "_sources", sources)
-        object.__setattr__(self, "_jit_step", jax.jit(self._step))
-        object.__setattr__(self, "_packing", self._make_packing())
-        object.__setattr__(self, "_np_dtype", np.dtype(cfg.dtype))
-        object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
+        object.__setattr__(self, "_feedback_index", np.asarray(
+            [i for i, p in enumerate(anc) if isinstance(p, AgentFeedbackPolicy)], np.int32))
+        self._setup_stepping()
 
     # ------------------------------------------------------------------ public API
     @property
@@ -296,22 +295,6 @@ class TwoStageController:
 
         return joint
 
-    def init(self, key, plan=None) -> ControllerState:
-        """The initial state (as ``Controller.init``): key a PRNG key; plan an optional [T, m] joint warm
-        start (default zeros clipped into the bounds)."""
-        return initial_state(self.config, key, plan)
-
-    def step(self, state: ControllerState, x, params=None):
-        """One control step. x: [n] the joint state. Returns (u [m], next state, TwoStageInfo)."""
-        if is_tracer(x):
-            return self._jit_step(state, x, params)
-        x = eager_state(x, self.config.state_dim, self._np_dtype)
-        if any_tracer(state, params):
-            return self._jit_step(state, x, params)
-        next_state, floats, ints = self._jit_packed(state, x, params)
-        info = self._packing.unpack(floats, ints)
-        return info.plan[0], next_state, info
-
     # ------------------------------------------------------------------ checks (trace time)
     def _check_model(self, xa, ua, params):
         n, m = self.agent_state_dim, self.agent_control_dim
@@ -339,22 +322,8 @@ class TwoStageController:
             if not isinstance(p, AgentFeedbackPolicy):
                 continue
             what = f"AgentFeedbackPolicy {p.name!r}"
-            try:
-                if p.stateful:
-                    ps = jax.eval_shape(p.init, xa, agent, params)
-                    out = jax.eval_shape(p.policy, xa, t, agent, params, ps)
-                    if not (isinstance(out, tuple) and len(out) == 2):
-                        raise ValueError(f"{what} is stateful (init given): policy(x_a, t, agent, params, state) "
-                                         f"must return (u_a, state), got {out}")
-                    u, ps_next = out
-                    check_policy_state(what, ps, ps_next, "init(x_a0, agent, params)")
-                else:
-                    u = jax.eval_shape(p.policy, xa, t, agent, params)
-            except ValueError:
-                raise
-            except Exception as e:
-                e.add_note(f"(raised while tracing the ancillary {what})")
-                raise
+            u = traced_policy_output(what, p.policy, p.init, (xa, t, agent, params), (xa, agent, params),
+                                     "policy(x_a, t, agent, params, state)", "init(x_a0, agent, params)")
             check_policy_output(what, u, m, "one agent's input")
 
     # ------------------------------------------------------------------ stage 1
@@ -394,12 +363,7 @@ class TwoStageController:
             # sampler's: writing the noise in any other order (e.g. [T, m, A, K]) made XLA evaluate the
             # generator in that order, 2x slower (measured at 4 vessels, K = 2000).
             z = sample_noise(cfg.sampler, key, T, cfg.control_dim, K - J - 1).astype(dtype)
-            cov = cfg.sampling_cov
-            if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
-                eps = jnp.asarray(np.sqrt(np.diag(cov)), dtype)[None, :, None] * z
-            else:
-                chol = jnp.asarray(np.linalg.cholesky(cov), dtype)  # block-diagonal: per-agent factors
-                eps = jnp.einsum("ij,tjk->tik", chol, z)
+            eps = perturbations(cfg, z)  # Sigma_s block-diagonal: so is its Cholesky factor, per agent
             noisy = jnp.clip(plan[:, :, None] + eps, lo[None, :, None], hi[None, :, None])  # [T, A m, K - J - 1]
         open_ok = jnp.stack(finite, axis=1) if finite else jnp.zeros((A, 0), bool)
         return fixed.reshape(T, A, m, J + 1), noisy, open_ok
@@ -416,8 +380,8 @@ class TwoStageController:
         lo, hi = (jnp.asarray(b, dtype).reshape(A, m) for b in cfg.bounds)
         zero = jnp.clip(jnp.zeros_like(lo), lo, hi)  # [A, m]
         agents = jnp.arange(A, dtype=jnp.int32)
-        feedback = [(i, p) for i, p in enumerate(self.ancillary) if isinstance(p, AgentFeedbackPolicy)]
-        fb_index = np.asarray([i for i, _ in feedback], dtype=np.int32)
+        fb_index = self._feedback_index
+        feedback = [(int(i), self.ancillary[i]) for i in fb_index]
         # The model sees every (agent, sample) pair as one column of [n, A K], exactly the layout of
         # ``Controller._rollout``; costs see [n, A, K], vmapped over samples and agents with the agent
         # index. Vmapping the model over two axes instead made XLA transpose and copy the [A, n, K] state
@@ -535,17 +499,6 @@ class TwoStageController:
         return total
 
     # ------------------------------------------------------------------ the step
-    def _shift(self, plan):
-        cfg = self.config
-        if cfg.fill_value is not None:
-            last = jnp.asarray(cfg.fill_value, plan.dtype)
-        elif cfg.shift_fill == "zero":
-            lo, hi = cfg.bounds
-            last = jnp.asarray(np.clip(np.zeros(cfg.control_dim), lo, hi), plan.dtype)
-        else:
-            last = plan[-1]
-        return jnp.concatenate([plan[1:], last[None]], axis=0)
-
     def _plan_rollout(self, x, plan, params):
         f = self.dynamics
 
@@ -574,8 +527,7 @@ class TwoStageController:
         fixed, noisy, open_ok = self._pools(noise_key, plan, xa, params)
         own, fixed_seq, rows, flagged, fb_ok = self._stage1(xa, fixed, noisy, params)
         own = sanitize_costs(own)
-        fb_index = np.asarray([i for i, p in enumerate(self.ancillary) if isinstance(p, AgentFeedbackPolicy)],
-                              np.int32)
+        fb_index = self._feedback_index
         inputs_ok = jnp.ones((A, K), bool)
         if J:
             anc_ok = open_ok.at[:, fb_index].set(fb_ok) if fb_index.size else open_ok
@@ -644,7 +596,7 @@ class TwoStageController:
             agent_fallback=agent_fallback, choices=choices.T, interaction_costs=interaction,
             agent_shares=agent_shares, agent_controls=agent_controls, agent_states=agent_states,
         )
-        next_state = ControllerState(plan=self._shift(new_plan), temperature=next_temperature, key=state.key,
+        next_state = ControllerState(plan=shift_plan(cfg, new_plan), temperature=next_temperature, key=state.key,
                                      step=state.step + 1)
         return new_plan[0], next_state, info
 
@@ -665,7 +617,3 @@ class TwoStageController:
             shapes.update(sampled_controls=(K, T, A * m), sampled_states=(K, T + 1, A * n),
                           agent_controls=(A, K, T, m), agent_states=(A, K, T + 1, n))
         return Packing(TwoStageInfo, shapes, integer=_INT_FIELDS, boolean=_BOOL_FIELDS)
-
-    def _step_packed(self, state, x, params):
-        _, next_state, info = self._step(state, x, params)
-        return (next_state, *self._packing.pack(info))

@@ -16,7 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["ControllerState", "is_tracer", "initial_state", "eager_state", "any_tracer", "Packing", "check_policy_output",
+__all__ = ["ControllerState", "SteppingController", "is_tracer", "initial_state", "eager_state", "any_tracer",
+           "Packing", "shift_plan", "perturbations", "traced_policy_output", "check_policy_output",
            "check_policy_state"]
 
 
@@ -140,3 +141,79 @@ def check_policy_state(what: str, init_state, next_state, signature: str) -> Non
     if not same:
         raise ValueError(f"{what}: the policy state it returns must have the structure and shapes of "
                          f"{signature}: got {next_state}, expected {init_state}")
+
+
+def shift_plan(config, plan):
+    """The plan [T, m] shifted one step, its last input filled as ``config.shift_fill`` says."""
+    if config.fill_value is not None:
+        last = jnp.asarray(config.fill_value, plan.dtype)
+    elif config.shift_fill == "zero":
+        lo, hi = config.bounds
+        last = jnp.asarray(np.clip(np.zeros(config.control_dim), lo, hi), plan.dtype)
+    else:
+        last = plan[-1]
+    return jnp.concatenate([plan[1:], last[None]], axis=0)
+
+
+def perturbations(config, z):
+    """eps = L z for unit-scale noise z [T, m, N] and Sigma_s = L L' (the square roots of the diagonal
+    when Sigma_s is diagonal: no matmul)."""
+    cov = config.sampling_cov
+    if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
+        return jnp.asarray(np.sqrt(np.diag(cov)), z.dtype)[None, :, None] * z
+    return jnp.einsum("ij,tjk->tik", jnp.asarray(np.linalg.cholesky(cov), z.dtype), z)
+
+
+def traced_policy_output(what: str, policy, init, args: tuple, init_args: tuple, signature: str, init_signature: str):
+    """The traced output of a feedback policy called as ``policy(*args)`` (stateless, ``init`` None) or
+    ``policy(*args, init(*init_args)) -> (u, state)``, checked for a stateful policy's contract; errors
+    raised while tracing the policy get a note naming it. ``signature`` / ``init_signature`` name the
+    calls in messages."""
+    try:
+        if init is None:
+            return jax.eval_shape(policy, *args)
+        ps = jax.eval_shape(init, *init_args)
+        out = jax.eval_shape(policy, *args, ps)
+        if not (isinstance(out, tuple) and len(out) == 2):
+            raise ValueError(f"{what} is stateful (init given): {signature} must return (u, state), got {out}")
+        u, ps_next = out
+        check_policy_state(what, ps, ps_next, init_signature)
+        return u
+    except ValueError:
+        raise
+    except Exception as e:
+        e.add_note(f"(raised while tracing the ancillary {what})")
+        raise
+
+
+class SteppingController:
+    """What a controller of the core shares around its pure ``_step(state, x, params) -> (u, next state,
+    info)``: ``init``, and a ``step`` that runs the jitted step, packed when called eagerly. A subclass
+    calls ``_setup_stepping()`` once its other fields are set, and defines ``_make_packing()``."""
+
+    def _setup_stepping(self) -> None:
+        object.__setattr__(self, "_jit_step", jax.jit(self._step))
+        object.__setattr__(self, "_packing", self._make_packing())
+        object.__setattr__(self, "_np_dtype", np.dtype(self.config.dtype))
+        object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
+
+    def init(self, key, plan=None) -> ControllerState:
+        """The initial state. key: a PRNG key; plan: optional [T, m] warm start (default zeros,
+        clipped into the bounds)."""
+        return initial_state(self.config, key, plan)
+
+    def step(self, state: ControllerState, x, params=None):
+        """One control step. x: [n] the current (joint) state. Returns (u [m], next state, info); eagerly
+        the input and the info are NumPy arrays, under jit / vmap / scan JAX arrays."""
+        if is_tracer(x):
+            return self._jit_step(state, x, params)
+        x = eager_state(x, self.config.state_dim, self._np_dtype)
+        if any_tracer(state, params):
+            return self._jit_step(state, x, params)
+        next_state, floats, ints = self._jit_packed(state, x, params)
+        info = self._packing.unpack(floats, ints)
+        return info.plan[0], next_state, info
+
+    def _step_packed(self, state, x, params):
+        _, next_state, info = self._step(state, x, params)
+        return (next_state, *self._packing.pack(info))
