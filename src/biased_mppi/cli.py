@@ -308,6 +308,8 @@ def reproduce(
                                                   "without it a local Ray instance is started."),
     jobs: int | None = typer.Option(None, min=1, help="Local: worker processes (default: all cores). Ray: actors "
                                                       "(default: the cluster's CPUs)."),
+    estimate: bool = typer.Option(True, help="Time a few closed-loop steps first and print the estimated duration "
+                                             "(from run times measured on the reference machine)."),
 ):
     """Every implemented experiment of the paper, then DIR/report.md and a self-contained DIR/report.html."""
     if quick + full + tiny > 1:
@@ -334,6 +336,14 @@ def reproduce(
             for i in items:
                 console.print(f"  {i.name}: {len(i.specs)} runs ({len(i.specs) - pending[i.name]} done), "
                               f"{i.preset.runs} per method and K, K = {', '.join(map(str, i.preset.samples))}")
+            if estimate and preset != "tiny" and sum(pending.values()):  # tiny's short episodes were never measured
+                from biased_mppi.reports.reproduce import estimate_duration
+
+                with console.status("timing a few closed-loop steps to estimate the duration..."):
+                    guess = estimate_duration(items, ex)
+                parts = ", ".join(f"{name} {_duration(v)}" for name, v in guess.items() if v == v and v > 0)
+                console.print(f"estimated duration: about {_duration(guess.total)} ({parts}; runs measured on the "
+                              f"reference machine, scaled by this machine's probe: x{guess.scale:.2f})")
             self.all = progress.add_task("all runs", total=sum(pending.values()))
             self.base = 0
 
@@ -427,6 +437,21 @@ def _print_estimate(scenario, ks: list[int], num_methods: int, runs: int, jobs: 
                   "remaining time, from the runs finished, is the better figure once it runs)")
 
 
+def _vessel_options(sampling: str | None, costs: str | None, stages: str | None) -> dict:
+    """The vessel scenarios' shared options (--sampling, --costs, --stages), checked; those left out are omitted."""
+    from biased_mppi.scenarios.ia_mppi import COST_VARIANTS, SAMPLING
+    from biased_mppi.scenarios.sampling import SAMPLING_PRESETS
+
+    options = {}
+    for flag, value, choices in (("sampling", sampling, SAMPLING_PRESETS), ("costs", costs, COST_VARIANTS),
+                                 ("stages", stages, SAMPLING)):
+        if value is not None:
+            if value not in choices:
+                raise typer.BadParameter(f"unknown --{flag} {value!r}; choose from {list(choices)}")
+            options[flag] = value
+    return options
+
+
 @app.command("crossing")
 def crossing(
     runs: int = typer.Option(50, min=1, help="Runs (seeds: start jitter and sampling noise) per method and K; "
@@ -452,22 +477,8 @@ def crossing(
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     out = _out_dir(out)
     from biased_mppi.scenarios.crossing import TYPICAL_STEPS, CrossingScenario
-    from biased_mppi.scenarios.ia_mppi import COST_VARIANTS
-    from biased_mppi.scenarios.sampling import SAMPLING_PRESETS
 
-    options = {}
-    if sampling is not None:
-        if sampling not in SAMPLING_PRESETS:
-            raise typer.BadParameter(f"unknown --sampling {sampling!r}; choose from {list(SAMPLING_PRESETS)}")
-        options["sampling"] = sampling
-    if costs is not None:
-        if costs not in COST_VARIANTS:
-            raise typer.BadParameter(f"unknown --costs {costs!r}; choose from {list(COST_VARIANTS)}")
-        options["costs"] = costs
-    if stages is not None:
-        if stages not in ("joint", "two-stage"):
-            raise typer.BadParameter(f"unknown --stages {stages!r}; choose from ['joint', 'two-stage']")
-        options["stages"] = stages
+    options = _vessel_options(sampling, costs, stages)
     scenario = CrossingScenario(**options)
     unknown = [m for m in method_list if m not in scenario.methods]
     if unknown:
@@ -508,6 +519,13 @@ def canal(
     frames: int = typer.Option(60, min=2, help="Frames per animation (GIF)."),
     estimate: bool = typer.Option(True, help="Time a few steps at the smallest and largest K first and print the "
                                              "campaign's estimated duration."),
+    sampling: str | None = typer.Option(None, help="How both methods sample (a preset of scenarios/sampling.py: "
+                                                   "white, knots, knots10, halton, halton-sg); default: the "
+                                                   "scenario's."),
+    costs: str | None = typer.Option(None, help="Cost weights and ranges of both methods: ours or authors (the "
+                                                "authors' code's); default: the scenario's. Give each its own --out."),
+    stages: str | None = typer.Option(None, help="Sampling stages of both methods: joint (one stage over the joint "
+                                                 "state) or two-stage (IA-MPPI's); default: the scenario's."),
 ):
     """Four vessels in an urban canal (Sec. V-B): campaign, Table II beside the paper's, the travel distance / time
     box plots, a map figure with one run's trajectories and one GIF per method."""
@@ -520,10 +538,12 @@ def canal(
     options = {"num_steps": steps} if steps != CanalScenario.num_steps else {}
     if not learned:
         options["learned"] = False
+    options.update(_vessel_options(sampling, costs, stages))
     scenario = CanalScenario(**options)
     unknown = [m for m in method_list if m not in scenario.methods]
     if unknown:
         raise typer.BadParameter(f"unknown method(s) {unknown}; choose from {list(scenario.methods)}")
+    _refuse_other_settings(out, "canal", options)
     if estimate:
         _print_estimate(scenario, ks, len(method_list), runs, jobs, min(TYPICAL_STEPS, steps), "all four planners")
     rows = _run_campaign_cli("canal", options, method_list, ks, runs, out, jobs)
@@ -537,18 +557,23 @@ def canal(
 def train_predictor(
     out: Path | None = typer.Option(None, help="An .npz file, or a folder that receives vessel_predictor.npz (the "
                                                ".json goes beside it); default: overwrite the shipped weights."),
-    trajectories: int | None = typer.Option(None, min=2, help="Simulated trajectories (default: the shipped "
+    trajectories: int | None = typer.Option(None, min=2, help="Simulated tracker trajectories (default: the shipped "
                                                                "recipe's)."),
+    planner_episodes: int | None = typer.Option(None, min=0, help="Canal episodes of our planners (4 vessels each; "
+                                                                   "default: the shipped recipe's; 0: none)."),
     steps: int | None = typer.Option(None, min=1, help="Optimiser steps (default: the shipped recipe's)."),
-    seed: int = typer.Option(0, help="Seed of the dataset, the split, the initial weights and the batches."),
+    seed: int = typer.Option(0, help="Seed of the dataset, the planner episodes, the split, the initial weights "
+                                     "and the batches."),
 ):
-    """Regenerate the vessel-trajectory dataset, train the learned trajectory predictor (the canal experiment's
-    learned ancillary, Sec. V-B) and compare it with the constant-velocity baseline on the validation split."""
+    """Regenerate the vessel-trajectory dataset (tracker-driven single vessels and canal episodes of our planners),
+    train the route-conditioned learned trajectory predictor (the canal experiment's learned ancillary, Sec. V-B)
+    and compare it with the constant-velocity baseline on the held-out trajectories."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from biased_mppi.predictors import training
 
-    options = {k: v for k, v in (("trajectories", trajectories), ("steps", steps)) if v is not None}
+    options = {k: v for k, v in (("trajectories", trajectories), ("steps", steps),
+                                 ("planner_episodes", planner_episodes)) if v is not None}
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
                   TimeElapsedColumn(), console=console) as bar:
         tasks = {}
@@ -556,22 +581,41 @@ def train_predictor(
         def progress(stage, done, total, info):
             if stage not in tasks:
                 tasks[stage] = bar.add_task(stage, total=total, info="")
-            text = f"loss {info['train']:.3f} / {info['validation']:.3f}" if stage == "training" else ""
+            if stage == "training":
+                text = f"loss {info['train']:.3f} / {info['validation']:.3f}"
+            elif stage == "planner episodes":
+                text = f"{info['method']} seed {info['seed']}: {info['steps']} steps"
+            else:
+                text = ""
             bar.update(tasks[stage], completed=done, total=total, info=text)
 
         meta = training.train(out, seed=seed, progress=progress, **options)
     counts, times = meta["counts"], meta["time_s"]
-    table = Table(title=f"validation ({counts['validation_windows']} windows of {counts['validation_trajectories']} "
-                        f"trajectories), metres")
-    for col in ("predictor", "ADE", "FDE (10 s)", "at 1 s", "at 2 s", "at 5 s"):
-        table.add_column(col, justify="right")
-    for name, label in (("model", "learned"), ("constant_velocity", "constant velocity")):
-        e = meta["validation"][name]
-        table.add_row(label, *(f"{e[k]:.3f}" for k in ("ade", "fde", "error_1s", "error_2s", "error_5s")))
+    table = Table(title=f"held-out data: tracker {counts['validation_trajectories']} trajectories "
+                        f"({counts['validation_windows']} windows), planner {counts['planner_validation_episodes']} "
+                        f"episodes ({counts['planner_validation_windows']} windows); errors in metres: ADE, FDE "
+                        "(10 s), at 1, 2, 5 s")
+    for col in ("data", "predictor", "ADE", "FDE", "1 s", "2 s", "5 s"):
+        table.add_column(col, justify="right", no_wrap=col == "predictor")
+    speeds = []
+    for data in ("tracker", "planner"):
+        ev = meta["evaluation"][data]
+        if not ev:
+            continue
+        rows = (("route_known", "route known"), ("route_unknown", "route unknown"), ("constant_velocity", "constant velocity"))
+        for name, row in rows:
+            e = ev[name]
+            table.add_row(data, row, *(f"{e[k]:.3f}" for k in ("ade", "fde", "error_1s", "error_2s", "error_5s")))
+        speeds.append(f"{data}: true {ev['mean_speed']['true']:.2f}, "
+                      + ", ".join(f"{row} {ev['mean_speed'][name]:.2f}" for name, row in rows))
     console.print(table)
-    console.print(f"trajectories: {counts['trajectories_kept']} kept, {counts['trajectories_dropped']} dropped; "
-                  f"windows: {counts['train_windows']} train, {counts['validation_windows']} validation; "
-                  f"dataset {times['dataset']:.1f} s, training {times['training']:.1f} s")
+    console.print("mean speed over the 10 s (m/s): " + "; ".join(speeds))
+    console.print(f"tracker trajectories: {counts['trajectories_kept']} kept, {counts['trajectories_dropped']} "
+                  f"dropped; planner: {counts['planner_episodes']} episodes, {counts['planner_trajectories']} vessel "
+                  f"trajectories; windows: {counts['train_windows']} train ({counts['planner_train_windows']} planner), "
+                  f"{counts['validation_windows']} + {counts['planner_validation_windows']} validation; "
+                  f"dataset {times['dataset']:.1f} s, planner episodes {times['planner_episodes']:.1f} s, "
+                  f"training {times['training']:.1f} s")
     written = training.resolve_output(out)
     console.print(f"weights: [bold]{written}[/bold]\nmetadata: [bold]{written.with_suffix('.json')}[/bold]")
 

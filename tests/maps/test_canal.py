@@ -52,6 +52,22 @@ def test_distance_field_agrees_with_shapely():
     np.testing.assert_allclose(np.asarray(batched).ravel(), approx, atol=1e-5)
 
 
+def test_clearance_mask_says_what_the_thresholded_field_says():
+    canal = load_canal()
+    field, mask = canal.distance_field, canal.clearance_mask(0.7)
+    assert canal.clearance_mask(0.7) is mask  # cached
+    rng = np.random.default_rng(1)
+    x0, y0, x1, y1 = canal.bounds
+    pts = np.column_stack([rng.uniform(x0, x1, 20000), rng.uniform(y0, y1, 20000)]).astype(np.float32)
+    near = np.asarray(jax.jit(mask)(pts))
+    value = np.asarray(field(pts))
+    # Nearest cell of a 0.1 m grid: they may disagree only within half a cell's diagonal of the threshold.
+    disagree = near != (value < 0.7)
+    assert np.all(np.abs(value[disagree] - 0.7) < 0.08), np.abs(value[disagree] - 0.7).max()
+    assert disagree.mean() < 0.01 and 0.05 < near.mean() < 0.95
+    np.testing.assert_array_equal(np.asarray(jax.vmap(mask)(pts.reshape(200, 100, 2))).ravel(), near)
+
+
 def test_global_paths_stay_in_water_and_local_goals_follow_them():
     from biased_mppi.maps import local_goal
 

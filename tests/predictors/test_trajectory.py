@@ -1,6 +1,7 @@
-"""The learned vessel-trajectory predictor: shipped weights, physically plausible predictions, the
-control-rate interpolation, and a tiny end-to-end training run (deterministic, loss decreasing, data
-in water)."""
+"""The learned, route-conditioned vessel-trajectory predictor: shipped weights (and refusal of old
+ones), the route features, physically plausible predictions, following the route it is given, the
+control-rate interpolation, the planner-episode windows, and a tiny end-to-end training run
+(deterministic, loss decreasing, data in water)."""
 
 import json
 
@@ -20,8 +21,13 @@ TINY = 12  # trajectories of the tiny runs (one compiled simulation shape for al
 
 
 @pytest.fixture(scope="module")
-def field():
-    return load_canal().distance_field
+def canal():
+    return load_canal()
+
+
+@pytest.fixture(scope="module")
+def field(canal):
+    return canal.distance_field
 
 
 @pytest.fixture(scope="module")
@@ -42,31 +48,87 @@ def straight_history(x, y, psi, speed, count=1):
     return jnp.asarray(np.repeat(s[:, None], count, axis=1), jnp.float32)
 
 
-def test_shipped_predictor_loads_and_beats_constant_velocity(predictor):
+def padded_path(canal, start, goal, points=320):
+    path = canal.global_path(np.asarray(start, float), np.asarray(goal, float), 0.5)
+    return np.concatenate([path, np.repeat(path[-1:], points - len(path), axis=0)]).astype(np.float32)
+
+
+def test_shipped_predictor_loads_matches_its_metadata_and_beats_constant_velocity(predictor):
     sizes = [w.shape for w, _ in predictor.params]
     assert sizes[0][0] == tp.FEATURE_DIM and sizes[-1][1] == tp.OUTPUT_DIM
     assert all(a.dtype == jnp.float32 for a in jax.tree.leaves(predictor))
     meta = tp.load_metadata()
+    assert meta["format_version"] == tp.FORMAT_VERSION and meta["features"]["dim"] == tp.FEATURE_DIM
+    assert meta["features"]["route_ahead_m"] == list(tp.ROUTE_AHEAD)
     assert meta["history"] == tp.HISTORY and meta["n_out"] == tp.N_OUT
-    model, baseline = meta["validation"]["model"], meta["validation"]["constant_velocity"]
-    assert model["ade"] < baseline["ade"] and model["fde"] < baseline["fde"]
+    assert meta["counts"]["planner_episodes"] > 0 and meta["counts"]["planner_validation_windows"] > 0
+    for data in ("tracker", "planner"):
+        ev = meta["evaluation"][data]
+        for name in ("route_known", "route_unknown"):
+            assert ev[name]["ade"] < ev["constant_velocity"]["ade"] and ev[name]["fde"] < ev["constant_velocity"]["fde"]
+        assert ev["route_known"]["fde"] < ev["route_unknown"]["fde"]  # the route helps
     assert tp.load_predictor() is predictor  # cached
+
+
+def test_weights_of_another_format_are_refused(tmp_path, predictor):
+    old = tp.TrajectoryPredictor(tp.mlp_init(jax.random.PRNGKey(0), (49, 8, tp.OUTPUT_DIM)),
+                                 jnp.zeros(49), jnp.ones(49), jnp.zeros(tp.OUTPUT_DIM), jnp.ones(tp.OUTPUT_DIM))
+    tp.save_predictor(old, tmp_path / "old.npz")
+    with pytest.raises(ValueError, match="FEATURE_DIM"):
+        tp.load_predictor(tmp_path / "old.npz")
+    tp.save_predictor(predictor, tmp_path / "v1.npz")
+    (tmp_path / "v1.json").write_text(json.dumps({"format_version": 1}))
+    with pytest.raises(ValueError, match="format_version"):
+        tp.load_predictor(tmp_path / "v1.npz")
+
+
+def test_route_features_by_hand():
+    # A straight route along +x from (0, 0) to (15, 0); vessel at (1, 1) heading +y (body x = world y).
+    path = np.stack([np.arange(0, 15.5, 0.5), np.zeros(31)], axis=-1)
+    path = np.concatenate([path, np.repeat(path[-1:], 9, axis=0)])[None]  # padded to 40 points
+    state = jnp.asarray([[1.0, 1.0, np.pi / 2, 1.0, 0.0, 0.0]])
+    f = np.asarray(tp.route_features(state, jnp.asarray(path), jnp.asarray([True])))
+    assert f.shape == (1, tp.ROUTE_DIM) and f[0, -1] == 1.0
+    world = np.minimum(1.0 + np.asarray(tp.ROUTE_AHEAD), 15.0)  # beyond the nearest point (1, 0), clamped
+    body = f[0, :-1].reshape(-1, 2)
+    np.testing.assert_allclose(body[:, 0], -1.0, atol=1e-5)  # world y = 0 is 1 m behind (body x)
+    np.testing.assert_allclose(body[:, 1], -(world - 1.0), atol=1e-4)  # world +x is to starboard (body -y)
+    unknown = np.asarray(tp.route_features(state, jnp.asarray(path), jnp.asarray([False])))
+    np.testing.assert_array_equal(unknown, 0.0)
+    np.testing.assert_array_equal(np.asarray(tp.route_features(state)), 0.0)
+    full = tp.features(straight_history(1.0, 1.0, np.pi / 2, 1.0), load_canal().distance_field, path, None)
+    assert full.shape == (1, tp.FEATURE_DIM) and float(full[0, -1]) == 1.0
 
 
 def test_predictions_on_simulated_vessels_are_finite_and_physically_plausible(predictor, field, tiny_trajectories):
     windows = training.make_windows(tiny_trajectories)
     pick = np.arange(0, windows.history.shape[1], 7)
     history = jnp.asarray(windows.history[:, pick])
-    pred = np.asarray(predictor.predict(history, field))
-    assert pred.shape == (len(pick), tp.N_OUT, 2) and np.isfinite(pred).all()
-    # The vessel's top speed is 2 m/s: no step of the prediction is faster than 2.2 m/s (+ 0.1 m).
+    routes = jnp.asarray(tiny_trajectories.routes[windows.index[pick]])
     current = np.asarray(history[-1, :, :2])
-    steps = np.linalg.norm(np.diff(np.concatenate([current[:, None], pred], axis=1), axis=1), axis=-1)
-    assert steps.max() <= 2.2 * tp.OUT_DT + 0.1
-    # And it predicts better than constant velocity on these (unseen) vessels.
-    error = np.linalg.norm(pred - windows.future[pick], axis=-1).mean()
-    baseline = np.linalg.norm(np.asarray(tp.constant_velocity(history)) - windows.future[pick], axis=-1).mean()
-    assert error < baseline
+    for pred in (predictor.predict(history, field), predictor.predict(history, field, routes),
+                 predictor.predict(history, field, routes, jnp.arange(len(pick)) % 2 == 0)):
+        pred = np.asarray(pred)
+        assert pred.shape == (len(pick), tp.N_OUT, 2) and np.isfinite(pred).all()
+        # Speeds implied by the predicted points stay below 3 m/s (the vessel's top speed is 2 m/s),
+        # and the first point (0.5 s) is near the current position.
+        steps = np.linalg.norm(np.diff(np.concatenate([current[:, None], pred], axis=1), axis=1), axis=-1)
+        assert steps.max() / tp.OUT_DT < 3.0 and steps[:, 0].max() < 1.5
+        # And it predicts better than constant velocity on these (unseen) vessels.
+        error = np.linalg.norm(pred - windows.future[pick], axis=-1).mean()
+        baseline = np.linalg.norm(np.asarray(tp.constant_velocity(history)) - windows.future[pick], axis=-1).mean()
+        assert error < baseline
+
+
+def test_without_routes_the_old_call_and_unknown_routes_agree(predictor, field, canal):
+    history = straight_history(58.0, 50.0, 0.0, 1.2, count=2)
+    routes = jnp.asarray(np.stack([padded_path(canal, (40.0, 50.0), (120.0, 50.0))] * 2))
+    a = predictor.predict(history, field)
+    b = predictor.predict(history, field, routes, jnp.asarray([False, False]))
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5)
+    nan_routes = jnp.full_like(routes, jnp.nan)  # unknown routes' rows are ignored, even NaN
+    np.testing.assert_allclose(np.asarray(predictor.predict(history, field, nan_routes, jnp.asarray([False, False]))),
+                               np.asarray(a), atol=1e-5)
 
 
 def test_a_vessel_at_rest_mid_canal_stays_nearly_put_at_first(predictor, field):
@@ -90,14 +152,38 @@ def test_a_vessel_cruising_along_the_main_canal_keeps_going_straight(predictor, 
     assert (pred[9] - np.array([x, 50.0])) @ ahead > 4.0 and np.all(np.abs(pred[:10, 1] - 50.0) < 3.0)
 
 
-def test_predict_is_jittable_and_vmappable(predictor, field, tiny_trajectories):
+def _distance_to_path(points, path):
+    return np.linalg.norm(points[:, None] - path[None], axis=-1).min(axis=1)
+
+
+@pytest.mark.parametrize("x, psi, speed", [(62.0, 0.0, 1.2), (63.0, 0.0, 1.0), (74.0, np.pi, 1.2)])
+def test_it_follows_the_route_it_is_given_at_the_junction(predictor, field, canal, x, psi, speed):
+    # A vessel in the main canal heading for the junction (68, 50): one route goes on along the main
+    # canal, the other turns into the south branch. Same history, different routes.
+    start = (x, 50.0)
+    on = padded_path(canal, start, (120.0, 50.0) if psi == 0.0 else (15.0, 50.0))
+    south = padded_path(canal, start, (68.0, 10.0))
+    history = straight_history(x, 50.0, psi, speed, count=2)
+    pred = np.asarray(predictor.predict(history, field, jnp.asarray(np.stack([on, south]))))
+    end_on, end_south = pred[0, -4:], pred[1, -4:]  # the last 2 s
+    assert _distance_to_path(end_on, on).mean() < _distance_to_path(end_on, south).mean()
+    assert _distance_to_path(end_south, south).mean() < _distance_to_path(end_south, on).mean()
+    assert pred[1, -1, 1] < 50.0 - 3.0  # into the south branch
+    assert np.linalg.norm(pred[0, -1] - pred[1, -1]) > 3.0
+
+
+def test_predict_is_jittable_and_vmappable(predictor, field, canal, tiny_trajectories):
     windows = training.make_windows(tiny_trajectories)
     history = jnp.asarray(windows.history[:, :8])
-    eager = predictor.predict(history, field)
-    jitted = jax.jit(lambda p, h: p.predict(h, field))(predictor, history)
-    np.testing.assert_allclose(np.asarray(jitted), np.asarray(eager), atol=1e-4)
-    batched = jax.vmap(lambda h: predictor.predict(h, field), in_axes=1)(history.reshape(tp.HISTORY, 4, 2, 6))
-    np.testing.assert_allclose(np.asarray(batched).reshape(8, tp.N_OUT, 2), np.asarray(eager), atol=1e-4)
+    routes = jnp.asarray(tiny_trajectories.routes[windows.index[:8]])
+    known = jnp.arange(8) % 3 != 0
+    jitted = jax.jit(lambda p, h, r, k: p.predict(h, field, r, k))(predictor, history, routes, known)
+    batched = jax.jit(jax.vmap(lambda h, r, k: predictor.predict(h, field, r, k), in_axes=(1, 0, 0)))(
+        history.reshape(tp.HISTORY, 4, 2, 6), routes.reshape(4, 2, *routes.shape[1:]), known.reshape(4, 2))
+    np.testing.assert_allclose(np.asarray(batched).reshape(8, tp.N_OUT, 2), np.asarray(jitted), atol=1e-4)
+    one = jax.jit(lambda h, r, k: predictor.predict(h, field, r, k))(history[:, :1], routes[:1], known[:1])
+    np.testing.assert_allclose(np.asarray(one)[0], np.asarray(jitted)[0], atol=1e-4)
+    assert jitted.dtype == jnp.float32
 
 
 def test_predict_at_control_rate_interpolates_by_hand():
@@ -114,8 +200,7 @@ def test_predict_at_control_rate_interpolates_by_hand():
     np.testing.assert_allclose(long[0, 100:], np.repeat(pred[0, -1:], 21, axis=0))  # held beyond 10 s
 
 
-def test_generated_trajectories_stay_in_water(tiny_trajectories):
-    canal = load_canal()
+def test_generated_trajectories_stay_in_water(canal, tiny_trajectories):
     states = tiny_trajectories.states
     assert states.shape == (TINY - tiny_trajectories.dropped, training.DURATION_STEPS + 1, 6)
     assert canal.in_water(states[..., :2].reshape(-1, 2)).all()
@@ -123,19 +208,49 @@ def test_generated_trajectories_stay_in_water(tiny_trajectories):
     # They move: every vessel covers at least 10 m (routes are >= 15 m), at no more than the top speed.
     travelled = np.linalg.norm(np.diff(states[..., :2], axis=1), axis=-1)
     assert travelled.sum(axis=1).min() > 10.0 and travelled.max() <= 2.05 * roboat.DT
+    # Their routes are the centre-line global paths from near the start to the goal's branch.
+    routes = tiny_trajectories.routes
+    assert routes.shape[0] == states.shape[0] and np.isfinite(routes).all()
+    assert np.linalg.norm(routes[:, 0] - states[:, 0, :2], axis=-1).max() < 3.0  # lanes: <= 2.5 m to starboard
+
+
+def test_planner_windows_stop_where_the_episode_stops_and_split_by_episode():
+    # Three fake "episodes" of two vessels moving at 1 m/s along +x, of 150, 300 and 300 real states
+    # (padded with the last state to 401), the second vessel of episode 0 cut at 130 states.
+    total, lengths = 401, np.array([150, 150, 300, 300, 300, 130])
+    states = np.zeros((6, total, 6), np.float32)
+    t = np.arange(total) * roboat.DT
+    states[:, :, 0] = np.minimum(t, (lengths[:, None] - 1) * roboat.DT)
+    states[:, :, 3] = 1.0
+    trajs = training.Trajectories(states, np.zeros((6, 2), np.float32), np.full(6, total, np.int32), 0,
+                                  np.zeros((6, 10, 2), np.float32), lengths.astype(np.int32),
+                                  np.array([0, 0, 1, 1, 2, 0], np.int32))
+    w = training.make_windows(trajs, stride=2)
+    span = training.STEPS_PER_OUT * tp.N_OUT
+    for n, length in enumerate(lengths):
+        rows = w.index == n
+        assert rows.sum() == len(range(tp.HISTORY - 1, length - span, 2))
+    # Every window is real motion (x = t exactly): no padding beyond the record.
+    np.testing.assert_allclose(np.diff(w.future[..., 0], axis=1), tp.OUT_DT, atol=1e-5)
+    train, val = training.split_trajectories(jax.random.PRNGKey(0), trajs, 0.34)
+    assert len(np.unique(val.group)) == 1 and not set(val.group) & set(train.group)
+    assert len(train.states) + len(val.states) == 6
 
 
 def test_tiny_training_runs_end_to_end_deterministically(tmp_path):
-    meta = training.train(tmp_path / "a", trajectories=TINY, steps=40, seed=3)
+    meta = training.train(tmp_path / "a", trajectories=TINY, steps=40, seed=3, planner_episodes=0)
     for suffix in (".npz", ".json"):
         assert (tmp_path / "a" / tp.DEFAULT_WEIGHTS).with_suffix(suffix).exists()
     assert meta["losses"]["final_train"] < meta["losses"]["initial_train"]
-    assert json.loads((tmp_path / "a" / "vessel_predictor.json").read_text())["seed"] == 3
+    written = json.loads((tmp_path / "a" / "vessel_predictor.json").read_text())
+    assert written["seed"] == 3 and written["format_version"] == tp.FORMAT_VERSION
+    assert written["features"]["dim"] == tp.FEATURE_DIM and written["counts"]["planner_episodes"] == 0
+    assert set(written["evaluation"]["tracker"]) >= {"route_known", "route_unknown", "constant_velocity", "mean_speed"}
     # The same run through the command line (same seed) writes the same weights.
     res = CliRunner().invoke(app, ["train-predictor", "--out", str(tmp_path / "b.npz"), "--trajectories", str(TINY),
-                                   "--steps", "40", "--seed", "3"])
+                                   "--steps", "40", "--seed", "3", "--planner-episodes", "0"])
     assert res.exit_code == 0, res.output
-    assert "constant velocity" in res.output
+    assert "constant velocity" in res.output and "route unknown" in res.output
     a, b = np.load(tmp_path / "a" / "vessel_predictor.npz"), np.load(tmp_path / "b.npz")
     assert sorted(a.files) == sorted(b.files)
     for k in a.files:

@@ -2,7 +2,8 @@
 
 import math
 
-from biased_mppi.reports.canal import paired_rows, predictor_table, table_two
+from biased_mppi.reports.canal import ablation_table, paired_rows, predictor_table, table_two
+from biased_mppi.scenarios.canal import ABLATION
 
 
 def _row(method, k, seed, outcome, time=math.nan, distance=math.nan, violation=False, wall=False):
@@ -36,4 +37,20 @@ def test_table_two_counts_and_the_papers_numbers():
 
 def test_predictor_table_reports_the_shipped_models_validation_errors():
     text = predictor_table()
-    assert "| learned (ours) |" in text and "| constant velocity |" in text
+    for data in ("tracker", "planner"):
+        for label in ("learned, own route known", "learned, route unknown", "constant velocity"):
+            assert f"| {data} | {label} |" in text
+
+
+def test_ablation_table_compares_with_and_without_the_learned_ancillary_on_common_seeds():
+    rows = [dict(r, own_shares={"learned": 0.02, "gaussian": 0.98}) for r in ROWS if r["method"] == "biased"]
+    rows += [_row(ABLATION, 50, 0, "success", 80.0, 61.0), _row(ABLATION, 50, 1, "deadlock"),
+             _row(ABLATION, 50, 2, "deadlock"), _row(ABLATION, 50, 3, "success", 70.0, 60.0),  # seed 3: no pair
+             _row(ABLATION, 200, 0, "success", 70.0, 60.0)]  # K = 200: no rows with the learned ancillary
+    text = ablation_table(rows)
+    lines = [line for line in text.splitlines() if line.startswith("| 50 |")]
+    assert lines == ["| 50 | 3 | with the learned ancillary | 2.00 | 2/3 | 1/3 | 0/3 | 0/3 | 90.0 [90.0, 90.0] | "
+                     "60.0 [60.0, 60.0] |",
+                     "| 50 | 3 | without | - | 1/3 | 2/3 | 0/3 | 0/3 | 80.0 [80.0, 80.0] | 61.0 [61.0, 61.0] |"]
+    assert "| 200 |" not in text and "Mann-Whitney" in text and "success p = 1" in text
+    assert ablation_table([r for r in rows if r["method"] != ABLATION]) == ""

@@ -158,6 +158,39 @@ def test_prediction_reference_follows_a_straight_prediction():
     assert ref[2] == pytest.approx(vessels.R_MAX)
 
 
+# ---------------------------------------------------------------------- the others' goals
+def test_an_estimated_goal_on_land_steps_back_to_the_first_free_point():
+    from biased_mppi.scenarios import ia_mppi
+
+    free = lambda p: p[1] < 5.0  # noqa: E731  land from y = 5 on
+    position = jnp.asarray([0.0, 0.0], jnp.float32)
+    inside = np.asarray(ia_mppi.step_back(position, jnp.asarray([0.0, 8.0], jnp.float32), free, points=33))
+    # candidates every 0.25 m along the line; the first free one from the goal back is y = 4.75
+    np.testing.assert_allclose(inside, [0.0, 4.75], atol=1e-5)
+    free_goal = jnp.asarray([3.0, 4.0], jnp.float32)
+    np.testing.assert_array_equal(np.asarray(ia_mppi.step_back(position, free_goal, free)), free_goal)
+    blocked = np.asarray(ia_mppi.step_back(position, free_goal, lambda p: p[0] > 100.0))
+    np.testing.assert_array_equal(blocked, position)  # nothing free: the vessel's own position
+
+
+def test_the_canal_planners_step_estimated_goals_back_off_land():
+    from biased_mppi.scenarios import ia_mppi
+
+    # vessel 1 sails at 2 m/s straight at the north quay of the main canal (y = 56) from y = 50: its
+    # constant-velocity goal (10 m clip) lies on land; vessel 0 is the ego.
+    x = np.zeros((4, 6), np.float32)
+    x[0, :2], x[2, :2], x[3, :2] = (20.0, 50.0), (68.0, 20.0), (110.0, 50.0)
+    x[1, :3], x[1, 3] = (90.0, 50.0, np.pi / 2), 2.0
+    goals = jnp.asarray(np.tile([[30.0, 50.0]], (4, 1)), jnp.float32)
+    plain = np.asarray(ia_mppi.estimate_goals(jnp.asarray(x.ravel()), goals, 0, 100, clip=10.0))
+    assert SCENARIO.canal.signed_distance(plain[1:2])[0] < 0  # on land
+    stepped = np.asarray(ia_mppi.estimate_goals(jnp.asarray(x.ravel()), goals, 0, 100, clip=10.0, free=SCENARIO.free()))
+    np.testing.assert_allclose(stepped[1, 0], 90.0, atol=1e-4)  # still on the line of its course
+    clearance = SCENARIO.canal.signed_distance(stepped[1:2])[0]
+    assert canal.WALL_CLEARANCE - 0.1 < clearance < canal.WALL_CLEARANCE + 0.5  # the first free point back
+    np.testing.assert_array_equal(stepped[[0, 2, 3]], plain[[0, 2, 3]])  # free estimates and the ego's goal unchanged
+
+
 # ---------------------------------------------------------------------- a short episode
 @pytest.mark.slow
 def test_a_short_seeded_episode_runs_and_is_deterministic():
@@ -166,8 +199,11 @@ def test_a_short_seeded_episode_runs_and_is_deterministic():
     rec, lay = run(3)
     assert rec.states.shape == (31, 24) and np.isfinite(rec.states).all()
     assert rec.predicted.shape == (30, 4, 21, 2) and np.isfinite(rec.predicted).all()
-    assert rec.shares.shape[-1] == 5 + 2  # five ancillary controllers, the previous plan, the Gaussian samples
+    # two stages: five ancillary joint samples, the previous plan, the recombined samples
+    assert rec.shares.shape[-1] == 5 + 2
     np.testing.assert_allclose(rec.shares.sum(-1), 1.0, atol=1e-4)
+    assert rec.own_shares.shape == (30, 4, 5 + 2)  # each planner's own vessel: the five, the plan, Gaussian
+    np.testing.assert_allclose(rec.own_shares.sum(-1), 1.0, atol=1e-4)
     assert np.all(np.abs(rec.controls) <= roboat.F_MAX + 1e-5)
     # the vessels set off towards their goals (3 s from rest)
     s = rec.states.reshape(31, 4, 6)

@@ -20,7 +20,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-__all__ = ["CanalMap", "DistanceField", "load_canal", "local_goal", "resample"]
+__all__ = ["CanalMap", "ClearanceMask", "DistanceField", "load_canal", "local_goal", "resample"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -44,6 +44,52 @@ class DistanceField:
         v00, v10 = v[iy, ix], v[iy, ix + 1]
         v01, v11 = v[iy + 1, ix], v[iy + 1, ix + 1]
         return (1 - fy) * ((1 - fx) * v00 + fx * v10) + fy * ((1 - fx) * v01 + fx * v11)
+
+    def mask(self, clearance: float, resolution: float = 0.1) -> ClearanceMask:
+        """The ``ClearanceMask`` of ``self(p) < clearance`` on a grid of ``resolution`` m."""
+        ny, nx = self.values.shape
+        x0, y0 = self.origin
+        x1, y1 = x0 + (nx - 1) * self.resolution, y0 + (ny - 1) * self.resolution
+        xs = np.arange(x0, x1 + resolution / 2, resolution)
+        ys = np.arange(y0, y1 + resolution / 2, resolution)
+        gx, gy = np.meshgrid((xs - x0) / self.resolution, (ys - y0) / self.resolution)
+        near = _bilinear(self.values, gx, gy) < clearance
+        return ClearanceMask(near=near, origin=(x0, y0), resolution=resolution, clearance=float(clearance))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ClearanceMask:
+    """Where a point is within ``clearance`` m of land, on a fine grid: ``near`` [ny, nx] bool at
+    x0 + i res, y0 + j res; ``__call__`` looks up the nearest cell (one gather, no interpolation).
+
+    Made by ``DistanceField.mask``: the field's bilinear value thresholded at every cell, so the mask
+    says what ``field(p) < clearance`` says, up to half a cell in position. Measured: the bilinear
+    field's four gathers were a third of a four-vessel canal planner step (K = 1000)."""
+
+    near: np.ndarray
+    origin: tuple[float, float]
+    resolution: float
+    clearance: float
+
+    def __call__(self, p):
+        """p [..., 2] -> bool [...] (JAX); outside the grid the border cell is used."""
+        ny, nx = self.near.shape
+        table = jnp.asarray(self.near.reshape(-1), jnp.bool_)
+        ix = jnp.clip(jnp.round((p[..., 0] - self.origin[0]) / self.resolution), 0, nx - 1).astype(jnp.int32)
+        iy = jnp.clip(jnp.round((p[..., 1] - self.origin[1]) / self.resolution), 0, ny - 1).astype(jnp.int32)
+        return table[iy * nx + ix]
+
+
+def _bilinear(values: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """``DistanceField.__call__`` in NumPy at grid coordinates gx, gy (float64)."""
+    ny, nx = values.shape
+    gx = np.clip(gx, 0.0, nx - 1.000001)
+    gy = np.clip(gy, 0.0, ny - 1.000001)
+    ix, iy = np.floor(gx).astype(int), np.floor(gy).astype(int)
+    fx, fy = gx - ix, gy - iy
+    v = values.astype(np.float64)
+    return ((1 - fy) * ((1 - fx) * v[iy, ix] + fx * v[iy, ix + 1])
+            + fy * ((1 - fx) * v[iy + 1, ix] + fx * v[iy + 1, ix + 1]))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -92,6 +138,11 @@ class CanalMap:
     @functools.cached_property
     def distance_field(self) -> DistanceField:
         return self.make_distance_field(0.25)
+
+    @functools.cache
+    def clearance_mask(self, clearance: float, resolution: float = 0.1) -> ClearanceMask:
+        """Where the distance field is below ``clearance`` m (``DistanceField.mask``), cached."""
+        return self.distance_field.mask(clearance, resolution)
 
     def make_distance_field(self, resolution: float) -> DistanceField:
         x0, y0, x1, y1 = self.bounds

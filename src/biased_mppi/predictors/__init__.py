@@ -5,12 +5,14 @@ from biased_mppi.predictors.trajectory import (
     HORIZON_S,
     N_OUT,
     OUT_DT,
+    ROUTE_AHEAD,
     TrajectoryPredictor,
     constant_velocity,
     load_metadata,
     load_predictor,
     predict_at_control_rate,
+    route_features,
 )
 
-__all__ = ["HISTORY", "HORIZON_S", "N_OUT", "OUT_DT", "TrajectoryPredictor", "constant_velocity", "load_metadata",
-           "load_predictor", "predict_at_control_rate"]
+__all__ = ["HISTORY", "HORIZON_S", "N_OUT", "OUT_DT", "ROUTE_AHEAD", "TrajectoryPredictor", "constant_velocity",
+           "load_metadata", "load_predictor", "predict_at_control_rate", "route_features"]

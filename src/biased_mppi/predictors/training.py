@@ -5,7 +5,10 @@ regenerates the dataset from the seed, trains and evaluates, and writes
 ``data/vessel_predictor.npz`` (weights + normalisation) and ``data/vessel_predictor.json`` (recipe,
 seed, counts, times, losses, validation errors, versions).
 
-Dataset recipe (``DatasetConfig``; single vessels, no interaction, our Roboat ``WITHOUT_CORIOLIS``
+The dataset has two parts: tracker-driven single vessels (``DatasetConfig``) and our planners'
+canal episodes (``PlannerConfig``), every trajectory with its route (the centre-line global path).
+
+Tracker recipe (``DatasetConfig``; single vessels, no interaction, our Roboat ``WITHOUT_CORIOLIS``
 in our canal stand-in ``maps.canal``, 10 Hz):
   route:     a start on the centre line of a random branch (west, east, south; between 2 m from its
              open end and 8 m from the junction) and a goal in another branch (probability 0.8) or
@@ -39,28 +42,66 @@ in our canal stand-in ``maps.canal``, 10 Hz):
              vessel arrives (it holds position at the goal), and windows whose current state is more
              than 2 s after the arrival (first within 1 m of the goal) are dropped, so that resting
              at the goal does not flood the data.
+  feature:   the route given to the model is the centre-line global path (what a planner knows),
+             not the lane.
 
-Training (``TrainConfig``): inputs and outputs normalised with the training split's mean and
-standard deviation; loss: mean squared error of the normalised body-frame correction to constant
-velocity; optax adam with gradient clipping (global norm 1) and a cosine-decayed learning rate
-(3e-3 -> 3e-5), mini-batches of 1024 windows drawn uniformly with replacement, fixed seed: the same
+Planner episodes (``PlannerConfig``; goal-directed, interacting traffic): ``episodes`` = 36 canal
+episodes ``scenarios.canal.CanalScenario(learned=False).episode_fn(method, K = 50)`` (so that the
+data never depends on a predictor), alternating IA-MPPI ("classic") and Biased-IA-MPPI ("biased"),
+seeds 100000 + 10000 seed + i (disjoint from the evaluation seeds 0..999). Each episode gives four
+vessel trajectories (``CanalRecord.states``) with their routes (``CanalLayout.paths``), goals and
+arrivals; a vessel's trajectory is cut before its centre first comes within 0.3 m of land (or the
+state turns non-finite). Windows every 0.2 s (``window_stride`` = 2), inside the record only (an
+episode stops when every vessel has arrived, at a collision or at 120 s: no window runs past it), at
+most 2 s after the vessel's arrival. Split by episode, 85 / 15.
+
+Training (``TrainConfig``): the route is given on ``route_share`` = half of the training windows
+(drawn at random once) and masked (zeros, flag 0) on the rest, so that one model serves both cases;
+every mini-batch draws ``planner_share`` = 30 % of its windows from the planner windows and the rest
+from the tracker windows (uniformly with replacement within each); inputs and outputs normalised
+with the training windows' mean and standard deviation; loss: mean squared error of the normalised
+body-frame correction to constant velocity; optax adam with gradient clipping (global norm 1) and a
+cosine-decayed learning rate (3e-3 -> 3e-5), mini-batches of 1024 windows, fixed seed: the same
 seed gives the same dataset and the same weights on the same machine.
 
-Evaluation on the validation windows: ADE (mean over windows and the 20 predicted points of the
-position error) and FDE (mean error at 10 s), in metres, for the model and for the constant-velocity
-baseline (world velocity held), plus the mean error at 1, 2 and 5 s.
+Evaluation (``evaluate``) on the held-out trajectories (tracker) and episodes (planner), separately,
+with every route known and with every route unknown: ADE (mean over windows and the 20 predicted
+points of the position error) and FDE (mean error at 10 s), in metres, for the model and for the
+constant-velocity baseline (world velocity held), plus the mean error at 1, 2 and 5 s, and the mean
+speed over the 10 s (path length / 10 s, and net: displacement at 10 s / 10 s) predicted vs true. The .json's ``validation`` (read by
+``reports.canal``) is the tracker data with the route unknown; ``evaluation`` holds everything.
 
 Measured for the shipped weights (``biased-mppi train-predictor`` with its defaults: seed 0, 4000
-trajectories, 25000 steps of batch 1024; 2 CPU cores, jax 0.10.2, optax 0.2.9; also in the .json):
-  dataset:     3993 trajectories kept, 7 dropped (came within 0.5 m of land); 3394 training /
-               599 validation trajectories; 375816 / 69299 windows; generated in 49 s.
-  training:    80 s (the whole command ~2 min 20 s); normalised loss 1.00 -> 0.204 (training),
-               0.92 -> 0.204 (validation).
-  validation:                      ADE     FDE (10 s)   at 1 s   at 2 s   at 5 s     [m]
-               learned             0.667   1.80         0.010    0.057    0.475
-               constant velocity   1.050   2.63         0.040    0.153    0.825
-The remaining error is mostly what cannot be known from 1 s of history: which branch a vessel takes
-at the junction, and when it slows down (stop-and-go is random); the model predicts the mean.
+tracker trajectories, 36 planner episodes, 25000 steps of batch 1024; 2 CPU cores shared with a
+running campaign (~1.6 cores busy), jax 0.10.2, optax 0.2.9; the whole command took 10 min 19 s;
+also in the .json):
+  dataset:     tracker: 3993 trajectories kept, 7 dropped (came within 0.5 m of land);
+               3394 training / 599 validation trajectories, 375816 / 69299 windows,
+               generated (with the features) in 62 s. planner: 36 episodes (144 vessel trajectories,
+               0 cut near land), 31 training / 5 validation episodes, 55435 / 9159 windows,
+               generated in 425 s (one core; ~12 s per episode).
+  training:    102 s; normalised loss 1.00 -> 0.191 (training), 1.02 -> 0.222 (validation).
+  held out:                           ADE     FDE (10 s)   at 1 s   at 2 s   at 5 s     [m]
+    tracker (69299 windows):
+               learned, route known    0.414   0.97         0.012    0.057    0.352
+               learned, route unknown  0.766   2.06         0.013    0.069    0.552
+               constant velocity       1.050   2.63         0.040    0.153    0.825
+    planner (9159 windows):
+               learned, route known    1.191   2.43         0.057    0.251    1.171
+               learned, route unknown  1.275   2.67         0.056    0.253    1.229
+               constant velocity       2.580   5.28         0.236    0.774    2.428
+  speed over the 10 s [m/s], path length / 10 s (net displacement / 10 s in brackets):
+    tracker: true 0.94 (0.92), route known 0.94 (0.92), route unknown 0.91 (0.91),
+             constant velocity 1.02 (1.02).
+    planner: true 0.93 (0.66), route known 0.76 (0.68), route unknown 0.73 (0.65),
+             constant velocity 0.94 (0.94).
+The route halves the tracker FDE (the branch taken at the junction is then known); on the planner
+episodes it helps less: there the error is presumably dominated by what the planners do (sampled,
+wobbly paths, reactions to the other vessels, IA-MPPI's slow wandering). The predicted path is
+shorter than the true one on the planner data (0.76 vs 0.93 m/s) but its net displacement matches
+(0.68 vs 0.66 m/s): the true paths wiggle, the predicted mean does not. Without the route the model
+is a little worse on the tracker data than the previous, route-less one (FDE 2.06 vs 1.80 m; it now
+also fits the planner data); only 5 planner episodes are held out, so those numbers are noisy.
 """
 
 from __future__ import annotations
@@ -88,19 +129,24 @@ __all__ = [
     "MAX_PATH_POINTS",
     "WINDOW_STRIDE",
     "DatasetConfig",
+    "PlannerConfig",
     "TrainConfig",
     "Trajectories",
     "Windows",
     "default_output",
     "errors",
+    "evaluate",
+    "generate_planner_trajectories",
     "generate_trajectories",
     "lane_path",
     "make_windows",
+    "mean_speed",
     "resolve_output",
     "sample_routes",
     "simulate",
     "split_trajectories",
     "train",
+    "window_features",
 ]
 
 DURATION_STEPS = 1200  # 120 s at 10 Hz
@@ -131,6 +177,20 @@ class DatasetConfig(NamedTuple):
     validation: float = 0.15  # fraction of the trajectories
 
 
+class PlannerConfig(NamedTuple):
+    """The planner-episode part of the dataset (module docstring)."""
+
+    episodes: int = 36
+    methods: tuple = ("classic", "biased")  # alternated, episode i uses methods[i % len]
+    num_samples: int = 50  # K
+    seed_base: int = 100000  # episode seeds: seed_base + seed_stride * seed + i (disjoint from 0..999)
+    seed_stride: int = 10000
+    min_water: float = 0.3  # m: a vessel's trajectory is cut before its centre first comes this close to land
+    arrival_radius: float = 1.0  # m (the canal's ARRIVAL_RADIUS)
+    window_stride: int = 2  # steps between windows (0.2 s)
+    validation: float = 0.15  # fraction of the episodes
+
+
 class TrainConfig(NamedTuple):
     """Optimisation settings (module docstring)."""
 
@@ -140,12 +200,15 @@ class TrainConfig(NamedTuple):
     final_learning_rate: float = 3e-5
     clip_norm: float = 1.0
     chunk: int = 250  # steps per compiled scan (progress reports in between)
+    route_share: float = 0.5  # fraction of the training windows that are given their route
+    planner_share: float = 0.3  # fraction of every mini-batch drawn from the planner windows
 
 
 class Routes(NamedTuple):
     """Sampled routes of N vessels (NumPy): initial states [N, 6], lanes [N, P, 2] (padded with the
     last point), lane lengths [N] (points), goals [N, 2], cruise speeds [N], look-aheads [N],
-    speed factors [N, T] (stop-and-go), offsets [N] (requested), minimum lane clearance [N] (m)."""
+    speed factors [N, T] (stop-and-go), offsets [N] (requested), minimum lane clearance [N] (m),
+    centre-line global paths [N, P, 2] (the route a planner knows; padded with the last point)."""
 
     initial: np.ndarray
     lanes: np.ndarray
@@ -156,24 +219,40 @@ class Routes(NamedTuple):
     factors: np.ndarray
     offsets: np.ndarray
     lane_clearance: np.ndarray
+    centre: np.ndarray
 
 
 class Trajectories(NamedTuple):
     """Simulated vessels that stayed in water: states [N, T + 1, 6] (row 0 initial), goals [N, 2],
     arrival [N] (first step within the arrival radius of the goal, T + 1 if never), dropped: how many
-    simulated trajectories were filtered out."""
+    simulated trajectories were filtered out; routes [N, P, 2] the centre-line global paths (padded
+    with the last point) or None; length [N] the valid states per row (rows are padded with their
+    last valid state beyond; None: all T + 1); group [N] the unit of the training/validation split
+    (the planner episode; None: every row its own)."""
 
     states: np.ndarray
     goals: np.ndarray
     arrival: np.ndarray
     dropped: int
+    routes: np.ndarray | None = None
+    length: np.ndarray | None = None
+    group: np.ndarray | None = None
 
 
 class Windows(NamedTuple):
-    """history [H, W, 6] (oldest first), future [W, N_OUT, 2] (world positions at t_k)."""
+    """history [H, W, 6] (oldest first), future [W, N_OUT, 2] (world positions at t_k), index [W]
+    (the trajectory row of each window, for its route)."""
 
     history: np.ndarray
     future: np.ndarray
+    index: np.ndarray | None = None
+
+
+def _pad(path: np.ndarray, points: int) -> np.ndarray:
+    """path [n, 2] padded with its last point to [points, 2]."""
+    if len(path) > points:
+        raise ValueError(f"a path of {len(path)} points exceeds {points}")
+    return np.concatenate([path, np.repeat(path[-1:], points - len(path), axis=0)])
 
 
 def _branches(canal: CanalMap) -> dict:
@@ -234,6 +313,7 @@ def sample_routes(rng: np.random.Generator, count: int, config: DatasetConfig | 
             start = _along(end0, j, rng.uniform(2.0, length0 - 8.0))
             goal = _along(end1, j, rng.uniform(2.0, np.linalg.norm(j - end1) - 8.0))
         offset = rng.uniform(*config.offset)
+        centre = canal.global_path(start, goal, config.spacing)
         lane = lane_path(canal, start, goal, offset, config.clearance, config.spacing)
         if len(lane) > MAX_PATH_POINTS:
             raise ValueError(f"lane of {len(lane)} points exceeds MAX_PATH_POINTS = {MAX_PATH_POINTS}")
@@ -256,6 +336,7 @@ def sample_routes(rng: np.random.Generator, count: int, config: DatasetConfig | 
         out["factors"].append(factors)
         out["offsets"].append(offset)
         out["lane_clearance"].append(canal.signed_distance(lane).min())
+        out["centre"].append(_pad(centre, MAX_PATH_POINTS))
     return Routes(*(np.asarray(out[k], np.int32 if k == "lane_points" else np.float32) for k in Routes._fields))
 
 
@@ -301,35 +382,101 @@ def generate_trajectories(key, count: int, config: DatasetConfig | None = None,
     dist = np.linalg.norm(states[..., :2] - routes.goals[:, None], axis=-1)
     near = dist < config.arrival_radius
     arrival = np.where(near.any(axis=1), near.argmax(axis=1), states.shape[1])
-    return Trajectories(states[keep], routes.goals[keep], arrival[keep].astype(np.int32), int((~keep).sum()))
+    n = int(keep.sum())
+    return Trajectories(states[keep], routes.goals[keep], arrival[keep].astype(np.int32), int((~keep).sum()),
+                        routes.centre[keep], np.full(n, states.shape[1], np.int32), np.arange(n, dtype=np.int32))
 
 
-def make_windows(trajs: Trajectories, config: DatasetConfig | None = None) -> Windows:
-    """Cut the trajectories into windows (module docstring)."""
+def _episode_runners(config: PlannerConfig) -> dict:
+    """method -> the canal scenario's ``seed -> (CanalRecord, CanalLayout)`` (compiled once)."""
+    from biased_mppi.scenarios.canal import CanalScenario
+
+    scenario = CanalScenario(learned=False)
+    return {m: scenario.episode_fn(m, config.num_samples)[1] for m in config.methods}
+
+
+def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = None, seed: int = 0,
+                                  canal: CanalMap | None = None,
+                                  progress: Callable[[str, int, int, dict], None] | None = None) -> Trajectories:
+    """Run ``episodes`` canal episodes of our planners (module docstring) and return their vessels'
+    trajectories (4 per episode, padded with the last state to the scenario's NUM_STEPS + 1; ``length``
+    says how many are real), routes (``CanalLayout.paths``), goals, arrivals and episodes (``group``)."""
+    from biased_mppi.scenarios.canal import NUM_AGENTS, NUM_STEPS, PATH_POINTS
+
+    config = config or PlannerConfig()
+    canal = canal or load_canal()
+    report = progress or (lambda *args: None)
+    total = NUM_STEPS + 1
+    out = {k: [] for k in ("states", "goals", "arrival", "routes", "length", "group", "method", "seed")}
+    if episodes <= 0:
+        return Trajectories(np.zeros((0, total, roboat.STATE_DIM), np.float32), np.zeros((0, 2), np.float32),
+                            np.zeros(0, np.int32), 0, np.zeros((0, PATH_POINTS, 2), np.float32),
+                            np.zeros(0, np.int32), np.zeros(0, np.int32))
+    runners = _episode_runners(config)
+    dropped = 0
+    for i in range(episodes):
+        method = config.methods[i % len(config.methods)]
+        episode_seed = config.seed_base + config.seed_stride * seed + i
+        record, layout = runners[method](episode_seed)
+        states = np.asarray(record.states, np.float32).reshape(len(record.states), NUM_AGENTS, roboat.STATE_DIM)
+        clearance = np.asarray(canal.distance_field(jnp.asarray(states[..., :2])))  # [N + 1, A]
+        bad = ~np.isfinite(states).all(axis=-1) | ~(clearance >= config.min_water)
+        for a in range(NUM_AGENTS):
+            length = int(np.argmax(bad[:, a])) if bad[:, a].any() else len(states)
+            dropped += int(length < len(states))
+            traj = states[:length, a]
+            near = np.linalg.norm(traj[:, :2] - layout.goals[a], axis=-1) < config.arrival_radius
+            out["states"].append(np.concatenate([traj, np.repeat(traj[-1:], total - length, axis=0)]))
+            out["goals"].append(layout.goals[a])
+            out["arrival"].append(int(np.argmax(near)) if near.any() else total)
+            out["routes"].append(layout.paths[a])
+            out["length"].append(length)
+            out["group"].append(i)
+        report("planner episodes", i + 1, episodes, {"method": method, "seed": episode_seed, "steps": len(states) - 1})
+    return Trajectories(np.asarray(out["states"], np.float32), np.asarray(out["goals"], np.float32),
+                        np.asarray(out["arrival"], np.int32), dropped, np.asarray(out["routes"], np.float32),
+                        np.asarray(out["length"], np.int32), np.asarray(out["group"], np.int32))
+
+
+def make_windows(trajs: Trajectories, config: DatasetConfig | None = None, stride: int | None = None) -> Windows:
+    """Cut the trajectories into windows (module docstring): every ``stride`` steps (default the
+    config's), full history and horizon inside each row's ``length`` (no padding), current state at
+    most ``after_arrival_s`` after the arrival."""
     config = config or DatasetConfig()
+    stride = config.window_stride if stride is None else int(stride)
     h, span = tp.HISTORY, STEPS_PER_OUT * tp.N_OUT
     total = trajs.states.shape[1]
-    current = np.arange(h - 1, total - span, config.window_stride)
+    lengths = np.full(len(trajs.states), total) if trajs.length is None else np.asarray(trajs.length)
+    current = np.arange(h - 1, total - span, stride)
     after = round(config.after_arrival_s / roboat.DT)
     rows, cols = [], []
-    for n, arrival in enumerate(trajs.arrival):
-        c = current[current <= arrival + after]
+    for n, (arrival, length) in enumerate(zip(trajs.arrival, lengths)):
+        c = current[(current <= arrival + after) & (current + span <= length - 1)]
         rows.append(np.full(len(c), n))
         cols.append(c)
-    rows = np.concatenate(rows) if rows else np.zeros(0, int)
-    cols = np.concatenate(cols) if cols else np.zeros(0, int)
+    rows = np.concatenate(rows).astype(np.int64) if rows else np.zeros(0, np.int64)
+    cols = np.concatenate(cols).astype(np.int64) if cols else np.zeros(0, np.int64)
     history = trajs.states[rows[None, :], cols[None, :] + np.arange(-h + 1, 1)[:, None]]  # [H, W, 6]
     future = trajs.states[rows[:, None], cols[:, None] + STEPS_PER_OUT * np.arange(1, tp.N_OUT + 1)][..., :2]
-    return Windows(history.astype(np.float32), future.astype(np.float32))
+    return Windows(history.astype(np.float32), future.astype(np.float32), rows.astype(np.int32))
+
+
+def _pick(trajs: Trajectories, idx) -> Trajectories:
+    opt = lambda a: None if a is None else a[idx]
+    return Trajectories(trajs.states[idx], trajs.goals[idx], trajs.arrival[idx], 0, opt(trajs.routes),
+                        opt(trajs.length), opt(trajs.group))
 
 
 def split_trajectories(key, trajs: Trajectories, validation: float) -> tuple[Trajectories, Trajectories]:
-    """A random (training, validation) split of the trajectories."""
+    """A random (training, validation) split of the trajectories, by ``group`` (the planner episode)
+    where given, else by trajectory."""
     n = trajs.states.shape[0]
-    perm = np.asarray(jax.random.permutation(key, n))
-    n_val = max(1, round(validation * n)) if n > 1 else 0
-    pick = lambda idx: Trajectories(trajs.states[idx], trajs.goals[idx], trajs.arrival[idx], 0)
-    return pick(np.sort(perm[n_val:])), pick(np.sort(perm[:n_val]))
+    group = np.arange(n) if trajs.group is None else np.asarray(trajs.group)
+    names = np.unique(group)
+    perm = names[np.asarray(jax.random.permutation(key, len(names)))] if len(names) else names
+    n_val = max(1, round(validation * len(names))) if len(names) > 1 else 0
+    val = np.isin(group, perm[:n_val])
+    return _pick(trajs, np.flatnonzero(~val)), _pick(trajs, np.flatnonzero(val))
 
 
 def _to_body(points, state):
@@ -340,13 +487,43 @@ def _to_body(points, state):
                       -s[:, None] * d[..., 0] + c[:, None] * d[..., 1]], axis=-1)
 
 
-def _inputs_targets(windows: Windows, field):
-    """(features [W, FEATURE_DIM], correction targets [W, OUTPUT_DIM]) of the windows."""
+FEATURE_BATCH = 8192  # windows per compiled feature evaluation
+_FEATURE_FNS: dict = {}  # id(field) -> (field, the jitted features), the last field only
+
+
+def window_features(windows: Windows, routes, known, field) -> np.ndarray:
+    """features [W, FEATURE_DIM] of the windows, with route rows ``routes[windows.index]`` ([N, P, 2],
+    or None: no routes) where known [W] bool; in batches of FEATURE_BATCH (one compiled shape)."""
+    w = windows.history.shape[1]
+    if w == 0:
+        return np.zeros((0, tp.FEATURE_DIM), np.float32)
+    key = id(field)
+    if key not in _FEATURE_FNS:
+        _FEATURE_FNS.clear()
+        _FEATURE_FNS[key] = (field, jax.jit(lambda h, r, k: tp.features(h, field, r, k)))
+    fn = _FEATURE_FNS[key][1]
+    known = np.broadcast_to(np.asarray(known, bool), (w,))
+    batch = FEATURE_BATCH if w >= FEATURE_BATCH else max(256, 1 << (w - 1).bit_length())
+    out = []
+    for lo in range(0, w, batch):
+        sl = np.arange(lo, lo + batch).clip(max=w - 1)  # the last batch padded with its last window
+        r = None if routes is None else jnp.asarray(routes[windows.index[sl]])
+        out.append(np.asarray(fn(jnp.asarray(windows.history[:, sl]), r, jnp.asarray(known[sl])))[: w - lo])
+    return np.concatenate(out)
+
+
+def _targets(windows: Windows) -> np.ndarray:
+    """The correction targets [W, OUTPUT_DIM]: the true future in the body frame minus constant velocity."""
+    if windows.history.shape[1] == 0:
+        return np.zeros((0, tp.OUTPUT_DIM), np.float32)
     hist = jnp.asarray(windows.history)
-    feats = jax.jit(lambda h: tp.features(h, field))(hist)
     body = _to_body(jnp.asarray(windows.future), hist[-1])
-    target = (body - tp.constant_velocity_body(hist)).reshape(body.shape[0], -1)
-    return np.asarray(feats), np.asarray(target)
+    return np.asarray((body - tp.constant_velocity_body(hist)).reshape(body.shape[0], tp.OUTPUT_DIM))
+
+
+def _inputs_targets(windows: Windows, field, routes=None, known=False):
+    """(features [W, FEATURE_DIM], correction targets [W, OUTPUT_DIM]) of the windows."""
+    return window_features(windows, routes, known, field), _targets(windows)
 
 
 def errors(predicted, future) -> dict:
@@ -355,6 +532,43 @@ def errors(predicted, future) -> dict:
     e = np.linalg.norm(np.asarray(predicted, np.float64) - np.asarray(future, np.float64), axis=-1)
     at = {f"error_{t:g}s": float(e[:, round(t / tp.OUT_DT) - 1].mean()) for t in (1.0, 2.0, 5.0)}
     return {"ade": float(e.mean()), "fde": float(e[:, -1].mean()), **at}
+
+
+def mean_speed(points, current) -> float:
+    """The mean speed [m/s] over the horizon of positions points [W, N_OUT, 2] starting from current
+    [W, 2] (path length / HORIZON_S, averaged over the windows)."""
+    pts = np.concatenate([np.asarray(current, np.float64)[:, None], np.asarray(points, np.float64)], axis=1)
+    return float(np.linalg.norm(np.diff(pts, axis=1), axis=-1).sum(axis=1).mean() / tp.HORIZON_S)
+
+
+def net_speed(points, current) -> float:
+    """The mean net speed [m/s]: |position at 10 s - current| / HORIZON_S, averaged over the windows."""
+    d = np.asarray(points, np.float64)[:, -1] - np.asarray(current, np.float64)
+    return float(np.linalg.norm(d, axis=-1).mean() / tp.HORIZON_S)
+
+
+def evaluate(predictor: tp.TrajectoryPredictor, windows: Windows, routes, field) -> dict:
+    """Errors (``errors``) of the predictor with the route known and unknown and of constant velocity,
+    and the mean speeds (``mean_speed``, ``net_speed``) predicted and true, on the windows (route rows
+    ``routes[windows.index]``)."""
+    if windows.history.shape[1] == 0:
+        return {}
+    hist = jnp.asarray(windows.history)
+    cur = hist[-1]
+    cv_body = tp.constant_velocity_body(hist)
+    out, speeds = {}, {"true": mean_speed(windows.future, cur[:, :2])}
+    net = {"true": net_speed(windows.future, cur[:, :2])}
+    for name, known in (("route_known", True), ("route_unknown", False)):
+        feats = jnp.asarray(window_features(windows, routes, known, field))
+        pred = tp.to_world(cv_body + predictor.correction(feats), cur)
+        out[name] = errors(pred, windows.future)
+        speeds[name] = mean_speed(pred, cur[:, :2])
+        net[name] = net_speed(pred, cur[:, :2])
+    cv = tp.constant_velocity(hist)
+    out["constant_velocity"] = errors(cv, windows.future)
+    speeds["constant_velocity"] = mean_speed(cv, cur[:, :2])
+    net["constant_velocity"] = net_speed(cv, cur[:, :2])
+    return {**out, "mean_speed": speeds, "net_speed": net, "windows": int(hist.shape[1])}
 
 
 def default_output() -> Path:
@@ -371,7 +585,13 @@ def resolve_output(out: Path | None) -> Path:
     return out if out.suffix == ".npz" else out / tp.DEFAULT_WEIGHTS
 
 
-def _make_chunk(optimiser, batch_size: int):
+def _make_chunk(optimiser, batch_size: int, first: int, second: int, second_share: float):
+    """The compiled training chunk: mini-batches drawn uniformly with replacement, round(second_share
+    batch_size) of them from the last ``second`` rows (the planner windows), the rest from the first
+    ``first`` rows (the tracker windows); all from the first pool if it is the only one."""
+    n_second = round(second_share * batch_size) if second > 0 and first > 0 else (batch_size if first == 0 else 0)
+    n_first = batch_size - n_second
+
     def loss_fn(params, xb, yb):
         return jnp.mean((tp.mlp_apply(params, xb) - yb) ** 2)
 
@@ -379,7 +599,9 @@ def _make_chunk(optimiser, batch_size: int):
     def chunk(params, opt_state, x, y, keys):
         def body(carry, key):
             params, opt_state = carry
-            idx = jax.random.randint(key, (batch_size,), 0, x.shape[0])
+            k1, k2 = jax.random.split(key)
+            idx = jnp.concatenate([jax.random.randint(k1, (n_first,), 0, max(first, 1)),
+                                   first + jax.random.randint(k2, (n_second,), 0, max(second, 1))])
             loss, grads = jax.value_and_grad(loss_fn)(params, x[idx], y[idx])
             updates, opt_state = optimiser.update(grads, opt_state, params)
             return (optax.apply_updates(params, updates), opt_state), loss
@@ -390,18 +612,32 @@ def _make_chunk(optimiser, batch_size: int):
     return chunk, jax.jit(loss_fn)
 
 
-def train(out: Path | None = None, *, trajectories: int = 4000, steps: int = 25000, seed: int = 0,
-          dataset: DatasetConfig | None = None, config: TrainConfig | None = None,
-          progress: Callable[[str, int, int, dict], None] | None = None) -> dict:
+def _masked(key, count: int, share: float) -> np.ndarray:
+    """[count] bool: the windows whose route is given (probability ``share``)."""
+    return np.asarray(jax.random.uniform(key, (count,)) < share)
+
+
+def train(out: Path | None = None, *, trajectories: int = 4000, planner_episodes: int | None = None,
+          steps: int = 25000, seed: int = 0, dataset: DatasetConfig | None = None,
+          planner: PlannerConfig | None = None, config: TrainConfig | None = None,
+          progress: Callable[[str, int, int, dict], None] | None = None,
+          planner_trajectories: Trajectories | None = None) -> dict:
     """Generate the dataset, train, evaluate on the validation split, write ``out`` (an .npz file, or
     a folder that receives ``vessel_predictor.npz``; default: the shipped weights) and the .json
-    metadata beside it. ``progress(stage, done, total, info)`` is called as it goes (stages
-    "dataset", "training", "evaluation"). Returns the metadata."""
+    metadata beside it. ``planner_episodes`` (default ``planner.episodes``; 0: none) canal episodes
+    of our planners join the tracker's ``trajectories`` (``planner_trajectories``: already generated
+    ones instead, from ``generate_planner_trajectories(..., seed=seed)``). ``progress(stage, done,
+    total, info)`` is called as it goes (stages "dataset", "planner episodes", "training",
+    "evaluation"). Returns the metadata."""
     config = (config or TrainConfig())._replace(steps=int(steps))
     dataset = dataset or DatasetConfig()
+    planner = planner or PlannerConfig()
+    if planner_episodes is not None:
+        planner = planner._replace(episodes=int(planner_episodes))
     report = progress or (lambda *args: None)
     key = jax.random.PRNGKey(seed)
     k_data, k_split, k_init, k_train = jax.random.split(key, 4)
+    k_psplit, k_mask, k_pmask, k_vmask = jax.random.split(jax.random.fold_in(key, 1), 4)
     canal = load_canal()
     field = canal.distance_field
 
@@ -410,10 +646,28 @@ def train(out: Path | None = None, *, trajectories: int = 4000, steps: int = 250
     trajs = generate_trajectories(k_data, trajectories, dataset, canal)
     train_trajs, val_trajs = split_trajectories(k_split, trajs, dataset.validation)
     train_windows, val_windows = make_windows(train_trajs, dataset), make_windows(val_trajs, dataset)
-    x, y = _inputs_targets(train_windows, field)
-    x_val, y_val = _inputs_targets(val_windows, field)
-    dataset_s = time.perf_counter() - t0
-    report("dataset", 1, 1, {"windows": len(x)})
+    x_t, y_t = _inputs_targets(train_windows, field, train_trajs.routes,
+                               _masked(k_mask, len(train_windows.future), config.route_share))
+    tracker_s = time.perf_counter() - t0
+    report("dataset", 1, 1, {"windows": len(x_t)})
+
+    t0 = time.perf_counter()
+    ptrajs = planner_trajectories
+    if ptrajs is None:
+        ptrajs = generate_planner_trajectories(planner.episodes, planner, seed, canal, progress)
+    planner_s = time.perf_counter() - t0
+    ptrain, pval = split_trajectories(k_psplit, ptrajs, planner.validation)
+    ptrain_windows = make_windows(ptrain, dataset, planner.window_stride)
+    pval_windows = make_windows(pval, dataset, planner.window_stride)
+    x_p, y_p = _inputs_targets(ptrain_windows, field, ptrain.routes,
+                               _masked(k_pmask, len(ptrain_windows.future), config.route_share))
+    x, y = np.concatenate([x_t, x_p]), np.concatenate([y_t, y_p])
+    # The validation loss (progress only): the same share of routes given.
+    val_parts = [(val_windows, val_trajs.routes), (pval_windows, pval.routes)]
+    x_val = np.concatenate([window_features(w, r, _masked(jax.random.fold_in(k_vmask, i), len(w.future),
+                                                          config.route_share), field)
+                            for i, (w, r) in enumerate(val_parts)])
+    y_val = np.concatenate([_targets(w) for w, _ in val_parts])
 
     x_mean, x_std = x.mean(0), np.maximum(x.std(0), 1e-3)
     y_mean, y_std = y.mean(0), np.maximum(y.std(0), 1e-3)
@@ -425,7 +679,7 @@ def train(out: Path | None = None, *, trajectories: int = 4000, steps: int = 250
     optimiser = optax.chain(optax.clip_by_global_norm(config.clip_norm), optax.adam(schedule))
     params = tp.mlp_init(k_init)
     opt_state = optimiser.init(params)
-    chunk, loss_fn = _make_chunk(optimiser, config.batch_size)
+    chunk, loss_fn = _make_chunk(optimiser, config.batch_size, len(x_t), len(x_p), config.planner_share)
     keys = jax.random.split(k_train, config.steps)
     history = [{"step": 0, "train": float(loss_fn(params, xn, yn)), "validation": float(loss_fn(params, xn_val, yn_val))}]
     t1 = time.perf_counter()
@@ -441,34 +695,47 @@ def train(out: Path | None = None, *, trajectories: int = 4000, steps: int = 250
 
     report("evaluation", 0, 1, {})
     predictor = tp.TrajectoryPredictor(params, *(jnp.asarray(a, jnp.float32) for a in (x_mean, x_std, y_mean, y_std)))
-    hist_val = jnp.asarray(val_windows.history)
-    predicted = jax.jit(lambda p, h: p.predict(h, field))(predictor, hist_val)
-    validation = {"model": errors(predicted, val_windows.future),
-                  "constant_velocity": errors(tp.constant_velocity(hist_val), val_windows.future)}
-    report("evaluation", 1, 1, validation)
+    evaluation = {"tracker": evaluate(predictor, val_windows, val_trajs.routes, field),
+                  "planner": evaluate(predictor, pval_windows, pval.routes, field)}
+    tracker_eval = evaluation["tracker"]
+    validation = {"model": tracker_eval["route_unknown"], "model_route_known": tracker_eval["route_known"],
+                  "constant_velocity": tracker_eval["constant_velocity"]}
+    report("evaluation", 1, 1, evaluation)
 
     path = resolve_output(out)
     tp.save_predictor(predictor, path)
     meta = {
         "model": "vessel trajectory predictor (biased_mppi.predictors.trajectory)",
+        "format_version": tp.FORMAT_VERSION,
         "history": tp.HISTORY, "horizon_s": tp.HORIZON_S, "out_dt": tp.OUT_DT, "n_out": tp.N_OUT,
         "features": {"dim": tp.FEATURE_DIM, "fan_ranges_m": list(tp.FAN_RANGES),
-                     "fan_bearings_deg": list(tp.FAN_BEARINGS), "field_clip_m": list(tp.FIELD_CLIP)},
+                     "fan_bearings_deg": list(tp.FAN_BEARINGS), "field_clip_m": list(tp.FIELD_CLIP),
+                     "route_ahead_m": list(tp.ROUTE_AHEAD), "route_dim": tp.ROUTE_DIM},
         "architecture": {"layers": [tp.FEATURE_DIM, *tp.HIDDEN, tp.OUTPUT_DIM], "activation": "gelu",
                          "parameters": int(sum(w.size + b.size for w, b in params))},
         "seed": int(seed),
         "dataset": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in dataset._asdict().items()},
                     "map": canal.name, "model": "roboat.WITHOUT_CORIOLIS", "dt": roboat.DT},
+        "planner_dataset": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in planner._asdict().items()},
+                            "scenario": "CanalScenario(learned=False)", "given": planner_trajectories is not None},
         "training": config._asdict(),
         "counts": {"trajectories_requested": int(trajectories), "trajectories_kept": int(trajs.states.shape[0]),
                    "trajectories_dropped": trajs.dropped, "train_trajectories": int(train_trajs.states.shape[0]),
                    "validation_trajectories": int(val_trajs.states.shape[0]), "train_windows": len(x),
-                   "validation_windows": len(x_val)},
-        "time_s": {"dataset": round(dataset_s, 2), "training": round(training_s, 2)},
+                   "validation_windows": len(val_windows.future),
+                   "planner_episodes": len(np.unique(ptrajs.group)) if len(ptrajs.states) else 0,
+                   "planner_trajectories": len(ptrajs.states), "planner_cut_near_land": int(ptrajs.dropped),
+                   "planner_train_episodes": len(np.unique(ptrain.group)),
+                   "planner_validation_episodes": len(np.unique(pval.group)),
+                   "planner_train_windows": len(x_p), "planner_validation_windows": len(pval_windows.future),
+                   "tracker_train_windows": len(x_t)},
+        "time_s": {"dataset": round(tracker_s, 2), "planner_episodes": round(planner_s, 2),
+                   "training": round(training_s, 2)},
         "losses": {"initial_train": history[0]["train"], "final_train": history[-1]["train"],
                    "initial_validation": history[0]["validation"], "final_validation": history[-1]["validation"],
                    "history": history},
         "validation": validation,
+        "evaluation": evaluation,
         "versions": {"jax": jax.__version__, "optax": optax.__version__, "numpy": np.__version__,
                      "python": platform.python_version()},
         "machine": {"platform": platform.platform(), "backend": jax.default_backend(),

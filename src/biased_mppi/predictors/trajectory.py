@@ -14,7 +14,7 @@ Notation (SI units, one row per vessel, A vessels):
   t_k = k OUT_DT      prediction times, k = 1..N_OUT, OUT_DT = 0.5 s, N_OUT = 20 (HORIZON_S = 10 s).
   field               the map's ``DistanceField``: p [..., 2] -> signed distance to land [m].
 
-Features (``features``, [A, FEATURE_DIM = 49], all in the current body frame, so that they do not
+Features (``features``, [A, FEATURE_DIM = 70], all in the current body frame, so that they do not
 depend on where in the world or in which direction the vessel is):
   R(psi0)^T (p_j - p0)          the H - 1 = 10 past positions relative to the current one   (20)
   wrap(psi_j - psi0)            the 10 past headings relative to the current one             (10)
@@ -23,8 +23,17 @@ depend on where in the world or in which direction the vessel is):
                                 fan of body-frame points q, FAN_RANGES = (3, 6, 12) m times
                                 FAN_BEARINGS = (-90, -45, 0, 45, 90) deg (0 = ahead, + = port),
                                 clipped to [-2, 10] m                                        (16)
+  known * R(psi0)^T (g_m - p0)  the route (optional): the vessel's global path (a polyline [P, 2],
+                                padded with its last point, e.g. ``CanalLayout.paths``) at arc
+                                lengths ROUTE_AHEAD = (2, 4, ..., 20) m beyond the path point
+                                nearest p0 (interpolated, clamped at the path's end, like
+                                ``maps.local_goal``), zeros when the route is unknown        (20)
+  known                         1.0 if the route is known, else 0.0                          (1)
 The map features make the model aware of walls, bends, bridges and the junction; they also make
-it only approximately rotation/translation equivariant (the map is not).
+it only approximately rotation/translation equivariant (the map is not). The route features tell
+it where the vessel is going (which branch at the junction); one model serves both cases (it is
+trained with the route masked on part of the windows): a planner knows its own vessel's route, not
+the others'.
 
 Output: the future positions in the current body frame, as a correction to the constant-velocity
 extrapolation (world velocity held: body position t_k [u, v]):
@@ -32,10 +41,11 @@ extrapolation (world velocity held: body position t_k [u, v]):
   world_k = p0 + R(psi0) body_k                         -> [A, N_OUT, 2] (``TrajectoryPredictor.predict``).
 So an untrained (zero) correction is exactly the constant-velocity baseline.
 
-Architecture: MLP 49 -> 128 -> 128 -> 40 (N_OUT x 2), GELU, 28072 weights (float32, ~110 KB),
+Architecture: MLP 70 -> 128 -> 128 -> 40 (N_OUT x 2), GELU, 30760 weights (float32, ~120 KB),
 weights and normalisation statistics in ``data/vessel_predictor.npz``, training recipe, counts and
-measured errors in ``data/vessel_predictor.json`` (``load_metadata``). The numbers measured on the
-validation split are in ``predictors.training``'s docstring.
+measured errors in ``data/vessel_predictor.json`` (``load_metadata``; its ``format_version`` must be
+FORMAT_VERSION and the first layer's input size FEATURE_DIM, else ``load_predictor`` refuses the
+files). The numbers measured on the validation split are in ``predictors.training``'s docstring.
 
 At the control rate: ``predict_at_control_rate`` interpolates a prediction linearly, with the current
 position at t = 0, onto t = 0, dt, ..., steps dt (held at the last point beyond HORIZON_S).
@@ -61,12 +71,15 @@ __all__ = [
     "FAN_BEARINGS",
     "FAN_RANGES",
     "FEATURE_DIM",
+    "FORMAT_VERSION",
     "HIDDEN",
     "HISTORY",
     "HORIZON_S",
     "N_OUT",
     "OUTPUT_DIM",
     "OUT_DT",
+    "ROUTE_AHEAD",
+    "ROUTE_DIM",
     "TrajectoryPredictor",
     "constant_velocity",
     "constant_velocity_body",
@@ -76,6 +89,7 @@ __all__ = [
     "mlp_apply",
     "mlp_init",
     "predict_at_control_rate",
+    "route_features",
     "save_predictor",
     "to_world",
 ]
@@ -88,7 +102,10 @@ STATE_DT = 0.1  # s between history states (roboat.DT)
 FAN_RANGES = (3.0, 6.0, 12.0)  # m
 FAN_BEARINGS = (-90.0, -45.0, 0.0, 45.0, 90.0)  # deg, 0 ahead, + to port
 FIELD_CLIP = (-2.0, 10.0)  # m
-FEATURE_DIM = 3 * (HISTORY - 1) + 3 + 1 + len(FAN_RANGES) * len(FAN_BEARINGS)  # 49
+ROUTE_AHEAD = tuple(2.0 * np.arange(1, 11))  # m along the route beyond its point nearest the vessel
+ROUTE_DIM = 2 * len(ROUTE_AHEAD) + 1  # 21: the route points and the "route known" flag
+FEATURE_DIM = 3 * (HISTORY - 1) + 3 + 1 + len(FAN_RANGES) * len(FAN_BEARINGS) + ROUTE_DIM  # 70
+FORMAT_VERSION = 2  # 1: no route features (49 inputs); 2: route-conditioned (70 inputs)
 OUTPUT_DIM = 2 * N_OUT  # 40
 HIDDEN = (128, 128)
 DEFAULT_WEIGHTS = "vessel_predictor.npz"
@@ -112,8 +129,38 @@ def _rotation(psi):
     return numerics.cos(psi), numerics.sin(psi)
 
 
-def features(history, field):
-    """The model inputs [A, FEATURE_DIM] of history [H, A, 6] (module docstring); field: DistanceField."""
+def route_features(current, routes=None, known=None):
+    """The route part [A, ROUTE_DIM] of the features (module docstring) of vessels in state current
+    [A, 6] with global paths routes [A, P, 2] (padded with their last point) or None (nobody's route
+    known); known [A] bool (default: all True when routes are given). Unknown routes give zeros (also
+    for NaN paths)."""
+    current = jnp.asarray(current, jnp.float32)
+    a = current.shape[0]
+    if routes is None:
+        return jnp.zeros((a, ROUTE_DIM), jnp.float32)
+    routes = jnp.asarray(routes, jnp.float32)
+    known = jnp.ones(a, bool) if known is None else jnp.asarray(known, bool)
+    ahead = jnp.asarray(ROUTE_AHEAD, jnp.float32)
+
+    def one(path, p0):
+        arc = jnp.concatenate([jnp.zeros(1), jnp.cumsum(jnp.linalg.norm(jnp.diff(path, axis=0), axis=1))])
+        nearest = jnp.argmin(jnp.sum((path - p0) ** 2, axis=1))
+        target = jnp.minimum(arc[nearest] + ahead, arc[-1])
+        return jnp.stack([jnp.interp(target, arc, path[:, 0]), jnp.interp(target, arc, path[:, 1])], axis=-1)
+
+    points = jax.vmap(one)(routes, current[:, :2])  # [A, R, 2] world
+    c, s = _rotation(current[:, 2])
+    d = points - current[:, None, :2]
+    bx = c[:, None] * d[..., 0] + s[:, None] * d[..., 1]
+    by = -s[:, None] * d[..., 0] + c[:, None] * d[..., 1]
+    body = jnp.stack([bx, by], axis=-1).reshape(a, -1)
+    body = jnp.where(known[:, None], body, 0.0)
+    return jnp.concatenate([body, known[:, None].astype(jnp.float32)], axis=1)
+
+
+def features(history, field, routes=None, known=None):
+    """The model inputs [A, FEATURE_DIM] of history [H, A, 6] (module docstring); field: DistanceField;
+    routes [A, P, 2] or None, known [A] bool or None (``route_features``)."""
     history = jnp.asarray(history, jnp.float32)
     cur = history[-1]
     p0, psi0 = cur[:, :2], cur[:, 2]
@@ -127,7 +174,8 @@ def features(history, field):
     wx = p0[:, None, 0] + c[:, None] * q[None, :, 0] - s[:, None] * q[None, :, 1]
     wy = p0[:, None, 1] + s[:, None] * q[None, :, 0] + c[:, None] * q[None, :, 1]
     dist = jnp.clip(field(jnp.stack([wx, wy], axis=-1)), *FIELD_CLIP)  # [A, F]
-    return jnp.concatenate([past, dpsi, cur[:, 3:6], dist.astype(jnp.float32)], axis=1)
+    route = route_features(cur, routes, known)
+    return jnp.concatenate([past, dpsi, cur[:, 3:6], dist.astype(jnp.float32), route], axis=1)
 
 
 def constant_velocity_body(history):
@@ -190,17 +238,20 @@ class TrajectoryPredictor(NamedTuple):
         z = mlp_apply(self.params, (feats - self.x_mean) / self.x_std)
         return (z * self.y_std + self.y_mean).reshape(feats.shape[0], N_OUT, 2)
 
-    def predict_body(self, history, field):
+    def predict_body(self, history, field, routes=None, known=None):
         """Predicted positions [A, N_OUT, 2] in the current body frame of each vessel."""
-        return constant_velocity_body(history) + self.correction(features(history, field))
+        return constant_velocity_body(history) + self.correction(features(history, field, routes, known))
 
-    def predict(self, history, field):
+    def predict(self, history, field, routes=None, known=None):
         """Predicted world positions [A, N_OUT, 2] at t_k = OUT_DT * (1..N_OUT) after the current state.
 
         history: [HISTORY, A, 6] past Roboat states, oldest first (history[-1] current);
-        field: the map's DistanceField (map context). Pure JAX, float32."""
+        field: the map's DistanceField (map context);
+        routes: [A, P, 2] the vessels' global paths (padded with their last point), or None: no
+        route known for anyone; known: [A] bool, whose routes are known (default: all, when routes
+        are given; the others' rows of routes are ignored). Pure JAX, float32, jit/vmap safe."""
         history = jnp.asarray(history, jnp.float32)
-        return to_world(self.predict_body(history, field), history[-1])
+        return to_world(self.predict_body(history, field, routes, known), history[-1])
 
 
 def save_predictor(predictor: TrajectoryPredictor, path: Path) -> None:
@@ -224,11 +275,26 @@ def _read_bytes(path, suffix: str) -> bytes:
 @functools.cache
 def load_predictor(path: str | Path | None = None) -> TrajectoryPredictor:
     """Load a predictor from an .npz file; default: the shipped ``biased_mppi/predictors/data/
-    vessel_predictor.npz`` (package data). Cached per path."""
+    vessel_predictor.npz`` (package data). Cached per path. Raises ValueError for weights of another
+    format: a first layer whose input size is not FEATURE_DIM, or a .json beside it whose
+    ``format_version`` is not FORMAT_VERSION (retrain with ``biased-mppi train-predictor``)."""
+    try:
+        meta = load_metadata(path)
+    except FileNotFoundError:
+        meta = None
+    if meta is not None and meta.get("format_version", 1) != FORMAT_VERSION:
+        raise ValueError(f"predictor metadata {path or DEFAULT_WEIGHTS}: format_version "
+                         f"{meta.get('format_version', 1)}, this code reads {FORMAT_VERSION} (route-conditioned "
+                         "features); retrain with `biased-mppi train-predictor`")
     with np.load(io.BytesIO(_read_bytes(path, ".npz"))) as data:
         layers = sum(1 for k in data.files if k.startswith("w"))
         params = tuple((jnp.asarray(data[f"w{i}"]), jnp.asarray(data[f"b{i}"])) for i in range(layers))
-        return TrajectoryPredictor(params, *(jnp.asarray(data[k]) for k in ("x_mean", "x_std", "y_mean", "y_std")))
+        stats = tuple(jnp.asarray(data[k]) for k in ("x_mean", "x_std", "y_mean", "y_std"))
+    if params[0][0].shape[0] != FEATURE_DIM or stats[0].shape != (FEATURE_DIM,):
+        raise ValueError(f"predictor weights {path or DEFAULT_WEIGHTS}: {params[0][0].shape[0]} inputs, this code's "
+                         f"features have FEATURE_DIM = {FEATURE_DIM} (format {FORMAT_VERSION}); retrain with "
+                         "`biased-mppi train-predictor`")
+    return TrajectoryPredictor(params, *stats)
 
 
 def load_metadata(path: str | Path | None = None) -> dict:

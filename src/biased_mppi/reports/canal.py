@@ -27,10 +27,10 @@ import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, markdown_table
 from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
-from biased_mppi.scenarios.canal import METRICS, RATE_METRICS, CanalScenario, wall_hits
+from biased_mppi.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.scenarios.vessel_base import vessel_hits
 
-__all__ = ["render", "table_two", "paired_rows", "predictor_table", "choose_seed", "replay", "PAPER_TABLE_II"]
+__all__ = ["render", "table_two", "ablation_table", "paired_rows", "predictor_table", "choose_seed", "replay", "PAPER_TABLE_II"]
 
 # Paper Table II (50 runs): successes, deadlocks, collisions, runs with rule violations.
 PAPER_TABLE_II = {
@@ -107,20 +107,88 @@ def table_two(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def _median_iqr(values) -> str:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return "-"
+    return f"{np.median(v):.1f} [{np.percentile(v, 25):.1f}, {np.percentile(v, 75):.1f}]"
+
+
+def _learned_share(row: dict) -> float:
+    """The weight on the planners' own vessels' learned sequences (alone or recombined), or NaN."""
+    shares = row.get("own_shares") or {}
+    return float(shares.get("learned", np.nan))
+
+
+def ablation_table(rows: list[dict]) -> str:
+    """Markdown: Biased-IA-MPPI with and without the learned ancillary (method ``ABLATION``) at every K
+    where both ran, on the seeds both ran; two-sided Fisher exact tests on the rates and a two-sided
+    Mann-Whitney test on the time until all arrived (runs that succeeded with both). Empty when there
+    are no ablation rows."""
+    from scipy.stats import mannwhitneyu
+
+    pairs = {}
+    for r in rows:
+        if r["method"] in ("biased", ABLATION):
+            pairs.setdefault(r["K"], {}).setdefault(r["method"], {})[r["seed"]] = r
+    ks = [k for k in sorted(pairs) if len(pairs[k]) == 2]
+    if not ks:
+        return ""
+    head = ["K", "seeds", "variant", "learned weight share [%]", "successes", "deadlocks", "collisions",
+            "runs with rule violations", "time until all arrived [s]", "distance per vessel [m]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    tests = []
+    for k in ks:
+        seeds = sorted(set(pairs[k]["biased"]) & set(pairs[k][ABLATION]))
+        both = [s for s in seeds if pairs[k]["biased"][s]["success"] and pairs[k][ABLATION][s]["success"]]
+        counts = {}
+        for method, label in (("biased", "with the learned ancillary"), (ABLATION, "without")):
+            g = [pairs[k][method][s] for s in seeds]
+            counts[method] = {m: sum(bool(r[m]) for r in g) for m in COLUMNS}
+            share = np.asarray([_learned_share(r) for r in g], float)
+            share_text = f"{100 * np.nanmean(share):.2f}" if np.isfinite(share).any() else "-"
+            paired = [pairs[k][method][s] for s in both]
+            lines.append("| " + " | ".join([str(k), str(len(seeds)), label, share_text]
+                                           + [f"{counts[method][m]}/{len(seeds)}" for m in COLUMNS]
+                                           + [_median_iqr([r["time_to_arrival"] for r in paired]),
+                                              _median_iqr([r["distance_travelled"] for r in paired])]) + " |")
+        n = len(seeds)
+        fisher = ", ".join(f"{m} p = {_fisher((counts['biased'][m], n), (counts[ABLATION][m], n), 'two-sided'):.2g}"
+                           for m in COLUMNS)
+        t_with = [pairs[k]["biased"][s]["time_to_arrival"] for s in both]
+        t_without = [pairs[k][ABLATION][s]["time_to_arrival"] for s in both]
+        mw = (f"{mannwhitneyu(t_with, t_without, alternative='two-sided').pvalue:.2g}" if len(both) >= 2 else "-")
+        tests.append(f"- K = {k}: two-sided Fisher exact tests, with vs without: {fisher}; time until all arrived "
+                     f"({len(both)} runs successful with both), two-sided Mann-Whitney p = {mw}")
+    return "\n".join(lines + [""] + tests)
+
+
 def predictor_table() -> str:
-    """The shipped learned predictor's validation errors beside the constant-velocity baseline (Markdown)."""
+    """The shipped learned predictor's errors on held-out trajectories beside the constant-velocity
+    baseline, for the tracker-driven and the planner-driven data, with and without the route (Markdown)."""
     from biased_mppi.predictors.trajectory import load_metadata
 
     meta = load_metadata()
-    val, counts = meta["validation"], meta["counts"]
-    lines = ["The learned predictor (`biased-mppi train-predictor`), validation split: "
-             f"{counts['validation_trajectories']} simulated trajectories ({counts['validation_windows']} windows) "
-             f"not used in training ({counts['train_trajectories']} trajectories); errors in metres:", "",
-             "| predictor | ADE (10 s) | FDE (10 s) | at 1 s | at 2 s | at 5 s |", "|---|---|---|---|---|---|"]
-    for name, label in (("model", "learned (ours)"), ("constant_velocity", "constant velocity")):
-        v = val[name]
-        lines.append(f"| {label} | {v['ade']:.2f} | {v['fde']:.2f} | {v['error_1s']:.3f} | {v['error_2s']:.3f} | "
-                     f"{v['error_5s']:.2f} |")
+    counts, evaluation = meta["counts"], meta["evaluation"]
+    lines = ["The learned predictor (`biased-mppi train-predictor`) on held-out data: "
+             f"{counts['validation_trajectories']} tracker-driven single-vessel trajectories and "
+             f"{counts.get('planner_validation_episodes', 0)} episodes of our planners in the canal (4 vessels each), "
+             "none used in training; errors in metres, mean speed along the predicted path over the 10 s:", "",
+             "| data | predictor | ADE (10 s) | FDE (10 s) | at 1 s | at 2 s | at 5 s | speed [m/s] (true) |",
+             "|---|---|---|---|---|---|---|---|"]
+    labels = (("route_known", "learned, own route known"), ("route_unknown", "learned, route unknown"),
+              ("constant_velocity", "constant velocity"))
+    for data in ("tracker", "planner"):
+        block = evaluation.get(data)
+        if not block:
+            continue
+        speeds = block.get("mean_speed", {})
+        for name, label in labels:
+            v = block[name]
+            speed = f"{speeds[name]:.2f} ({speeds['true']:.2f})" if name in speeds else "-"
+            lines.append(f"| {data} | {label} | {v['ade']:.2f} | {v['fde']:.2f} | {v['error_1s']:.3f} | "
+                         f"{v['error_2s']:.3f} | {v['error_5s']:.2f} | {speed} |")
     return "\n".join(lines)
 
 
@@ -181,9 +249,18 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
         "(`predictors`). The paper's numbers are from 50 runs per K on the real map with its own simulator and "
         "predictor.\n\n"
     )
+    ablation = ablation_table(rows)
+    rows = [r for r in rows if r["method"] in METHOD_ORDER]
     runs, replayed = _replayed_runs(out, rows, scenario, replay_runs)
     table = (header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n"
              + markdown_table(rows, METRICS, RATE_METRICS) + "\n\n" + predictor_table() + "\n")
+    if ablation:
+        table += ("\n## The learned ancillary: ablation\n\nBiased-IA-MPPI with its five ancillary controllers "
+                  "against the same without the learned one (method `biased-no-learned`), the same seeds. The "
+                  "learned weight share is the weight each planner puts on its own vessel's learned sequence "
+                  "(alone or recombined in stage 2), averaged over the steps, the four planners and the runs. "
+                  "Times and distances: median [IQR] over the runs that succeeded with both.\n\n"
+                  + ablation + "\n")
     if runs:
         table += (f"\nWeight share of each proposal in the replayed runs (seed {runs[0]['seed']}, K = {runs[0]['K']}; "
                   "mean over the four planners and every step):\n\n")

@@ -28,7 +28,7 @@ from biased_mppi.experiments.store import FORMAT, ResultsError, ResultsStore, ru
 from biased_mppi.reports.html import markdown_to_html
 from biased_mppi.reports.registry import EXPERIMENTS, PAPER, PRESETS, Experiment, Preset, not_implemented
 
-__all__ = ["reproduce", "render_folder", "write_report", "plan", "PlanItem", "Listener", "ReproductionError",
+__all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener", "ReproductionError",
            "machine_info", "MANIFEST"]
 
 MANIFEST = "reproduction.json"
@@ -129,6 +129,24 @@ def machine_info() -> dict:
 
 
 # ---------------------------------------------------------------------- running
+def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = None, scale: float | None = None):
+    """The estimated seconds of the pending runs and the rendering of ``items`` (``experiments.durations``;
+    local executors' jobs capped per experiment as ``reproduce`` does; Ray: as many workers as this
+    machine's cores, a lower bound of a cluster's speed). Returns a ``durations.Estimate``."""
+    from biased_mppi.experiments import durations
+
+    jobs = getattr(executor, "jobs", None) if isinstance(executor, LocalExecutor) else (os.cpu_count() or 1)
+    jobs = jobs or 1
+    pending, workers = {}, {}
+    for item in items:
+        pending[item.name] = [(s.method, s.K) for s in item.specs if not item.store.done(run_key(s._asdict()))]
+        cap = item.experiment.local_jobs if isinstance(executor, LocalExecutor) else None
+        workers[item.name] = min(jobs, cap) if cap else jobs
+    if scale is None and not any(pending.values()):
+        scale = 1.0  # nothing to run: no probe
+    return durations.estimate(pending, workers, scale=scale)
+
+
 def plan(out: Path, preset: str = "quick") -> list[PlanItem]:
     """Every implemented experiment's grid and results store under ``out`` (created or resumed)."""
     if preset not in PRESETS:

@@ -19,17 +19,25 @@ Each vessel has a global path from its start to its goal along the branch centre
 junction (``CanalMap.global_path``) and follows a local goal LOOKAHEAD m further along it
 (``maps.local_goal``), re-computed every control period.
 
-Planners (``scenarios.ia_mppi``, one joint sampling stage; every vessel plans for all four and
-applies its own first input; the others' goals are estimated at constant velocity):
-  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, eta in [5, 10],
-           the paper's weighting, with five ancillary controllers, one joint sample each: the
-           crossing experiment's Go-Slow, Go-Fast, Braking and Go-to-Goal, and the learned one
-           (``ancillary.vessels.track_prediction``): every vessel's trajectory predicted by our
-           learned model (``predictors.trajectory``, from the last second of observed states and
-           the map) tracked by the H-infinity controller.
+Planners (``scenarios.ia_mppi``; every vessel plans for all four and applies its own first input;
+the others' goals are estimated at constant velocity, clipped at 10 m, and stepped back along the
+line to the first point at least WALL_CLEARANCE from land when they fall on land, as the IA-MPPI
+paper does). Shared by the methods, as in the crossing: the sampling stages (``stages``: IA-MPPI's
+two stages by default, ``core.multiagent``: stage 1 discards a vessel's samples that come within
+WALL_CLEARANCE of land; or one joint stage), the noise (``sampling``: a knot every 10 steps) and the
+costs (``costs``: our weights and ranges, or the authors'):
+  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
+           eta in [5, 10], the paper's weighting, with five ancillary controllers: the crossing
+           experiment's Go-Slow, Go-Fast, Braking and Go-to-Goal, and the learned one
+           (``ancillary.vessels.agent_track_prediction``): a vessel's trajectory predicted by our
+           learned model (``predictors.trajectory``) tracked by the H-infinity controller. Each
+           planner predicts its own vessel along its own global path (which only it knows) and the
+           others from their last second of observed states and the map.
   classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
+  biased-no-learned (ABLATION): Biased-IA-MPPI without the learned ancillary (the ablation).
 Cost: ``ia_mppi`` with the static-obstacle term obstacle(p) = [sdf(p) < WALL_CLEARANCE] (a vessel's
-centre within WALL_CLEARANCE m of land; weight 1000 per step, like a vessel collision).
+centre within WALL_CLEARANCE m of land; weight 1000 per step, like a vessel collision), looked up in
+a 0.1 m mask of the distance field (``CanalMap.clearance_mask``).
 
 Episodes end when every vessel has arrived, at a collision, or at NUM_STEPS (the time limit);
 they are simulated in chunks of CHUNK steps and stop after the chunk in which that happens.
@@ -49,14 +57,11 @@ Metrics per run (instants: SUBSTEPS per control period, poses interpolated linea
   time_to_arrival:  seconds until the last vessel first arrived (NaN unless arrived);
   distance_travelled: path length of each vessel from its start to its first arrival, averaged over
                     the vessels [m] (NaN unless arrived);
-  arrived_count, min_distance (centres), min_wall_clearance (centres, signed), fallbacks, steps.
+  arrived_count, min_distance (centres), min_wall_clearance (centres, signed), fallbacks, steps;
+  shares / own_shares: the planners' weight by source, over the joint samples / on their own
+                    vessel's part (``CanalRecord``), averaged over the steps and the four planners.
 
-What to expect (measured here, 20 seeds per K, see the closing notes / ``reports.canal``): with the
-single joint sampling stage, IA-MPPI's Gaussian samples over 16 inputs x 100 steps barely raise the
-thrust from rest: its vessels sail at a median 0.3-0.45 m/s at K = 50 and wander, so nearly every
-run ends at the 120 s limit (a "deadlock" by the definition above, but from slowness, not from
-vessels blocking each other). Biased-IA-MPPI's Go-to-Goal and Go-Fast samples lift its vessels to
-~0.8 m/s, and every vessel arrives in ~90-105 s.
+What to expect: ``docs/canal.md`` (measured campaigns, the ablation of the learned ancillary).
 """
 
 from __future__ import annotations
@@ -81,7 +86,7 @@ from biased_mppi.scenarios.sampling import describe_sampling, sampling_preset
 from biased_mppi.scenarios.vessel_base import (finite_prefix, hull_corners, interpolate_poses, min_pair_distance,
                                                path_length, poses, time_chunk, vessel_hits)
 
-__all__ = ["CanalScenario", "CanalLayout", "CanalRecord", "wall_hits",
+__all__ = ["CanalScenario", "ABLATION", "CanalLayout", "CanalRecord", "wall_hits",
            "give_way_violations", "NUM_AGENTS", "BRANCHES", "SLOTS", "ARRIVAL_RADIUS", "LOOKAHEAD",
            "WALL_CLEARANCE", "METRICS", "RATE_METRICS", "TYPICAL_STEPS", "PATH_POINTS"]
 
@@ -102,8 +107,9 @@ NUM_STEPS = 1200  # 120 s
 CHUNK = 50
 PATH_SPACING = 0.5  # m
 PATH_POINTS = 320  # global paths are padded to this many points (160 m)
-TYPICAL_STEPS = 1100  # measured: runs that succeed take 90-110 s, deadlocks the whole 120 s
+TYPICAL_STEPS = 1000  # measured (two stages, knots every 10 steps): successes 75-100 s, time-outs 120 s
 
+ABLATION = "biased-no-learned"  # Biased-IA-MPPI without the learned ancillary (the ablation's method)
 METRICS = ("time_to_arrival", "distance_travelled")
 RATE_METRICS = ("success", "deadlock", "collision", "rule_violation")
 
@@ -128,6 +134,7 @@ class _ChunkOutputs(NamedTuple):
     predicted: jax.Array | None
     priority: jax.Array
     shares: jax.Array
+    own_shares: jax.Array | None
     eta: jax.Array
     fallback: jax.Array
 
@@ -136,10 +143,13 @@ class CanalRecord(NamedTuple):
     """One closed-loop run of N steps, A vessels, horizon T.
 
     states: [N + 1, A*6].  controls: [N, A*4].  local_goals: [N, A, 2] the true local goals.
-    planned_states: [N, A, T + 1, A*6] or None.  predicted: [N, A, T + 1, 2] the learned model's
-    predictions (biased with the learned ancillary and recorded plans only, else None).
-    priority: [N, A, A] the held right-of-way flags.  shares: [N, A, P].  eta: [N, A].
-    fallback: [N, A] bool.
+    planned_states: [N, A, T + 1, A*6] or None.  predicted: [N, A, T + 1, 2] each vessel's learned
+    prediction along its own route, as its planner saw it (biased with the learned ancillary and
+    recorded plans only, else None).
+    priority: [N, A, A] the held right-of-way flags.  shares: [N, A, P] each planner's weight by
+    the source of its joint samples (``source_names``).  own_shares: [N, A, P'] each planner's weight
+    on its own vessel's part by source (``agent_source_names``: ancillary j alone or recombined,
+    'plan', 'gaussian'; two-stage only, else None).  eta: [N, A].  fallback: [N, A] bool.
     """
 
     states: np.ndarray
@@ -149,6 +159,7 @@ class CanalRecord(NamedTuple):
     predicted: np.ndarray | None
     priority: np.ndarray
     shares: np.ndarray
+    own_shares: np.ndarray | None
     eta: np.ndarray
     fallback: np.ndarray
 
@@ -206,10 +217,12 @@ class CanalScenario:
     lookahead: float = LOOKAHEAD
     learned: bool = True
     chunk: int = CHUNK
-    sampling: str = "white"  # a preset of ``scenarios.sampling``, the same for both methods
+    sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for both methods
+    costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), both methods
+    stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), both methods
     map_name: str = "herengracht_standin"
     name: str = "canal"
-    methods: tuple[str, ...] = ("biased", "classic")
+    methods: tuple[str, ...] = ("biased", "classic", ABLATION)
 
     @property
     def canal(self) -> CanalMap:
@@ -278,17 +291,34 @@ class CanalScenario:
 
     @functools.cache
     def ancillary(self, method: str) -> tuple:
-        if method != "biased":
+        """Biased-IA-MPPI's ancillary controllers (none for IA-MPPI): the crossing's four, plus the
+        learned one (tracking the predictor's trajectory) unless ``learned=False``; per-vessel for the
+        two-stage sampler, joint (every vessel on one controller) for one joint stage."""
+        if method not in ("biased", ABLATION):
             return ()
-        extra = (vessels.track_prediction(NUM_AGENTS),) if self.learned else ()
+        learned = self.uses_predictor(method)
+        if self.stages == "two-stage":
+            extra = (vessels.agent_track_prediction(),) if learned else ()
+            return vessels.agent_ancillaries() + extra
+        extra = (vessels.track_prediction(NUM_AGENTS),) if learned else ()
         return vessels.vessel_ancillaries(NUM_AGENTS) + extra
 
+    def free(self):
+        """The goal step-back's test: p [2] -> True at least WALL_CLEARANCE m from land."""
+        near = self.canal.clearance_mask(WALL_CLEARANCE)
+
+        def free(p):
+            return ~near(p)
+
+        return free
+
     def obstacle(self):
-        """The planners' static-obstacle term: p [2] -> 1.0 within WALL_CLEARANCE of land, else 0."""
-        field = self.canal.distance_field
+        """The planners' static-obstacle term: p [2] -> 1.0 within WALL_CLEARANCE of land, else 0 (the
+        distance field thresholded on a 0.1 m grid, ``CanalMap.clearance_mask``)."""
+        near = self.canal.clearance_mask(WALL_CLEARANCE)
 
         def cost(p):
-            return (field(p) < WALL_CLEARANCE).astype(p.dtype)
+            return near(p).astype(p.dtype)
 
         return cost
 
@@ -297,19 +327,24 @@ class CanalScenario:
             raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
         sampler, plan_filter = sampling_preset(self.sampling)
         overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
+        weights, geometry = ia_mppi.cost_variant(self.costs)
         return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
-                                       obstacle=self.obstacle(), model=self.model, **overrides)
+                                       weights=weights, geometry=geometry, obstacle=self.obstacle(),
+                                       model=self.model, sampling=self.stages, **overrides)
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         return {
             "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, "horizon": self.horizon,
             "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)), "temperature0": self.temperature,
-            "eta": [self.eta_min, self.eta_max], "weighting": "biased", "sampling": "single joint stage", "noise": describe_sampling(self.sampling),
+            "eta": [self.eta_min, self.eta_max], "weighting": "biased", "sampling": self.stages,
+            "noise": describe_sampling(self.sampling),
             "ancillary": [a.name for a in self.ancillary(method)], "lookahead": self.lookahead,
             "slots": SLOTS, "lateral": LATERAL, "wall_clearance": WALL_CLEARANCE, "arrival_radius": ARRIVAL_RADIUS,
-            "weights": ia_mppi.CostWeights()._asdict(), "geometry": ia_mppi.RuleGeometry()._asdict(),
+            "costs": self.costs, "weights": ia_mppi.cost_variant(self.costs)[0]._asdict(),
+            "geometry": ia_mppi.cost_variant(self.costs)[1]._asdict(), "goal_step_back": "to the first free point",
             "coriolis": False, "hull": [roboat.LENGTH, roboat.WIDTH],
+            **({"predictor": _predictor_digest()} if self.uses_predictor(method) else {}),
         }
 
     # ------------------------------------------------------------------ episodes
@@ -320,17 +355,24 @@ class CanalScenario:
         dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
         horizon = self.horizon
         lookahead = self.lookahead
+        geometry = ia_mppi.cost_variant(self.costs)[1]
+        free = self.free()
         if self.uses_predictor(method):
             from biased_mppi.predictors import trajectory
 
             predictor = trajectory.load_predictor()
             field = self.canal.distance_field
 
-            def predict(history, x):
+            def predict(history, x, paths):
+                """[A (planner), A, T + 1, 2]: planner i's predictions, its own vessel along its route
+                (which only it knows), the others from their observed motion and the map."""
                 hist = history.reshape(history.shape[0], NUM_AGENTS, roboat.STATE_DIM)
-                pred = predictor.predict(hist, field)
                 current = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
-                return trajectory.predict_at_control_rate(pred, current, horizon)
+                known = jnp.ones((NUM_AGENTS,), bool)
+                own = trajectory.predict_at_control_rate(predictor.predict(hist, field, paths, known), current, horizon)
+                seen = trajectory.predict_at_control_rate(predictor.predict(hist, field), current, horizon)
+                ego = jnp.eye(NUM_AGENTS, dtype=bool)[:, :, None, None]
+                return jnp.where(ego, own[None], seen[None])
         else:
             predict = None
 
@@ -338,13 +380,15 @@ class CanalScenario:
             cstates, x, held, history = carry
             positions = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
             goals = jax.vmap(local_goal, (0, 0, None))(paths, positions, lookahead)
-            held = ia_mppi.hold_right_of_way(held, x)
-            predicted = None if predict is None else predict(history, x)
-            u, cstates, infos, _ = ia_mppi.plan_all(ctrl, cstates, x, goals, priority=held, predicted=predicted)
+            held = ia_mppi.hold_right_of_way(held, x, geometry)
+            predicted = None if predict is None else predict(history, x, paths)
+            u, cstates, infos, _ = ia_mppi.plan_all(ctrl, cstates, x, goals, geometry, priority=held,
+                                                    predicted=predicted, free=free)
             x_next = dyn(x, u, None)
             history = jnp.concatenate([history[1:], x_next[None]])
             out = _ChunkOutputs(x_next, u, goals, infos.planned_states if record_plans else None,
-                                predicted if record_plans else None, held, infos.shares, infos.eta, infos.fallback)
+                                own_predictions(predicted) if record_plans else None, held, infos.shares,
+                                own_predictions(getattr(infos, "agent_shares", None)), infos.eta, infos.fallback)
             return (cstates, x_next, held, history), out
 
         def run(carry, paths):
@@ -395,12 +439,17 @@ class CanalScenario:
         return time_chunk(fn, (self.initial_carry(ctrl, method, 0, layout), jnp.asarray(layout.paths)), steps)
 
     def make_runner(self, method: str, num_samples: int | None):
-        _, run = self.episode_fn(method, num_samples)
+        ctrl, run = self.episode_fn(method, num_samples)
+
+        def mean_shares(shares, names):  # over steps and planners
+            return None if shares is None else dict(zip(names, np.asarray(shares, np.float64).mean(axis=(0, 1)).tolist()))
 
         def runner(seed: int) -> dict:
             record, layout = run(seed)
             return {**self.metrics(record.states, layout.goals, int(record.fallback.sum())),
-                    "branches": ["-".join(b) for b in layout.branches]}
+                    "branches": ["-".join(b) for b in layout.branches],
+                    "shares": mean_shares(record.shares, ctrl.source_names),
+                    "own_shares": mean_shares(record.own_shares, getattr(ctrl, "agent_source_names", ()))}
 
         return runner
 
@@ -473,6 +522,26 @@ class CanalScenario:
         _, (priority, head_on) = jax.lax.scan(step, jnp.zeros((a, a), jnp.float32), x[:-1])
         give_way = give_way_violations(states, np.asarray(priority))
         return bool(np.asarray(head_on).any()), bool(give_way.any())
+
+
+def own_predictions(predicted):
+    """[A, ...]: each planner's entry for its own vessel, from per-planner ones [A, A, ...] (e.g. the
+    predictions [A, A, T + 1, 2]; None stays None)."""
+    if predicted is None:
+        return None
+    a = predicted.shape[0]
+    return predicted[jnp.arange(a), jnp.arange(a)]
+
+
+@functools.cache
+def _predictor_digest() -> str:
+    """The first 12 hex digits of the SHA-256 of the shipped predictor weights (rows made with other
+    weights say so)."""
+    import hashlib
+
+    from biased_mppi.predictors import trajectory
+
+    return hashlib.sha256(trajectory._read_bytes(None, ".npz")).hexdigest()[:12]
 
 
 def _pad(path: np.ndarray, points: int) -> np.ndarray:

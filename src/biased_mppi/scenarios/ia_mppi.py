@@ -73,7 +73,9 @@ expected at g_j = p_j + v_j T DT (world velocity, constant over the horizon), cl
 Measured (crossing, K = 500, knots every 10 steps, 4 seeds per method): with 3 m both methods broke
 the give-way rule in 2-3 of 4 runs and arrived in 20-29 s; with 10 m none did, in 15-17 s. A 3 m
 clip makes a planner expect the other vessel to stop 3 m ahead, well short of the intersection it
-is heading for. A vessel at rest is expected to stay where it is.
+is heading for. A vessel at rest is expected to stay where it is. With a map (``free``), an
+estimate inside land (or too close to it) is stepped back along the line from p_j to the first
+free point (``step_back``), as the IA-MPPI paper does.
 """
 
 from __future__ import annotations
@@ -93,7 +95,7 @@ __all__ = [
     "CostWeights", "RuleGeometry", "PlannerParams", "TERMS", "split", "estimate_goals", "right_of_way",
     "head_on_flags", "hold_right_of_way", "cost_terms", "running_cost", "noise_cov", "make_controller", "planner_params", "plan_all",
     "V_CRUISE", "SLOW_RADIUS", "VESSEL_TERMS", "INTERACTION_TERMS", "vessel_terms", "interaction_terms", "vessel_cost",
-    "interaction_cost", "land_discard", "SAMPLING",
+    "interaction_cost", "land_discard", "SAMPLING", "step_back",
 ]
 
 V_CRUISE = 1.8  # m/s
@@ -179,9 +181,27 @@ def _world_velocity(s: _Vessel):
     return s.u * s.cos - s.v * s.sin, s.u * s.sin + s.v * s.cos
 
 
-def estimate_goals(x, true_goals, ego, horizon: int, dt: float = roboat.DT, clip: float = 3.0):
+STEP_BACK_POINTS = 32  # candidate points on the line p_j -> g_j for the goal step-back
+
+
+def step_back(position, goal, free: Callable, points: int = STEP_BACK_POINTS):
+    """The goal [2] stepped back along the line from ``position`` [2] to the first free point
+    (``free(p [2]) -> bool``): ``goal`` itself when free, else the free candidate of
+    position + s (goal - position), s = (points - 1 .. 0) / (points - 1), nearest the goal; the
+    position when none is free."""
+    s = jnp.linspace(1.0, 0.0, points, dtype=goal.dtype)[:, None]
+    candidates = position[None] + s * (goal - position)[None]
+    ok = jax.vmap(free)(candidates)
+    first = jnp.argmax(ok)
+    return jnp.where(jnp.any(ok), candidates[first], position)
+
+
+def estimate_goals(x, true_goals, ego, horizon: int, dt: float = roboat.DT, clip: float = 3.0,
+                   free: Callable | None = None):
     """[A, 2]: the ego's true goal (true_goals [A, 2]), constant-velocity goals for the others from
-    the joint state x [A*6]: p_j + v_j horizon dt, at most ``clip`` metres from p_j."""
+    the joint state x [A*6]: p_j + v_j horizon dt, at most ``clip`` metres from p_j; with ``free``
+    (``p [2] -> bool``, e.g. off land), an estimate that is not free is stepped back along the line
+    to the first free point (``step_back``; the IA-MPPI paper's rule)."""
     s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
     c, sn = jnp.cos(s[:, 2]), jnp.sin(s[:, 2])
     vel = jnp.stack([s[:, 3] * c - s[:, 4] * sn, s[:, 3] * sn + s[:, 4] * c], axis=1)
@@ -189,6 +209,8 @@ def estimate_goals(x, true_goals, ego, horizon: int, dt: float = roboat.DT, clip
     length = jnp.sqrt(jnp.sum(step**2, axis=1, keepdims=True))
     step = step * jnp.minimum(1.0, clip / jnp.maximum(length, 1e-9))
     estimated = s[:, :2] + step
+    if free is not None:
+        estimated = jax.vmap(lambda p, g: step_back(p, g, free))(s[:, :2], estimated)
     is_ego = jnp.arange(s.shape[0]) == ego
     return jnp.where(is_ego[:, None], jnp.asarray(true_goals, estimated.dtype), estimated)
 
@@ -399,13 +421,14 @@ def hold_right_of_way(held, x, geometry: RuleGeometry = RuleGeometry()):
 
 
 def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = RuleGeometry(),
-                   priority=None, predicted=None) -> PlannerParams:
+                   priority=None, predicted=None, free: Callable | None = None) -> PlannerParams:
     """The params of vessel ``ego``'s planner at the plan's start, from the observed joint state x
     (``priority``: the right-of-way flags to use, default ``right_of_way(x)``; ``predicted``: the
-    learned model's predictions [A, T + 1, 2], if any)."""
+    learned model's predictions [A, T + 1, 2], if any; ``free``: the goal step-back's test, as in
+    ``estimate_goals``)."""
     s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
     return PlannerParams(
-        goals=estimate_goals(x, true_goals, ego, horizon, clip=geometry.goal_clip),
+        goals=estimate_goals(x, true_goals, ego, horizon, clip=geometry.goal_clip, free=free),
         priority=right_of_way(x, geometry) if priority is None else jnp.asarray(priority, s.dtype),
         course=s[:, 2], positions=s[:, :2], ego=jnp.asarray(ego, jnp.int32),
         predicted=None if predicted is None else jnp.asarray(predicted, s.dtype),
@@ -413,23 +436,26 @@ def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = Ru
 
 
 def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(),
-             priority=None, predicted=None):
+             priority=None, predicted=None, free: Callable | None = None):
     """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
     leading [A] axis) and applies only its own first input (``priority``, ``predicted``: as in
-    ``planner_params``; priority e.g. from ``hold_right_of_way``). ``true_goals`` [A, 2]: every
+    ``planner_params``; priority e.g. from ``hold_right_of_way``; ``predicted`` may also have a leading
+    ego axis [A, A, T + 1, 2]: what each planner predicts, e.g. its own vessel along its route). ``true_goals`` [A, 2]: every
     vessel's true (local) goal; each planner knows only its own.
 
     Returns (applied inputs [A*4], next cstates, infos with a leading [A] axis, params [A] (each
     planner's ``PlannerParams``, e.g. its estimated goals [A, A, 2]))."""
     a = x.shape[0] // roboat.STATE_DIM
     horizon = ctrl.config.horizon
+    per_ego = predicted is not None and jnp.ndim(predicted) == 4
 
-    def one(cstate, ego):
-        params = planner_params(x, true_goals, ego, horizon, geometry, priority, predicted)
+    def one(cstate, ego, pred):
+        params = planner_params(x, true_goals, ego, horizon, geometry, priority, pred, free)
         u, cstate, info = ctrl.step(cstate, x, params)
         return u, cstate, info, params
 
-    u_all, cstates, infos, params = jax.vmap(one)(cstates, jnp.arange(a))
+    u_all, cstates, infos, params = jax.vmap(one, in_axes=(0, 0, 0 if per_ego else None))(
+        cstates, jnp.arange(a), predicted)
     u_all = u_all.reshape(a, a, roboat.INPUT_DIM)
     applied = u_all[jnp.arange(a), jnp.arange(a)].reshape(a * roboat.INPUT_DIM)
     return applied, cstates, infos, params
