@@ -140,3 +140,17 @@ def test_presets_are_nested_in_size(preset):
         assert p.runs <= full.runs and min(p.samples) >= 1
         if preset == "quick":
             assert set(p.samples) <= set(full.samples) and p.options == full.options  # --full resumes --quick
+
+
+def test_the_quick_and_full_presets_get_a_finite_estimate_that_grows_with_the_grid(tmp_path):
+    from biased_mppi.experiments.executors import LocalExecutor
+    from biased_mppi.reports.reproduce import estimate_duration, plan
+
+    quick = estimate_duration(plan(tmp_path / "q", "quick"), LocalExecutor(2), scale=1.0)
+    full = estimate_duration(plan(tmp_path / "f", "full"), LocalExecutor(2), scale=1.0)
+    assert set(quick) == set(EXPERIMENTS) == set(full)
+    assert all(v > 0 for v in quick.values()) and 0 < quick.total < full.total
+    assert all(full[name] >= quick[name] for name in EXPERIMENTS)
+    # twice the machine time where the probe runs twice as slow
+    assert estimate_duration(plan(tmp_path / "q", "quick"), LocalExecutor(2), scale=2.0).total == pytest.approx(
+        2 * quick.total)

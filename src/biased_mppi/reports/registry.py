@@ -201,7 +201,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         name="crossing", methods=("biased", "classic"),
         presets={
             "tiny": Preset(1, (16,), {"num_steps": 50}, {"frames": 4}),
-            "quick": Preset(10, (50, 200, 1000), {}, {"frames": 40}),
+            "quick": Preset(10, (50, 200, 500), {}, {"frames": 40}),
             "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 50}),
         },
         render=_render_crossing, compare=_compare_crossing,
@@ -214,7 +214,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         name="canal", methods=("biased", "classic"),
         presets={
             "tiny": Preset(1, (16,), {"num_steps": 50, "horizon": 20}, {"frames": 4}),
-            "quick": Preset(3, (50, 200), {}, {"frames": 40}),
+            "quick": Preset(4, (50,), {}, {"frames": 40}),
             "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 60}),
         },
         render=_render_canal, compare=_compare_canal,
