@@ -112,3 +112,14 @@ def test_crossing_refuses_a_folder_made_with_other_settings(tmp_path):
     (out / "results.jsonl").write_text(json.dumps(header) + "\n")
     res = runner.invoke(app, ["crossing", "--sampling", "white", "--out", str(out), "--no-estimate", "--runs", "1"])
     assert res.exit_code != 0 and "choose another --out" in flat(res.output)
+
+
+def test_canal_rejects_unknown_stages_and_refuses_a_folder_made_with_other_settings(tmp_path):
+    res = runner.invoke(app, ["canal", "--stages", "three", "--out", str(tmp_path / "c"), "--no-estimate"])
+    assert res.exit_code != 0 and "unknown --stages" in flat(res.output)
+    out = tmp_path / "joint"
+    out.mkdir()
+    header = {"format": "biased-mppi-results", "experiment": "canal", "options": {"stages": "joint"}}
+    (out / "results.jsonl").write_text(json.dumps(header) + "\n")
+    res = runner.invoke(app, ["canal", "--out", str(out), "--no-estimate", "--runs", "1"])  # default: two stages
+    assert res.exit_code != 0 and "choose another --out" in flat(res.output)

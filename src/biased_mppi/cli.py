@@ -510,7 +510,8 @@ def canal(
                                              "paper ran 50."),
     samples: str = typer.Option("50,200,500,1000,2000", help="Comma-separated K values (the paper's)."),
     methods: str = typer.Option("biased,classic", help="Comma-separated methods: biased (Biased-IA-MPPI), "
-                                                       "classic (IA-MPPI)."),
+                                                       "classic (IA-MPPI), biased-no-learned (the ablation: "
+                                                       "Biased-IA-MPPI without the learned ancillary)."),
     out: Path = typer.Option(Path("results/canal"), help="Results folder (created; resumed if it exists)."),
     jobs: int = typer.Option(max(1, os.cpu_count() or 1), min=1, help="Worker processes."),
     learned: bool = typer.Option(True, help="Give Biased-IA-MPPI the learned ancillary (the trajectory predictor "

@@ -34,3 +34,23 @@ def test_committed_results_rerender_without_simulating(experiment, tmp_path, mon
     assert (folder / "crossing.png").stat().st_size > 20_000
     # The same rows give the same table as the committed one.
     assert table == (source / "table.md").read_text()
+
+
+def test_committed_canal_results_rerender_without_simulating(tmp_path, monkeypatch):
+    from biased_mppi.scenarios.canal import CanalScenario
+
+    source = RESULTS / "canal"
+    assert (source / "results.jsonl").is_file() and (source / "replay.npz").is_file(), \
+        f"{source} must hold the committed campaign (results.jsonl) and its replayed runs (replay.npz)"
+    folder = tmp_path / "canal"
+    shutil.copytree(source, folder)
+    for figure in folder.glob("*.png"):
+        figure.unlink()
+    (folder / "table.md").unlink()
+    monkeypatch.setattr(CanalScenario, "episode_fn", _no_simulation)
+    res = CliRunner().invoke(app, ["report", str(folder)])
+    assert res.exit_code == 0, res.output
+    table = (folder / "table.md").read_text()
+    assert "Biased-IA-MPPI" in table and "ablation" in table
+    assert (folder / "canal.png").stat().st_size > 20_000
+    assert table == (source / "table.md").read_text()
