@@ -16,8 +16,9 @@ def _no_simulation(*args, **kwargs):
     raise AssertionError("the report simulated an episode; it must redraw from replay.npz")
 
 
-@pytest.mark.parametrize("experiment", ["crossing", "crossing-authors-costs"])
-def test_committed_results_rerender_without_simulating(experiment, tmp_path, monkeypatch):
+def _rerender(experiment: str, scenario_class, tmp_path, monkeypatch) -> tuple[Path, str]:
+    """Copy results/<experiment>, delete its table and figures, re-render with ``report`` while any
+    simulation fails the test; returns (the copy, its new table.md)."""
     source = RESULTS / experiment
     assert (source / "results.jsonl").is_file() and (source / "replay.npz").is_file(), \
         f"{source} must hold the committed campaign (results.jsonl) and its replayed runs (replay.npz)"
@@ -26,31 +27,24 @@ def test_committed_results_rerender_without_simulating(experiment, tmp_path, mon
     for figure in folder.glob("*.png"):
         figure.unlink()
     (folder / "table.md").unlink()
-    monkeypatch.setattr(CrossingScenario, "episode_fn", _no_simulation)
+    monkeypatch.setattr(scenario_class, "episode_fn", _no_simulation)
     res = CliRunner().invoke(app, ["report", str(folder)])
     assert res.exit_code == 0, res.output
     table = (folder / "table.md").read_text()
+    assert table == (source / "table.md").read_text()  # the same rows give the same table as the committed one
+    return folder, table
+
+
+@pytest.mark.parametrize("experiment", ["crossing", "crossing-authors-costs"])
+def test_committed_results_rerender_without_simulating(experiment, tmp_path, monkeypatch):
+    folder, table = _rerender(experiment, CrossingScenario, tmp_path, monkeypatch)
     assert "Biased-IA-MPPI" in table and "| 2000 |" in table  # every K of the paper's Table I
     assert (folder / "crossing.png").stat().st_size > 20_000
-    # The same rows give the same table as the committed one.
-    assert table == (source / "table.md").read_text()
 
 
 def test_committed_canal_results_rerender_without_simulating(tmp_path, monkeypatch):
     from biased_mppi.scenarios.canal import CanalScenario
 
-    source = RESULTS / "canal"
-    assert (source / "results.jsonl").is_file() and (source / "replay.npz").is_file(), \
-        f"{source} must hold the committed campaign (results.jsonl) and its replayed runs (replay.npz)"
-    folder = tmp_path / "canal"
-    shutil.copytree(source, folder)
-    for figure in folder.glob("*.png"):
-        figure.unlink()
-    (folder / "table.md").unlink()
-    monkeypatch.setattr(CanalScenario, "episode_fn", _no_simulation)
-    res = CliRunner().invoke(app, ["report", str(folder)])
-    assert res.exit_code == 0, res.output
-    table = (folder / "table.md").read_text()
+    folder, table = _rerender("canal", CanalScenario, tmp_path, monkeypatch)
     assert "Biased-IA-MPPI" in table and "ablation" in table
     assert (folder / "canal.png").stat().st_size > 20_000
-    assert table == (source / "table.md").read_text()

@@ -42,6 +42,20 @@ def mann_whitney_less(a: Sequence[float], b: Sequence[float]) -> float:
     return float(mannwhitneyu(a, b, alternative="less").pvalue)
 
 
+def finite(values) -> np.ndarray:
+    """The finite entries of ``values`` as a float array (NaN: a metric a run does not have)."""
+    v = np.asarray(values, float)
+    return v[np.isfinite(v)]
+
+
+def median_iqr(values, digits: int = 1) -> str:
+    """'median [q25, q75]' of the finite values, '-' when there are none."""
+    v = finite(values)
+    if not v.size:
+        return "-"
+    return f"{np.median(v):.{digits}f} [{np.percentile(v, 25):.{digits}f}, {np.percentile(v, 75):.{digits}f}]"
+
+
 def _fmt(x: float, digits: int = 1) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import contrast_seed, markdown_table
+from biased_mppi.experiments.stats import contrast_seed, markdown_table, median_iqr
 from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
 from biased_mppi.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.scenarios.vessel_base import vessel_hits
@@ -107,14 +107,6 @@ def table_two(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def _median_iqr(values) -> str:
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    if not v.size:
-        return "-"
-    return f"{np.median(v):.1f} [{np.percentile(v, 25):.1f}, {np.percentile(v, 75):.1f}]"
-
-
 def _learned_share(row: dict) -> float:
     """The weight on the planners' own vessels' learned sequences (alone or recombined), or NaN."""
     shares = row.get("own_shares") or {}
@@ -151,8 +143,8 @@ def ablation_table(rows: list[dict]) -> str:
             paired = [pairs[k][method][s] for s in both]
             lines.append("| " + " | ".join([str(k), str(len(seeds)), label, share_text]
                                            + [f"{counts[method][m]}/{len(seeds)}" for m in COLUMNS]
-                                           + [_median_iqr([r["time_to_arrival"] for r in paired]),
-                                              _median_iqr([r["distance_travelled"] for r in paired])]) + " |")
+                                           + [median_iqr([r["time_to_arrival"] for r in paired]),
+                                              median_iqr([r["distance_travelled"] for r in paired])]) + " |")
         n = len(seeds)
         fisher = ", ".join(f"{m} p = {_fisher((counts['biased'][m], n), (counts[ABLATION][m], n), 'two-sided'):.2g}"
                            for m in COLUMNS)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import contrast_seed, markdown_table
+from biased_mppi.experiments.stats import contrast_seed, finite, markdown_table
 from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
 from biased_mppi.scenarios import ia_mppi
 from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
@@ -53,8 +53,7 @@ def _fisher_less(a: tuple[int, int], b: tuple[int, int]) -> float:
 
 
 def _mean_std(values) -> str:
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
+    v = finite(values)
     if not v.size:
         return "-"
     return f"{v.mean():.2f} +- {v.std(ddof=1) if v.size > 1 else 0.0:.2f}"
