@@ -2,7 +2,9 @@
 results files alone, and the report's Markdown -> HTML converter."""
 
 import json
+import math
 import re
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -48,6 +50,40 @@ def forbid_simulation(monkeypatch):
     monkeypatch.setattr(campaign, "_run_one", boom)
 
 
+GOLDEN = Path(__file__).parent / "data" / "golden_tiny_rows.json"
+VOLATILE = ("wall_s", "peak_rss_mb", "version")
+
+
+def same_value(a, b, path=""):
+    """Equal, with floats to 1e-4 relative (another CPU may round differently) and NaN equal to NaN."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), (path, sorted(set(a) ^ set(b)))
+        for k in a:
+            same_value(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            same_value(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert isinstance(a, (int, float)) and isinstance(b, (int, float)), (path, a, b)
+        assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=1e-4, abs=1e-6), (path, a, b)
+    else:
+        assert a == b, (path, a, b)
+
+
+def assert_rows_unchanged(out):
+    """The same seeds give the same rows (settings included) as before the experiment-layer redesign."""
+    golden = json.loads(GOLDEN.read_text())["experiments"]
+    assert set(golden) == set(TABLES_AND_FIGURES)
+    for name, want in golden.items():
+        path = out / name / "results.jsonl"
+        header = json.loads(path.read_text().splitlines()[0])
+        assert header["options"] == want["header"]["options"], name
+        got = sorted(({k: v for k, v in r.items() if k not in VOLATILE} for r in rows_of(path)),
+                     key=lambda r: (r["method"], r["K"] or 0, r["seed"]))
+        same_value(got, want["rows"], name)
+
+
 def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_path, monkeypatch):
     out = tmp_path / "repro"
     args = ["reproduce", "--tiny", "--jobs", "1", "--out", str(out)]
@@ -70,6 +106,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     for ext in ("png", "gif"):
         assert html.count(f"data:image/{ext};base64,") == sum(f.endswith(ext) for _, f in RENDERED)
     assert "<table>" in html and 'src="pendulum/' not in html  # self-contained
+    assert_rows_unchanged(out)
 
     # Interrupted: the thrown-box file lost its last run mid-write (a kill); re-running redoes only that one.
     results = out / "thrown-box" / "results.jsonl"
