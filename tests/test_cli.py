@@ -19,7 +19,18 @@ def test_demo_writes_a_figure(tmp_path):
     res = runner.invoke(app, ["demo", "--out", str(out), "--runs", "2", "--steps", "40", "--samples", "8"])
     assert res.exit_code == 0, res.output
     assert out.exists() and out.stat().st_size > 10_000
-    assert "biased" in res.output and "classic" in res.output
+    assert "Biased-MPPI" in res.output and "information-theoretic" in res.output  # the demo's two methods, named
+
+
+def test_demo_checks_its_inputs_before_computing(tmp_path):
+    res = runner.invoke(app, ["demo", "--samples", "2", "--out", str(tmp_path / "d.png")])
+    assert res.exit_code == 2 and "Traceback" not in res.output and "K" in res.output
+    assert not (tmp_path / "d.png").exists()
+    # a missing folder is created, not a traceback after the episodes
+    out = tmp_path / "missing" / "deeper" / "demo.png"
+    res = runner.invoke(app, ["demo", "--out", str(out), "--runs", "1", "--steps", "20", "--samples", "4"])
+    assert res.exit_code == 0, res.output
+    assert out.is_file()
 
 
 def test_demo_rejects_a_directory_as_output(tmp_path):
@@ -108,7 +119,8 @@ def test_crossing_rejects_unknown_sampling_and_costs(tmp_path):
 def test_crossing_refuses_a_folder_made_with_other_settings(tmp_path):
     out = tmp_path / "c"
     out.mkdir()
-    header = {"format": "biased-mppi-results", "experiment": "crossing", "options": {"sampling": "knots"}}
+    header = {"format": "biased-mppi-results", "format_version": 1, "experiment": "crossing",
+              "options": {"sampling": "knots"}}
     (out / "results.jsonl").write_text(json.dumps(header) + "\n")
     res = runner.invoke(app, ["crossing", "--sampling", "white", "--out", str(out), "--no-estimate", "--runs", "1"])
     assert res.exit_code != 0 and "choose another --out" in flat(res.output)
@@ -119,7 +131,60 @@ def test_canal_rejects_unknown_stages_and_refuses_a_folder_made_with_other_setti
     assert res.exit_code != 0 and "unknown --stages" in flat(res.output)
     out = tmp_path / "joint"
     out.mkdir()
-    header = {"format": "biased-mppi-results", "experiment": "canal", "options": {"stages": "joint"}}
+    header = {"format": "biased-mppi-results", "format_version": 1, "experiment": "canal", "options": {"stages": "joint"}}
     (out / "results.jsonl").write_text(json.dumps(header) + "\n")
     res = runner.invoke(app, ["canal", "--out", str(out), "--no-estimate", "--runs", "1"])  # default: two stages
     assert res.exit_code != 0 and "choose another --out" in flat(res.output)
+
+
+def one_line_error(res) -> str:
+    """The error of a refused command: exit 2, no traceback, and the message."""
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output and res.exception is None or isinstance(res.exception, SystemExit)
+    return flat(res.output)
+
+
+def test_too_few_samples_are_refused_before_any_run(tmp_path):
+    for command, k in (("pendulum", "2"), ("thrown-box", "1")):
+        out = tmp_path / command
+        res = runner.invoke(app, [command, "--samples", f"16,{k}", "--runs", "1", "--out", str(out), "--no-estimate"])
+        assert f"K = {k}" in one_line_error(res), res.output
+        assert not (out / "results.jsonl").exists()  # nothing was written, not even a header
+
+
+def test_every_campaign_refuses_to_mix_settings(tmp_path):
+    # pendulum at 30 steps, then asked for 20 steps in the same folder: refused, the folder is untouched
+    out = tmp_path / "p"
+    args = ["pendulum", "--runs", "1", "--samples", "16", "--methods", "switching", "--jobs", "1", "--out", str(out)]
+    assert runner.invoke(app, [*args, "--steps", "30"]).exit_code == 0
+    before = (out / "results.jsonl").read_text()
+    text = one_line_error(runner.invoke(app, [*args, "--steps", "20"]))
+    assert "choose another --out" in text and '"num_steps": 30' in text
+    assert (out / "results.jsonl").read_text() == before
+    # the same options in the header, but rows made with other settings (here: an edited row): refused too
+    lines = before.splitlines()
+    row = json.loads(lines[1])
+    row["config"]["alpha_catch"] = 0.5
+    (out / "results.jsonl").write_text(lines[0] + "\n" + json.dumps(row) + "\n")
+    text = one_line_error(runner.invoke(app, [*args, "--steps", "30", "--runs", "2"]))
+    assert "switching runs were made with other settings" in text and "alpha_catch" in text
+
+
+def test_piped_tables_are_not_cut():
+    res = runner.invoke(app, ["bench", "--samples", "16", "--modes", "biased", "--warmup", "2", "--timed", "5"])
+    assert res.exit_code == 0, res.output
+    header = next(line for line in res.output.splitlines() if line.startswith("| mode"))
+    assert "| closed-loop cost | final \\|angle\\| |" in header or "closed-loop cost" in header
+    assert "…" not in res.output
+
+
+def test_help_shows_every_experiment_and_its_options():
+    from biased_mppi.paper.registry import EXPERIMENTS
+
+    res = runner.invoke(app, ["--help"])
+    for name in EXPERIMENTS:
+        assert name in res.output
+    res = runner.invoke(app, ["reproduce", "--help"])
+    assert "biased-mppi[cluster]" in flat(res.output).replace("biased- mppi", "biased-mppi")
+    res = runner.invoke(app, ["pendulum", "--help"])
+    assert "[default: 50" in flat(res.output)  # the paper's runs, as the README says

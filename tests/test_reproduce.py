@@ -10,8 +10,9 @@ import pytest
 from typer.testing import CliRunner
 
 from biased_mppi.cli import app
+from biased_mppi.experiments.store import loads_line
 from biased_mppi.reports.html import markdown_to_html
-from biased_mppi.reports.registry import EXPERIMENTS, not_implemented
+from biased_mppi.paper.registry import EXPERIMENTS
 
 runner = CliRunner()
 
@@ -30,12 +31,12 @@ def flat(output: str) -> str:
 
 
 def rows_of(path):
-    return [json.loads(line) for line in path.read_text().splitlines()[1:]]
+    return [loads_line(line) for line in path.read_text().splitlines()[1:]]
 
 
 def forbid_simulation(monkeypatch):
     """Any episode or campaign run raises."""
-    from biased_mppi.experiments import campaign
+    from biased_mppi.experiments import worker
     from biased_mppi.scenarios.canal import CanalScenario
     from biased_mppi.scenarios.crossing import CrossingScenario
     from biased_mppi.scenarios.qube import QubeScenario
@@ -46,8 +47,7 @@ def forbid_simulation(monkeypatch):
 
     for cls in (QubeScenario, ThrownBoxScenario, CrossingScenario, CanalScenario):
         monkeypatch.setattr(cls, "episode_fn", boom)
-        monkeypatch.setattr(cls, "make_runner", boom)
-    monkeypatch.setattr(campaign, "_run_one", boom)
+    monkeypatch.setattr(worker.Worker, "run", boom)
 
 
 GOLDEN = Path(__file__).parent / "data" / "golden_tiny_rows.json"
@@ -97,7 +97,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     assert "Tiny run" in md and f"{total} runs" in md
     assert "6/10" in md and "0/10" in md  # the paper's numbers beside ours
     assert "Table II" in md and "Herengracht" in md and "40/46/49/50/49" in md  # the canal, the paper's numbers
-    assert not not_implemented() and "Not implemented yet" not in md  # every experiment of the paper
+    assert "Not implemented yet" not in md  # every experiment of the paper
     assert "jax " in md and "CPUs" in md and "seeds 0" in md
     for name, f in RENDERED:
         if not f.endswith(".md"):
@@ -111,7 +111,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     # Interrupted: the thrown-box file lost its last run mid-write (a kill); re-running redoes only that one.
     results = out / "thrown-box" / "results.jsonl"
     lines = results.read_text().splitlines(keepends=True)
-    kept = json.loads(lines[1])
+    kept = lines[1]
     results.write_text("".join(lines[:2]) + lines[2][: len(lines[2]) // 2])
     pendulum_before = (out / "pendulum" / "results.jsonl").read_text()
     res = runner.invoke(app, args)
@@ -119,7 +119,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     assert "1 to run" in flat(res.output)
     rows = rows_of(results)
     assert len(rows) == 2 and {(r["method"], r["seed"]) for r in rows} == {("biased", 0), ("classic", 0)}
-    assert rows[0] == kept  # the finished run was kept, not redone
+    assert results.read_text().splitlines(keepends=True)[1] == kept  # the finished run was kept, not redone
     assert (out / "pendulum" / "results.jsonl").read_text() == pendulum_before
     assert len(json.loads((out / "reproduction.json").read_text())["sessions"]) == 2
 
@@ -181,7 +181,7 @@ def test_presets_are_nested_in_size(preset):
 
 def test_the_quick_and_full_presets_get_a_finite_estimate_that_grows_with_the_grid(tmp_path):
     from biased_mppi.experiments.executors import LocalExecutor
-    from biased_mppi.reports.reproduce import estimate_duration, plan
+    from biased_mppi.paper.reproduce import estimate_duration, plan
 
     quick = estimate_duration(plan(tmp_path / "q", "quick"), LocalExecutor(2), scale=1.0)
     full = estimate_duration(plan(tmp_path / "f", "full"), LocalExecutor(2), scale=1.0)

@@ -25,9 +25,8 @@ from biased_mppi.core import (
     knots,
     white,
 )
+from biased_mppi._version import __version__
 from biased_mppi.loop import Episode, run_episode
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Controller", "ControllerState", "StepInfo", "MPPIConfig", "EtaBand", "FixedTemperature",

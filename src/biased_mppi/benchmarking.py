@@ -147,7 +147,7 @@ def peer_json(rows: list[dict]) -> dict:
 
     import jax
 
-    from biased_mppi import __version__
+    from biased_mppi._version import __version__
 
     return {
         "lib": "biased_mppi",

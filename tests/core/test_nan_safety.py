@@ -238,7 +238,7 @@ def test_stateful_policy_state_of_another_shape_is_named():
 @pytest.mark.parametrize("temperature", [0.05, 5.0])
 def test_initial_temperature_outside_the_eta_band_clip_range_raises(temperature):
     rule = EtaBand(2, 5, min_temperature=0.1, max_temperature=2.0)
-    with pytest.raises(ValueError, match=r"outside the eta band's clip range \[0.1, 2.0\]"):
+    with pytest.raises(ValueError, match=r"outside the temperature rule's clip range \[0.1, 2.0\]"):
         MPPIConfig(horizon=T, num_samples=K, state_dim=2, control_dim=1, temperature=temperature,
                    temperature_rule=rule)
     MPPIConfig(horizon=T, num_samples=K, state_dim=2, control_dim=1, temperature=0.1, temperature_rule=rule)  # edge

@@ -10,11 +10,12 @@ from pathlib import Path
 import pytest
 
 from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
-from biased_mppi.experiments.campaign import resolve_scenario
 from biased_mppi.experiments.stats import markdown_table, mann_whitney_less
 
 HERE = Path(__file__).resolve().parent
-TOY = "toy_scenario:ToyScenario"
+from toy_scenario import ToyScenario  # noqa: E402  (tests/experiments is on sys.path)
+
+TOY = ToyScenario
 
 
 def strip(rows):
@@ -23,7 +24,7 @@ def strip(rows):
 
 
 def specs_for(options=None, runs=4):
-    return grid(resolve_scenario(TOY, options), ["good", "bad", "fixed"], [10, 20], range(runs))
+    return grid(TOY(**(options or {})), ["good", "bad", "fixed"], [10, 20], range(runs))
 
 
 def test_grid_layout_and_unknown_methods():
@@ -31,7 +32,7 @@ def test_grid_layout_and_unknown_methods():
     assert len(specs) == 2 * 2 * 4 + 4  # 'fixed' takes no K: once per seed
     assert {s.K for s in specs if s.method == "fixed"} == {None}
     with pytest.raises(ValueError, match="unknown method"):
-        grid(resolve_scenario(TOY), ["nope"], [10], range(2))
+        grid(TOY(), ["nope"], [10], range(2))
 
 
 def test_campaign_writes_rows_and_resumes_without_redoing(tmp_path):
@@ -66,16 +67,16 @@ import sys
 signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C works even if started as a background job
 sys.path.insert(0, {here!r})
 from biased_mppi.experiments import ResultsStore, grid, run_campaign
-from biased_mppi.experiments.campaign import resolve_scenario
-specs = grid(resolve_scenario({toy!r}, {{"delay": 0.5}}), ["good", "bad", "fixed"], [10, 20], range(4))
-run_campaign({toy!r}, {{"delay": 0.5}}, specs, ResultsStore({path!r}, "toy"), jobs={jobs})
+from toy_scenario import ToyScenario
+specs = grid(ToyScenario(delay=0.5), ["good", "bad", "fixed"], [10, 20], range(4))
+run_campaign(ToyScenario, {{"delay": 0.5}}, specs, ResultsStore({path!r}, "toy"), jobs={jobs})
 """
 
 
 @pytest.mark.parametrize("sig, jobs", [(signal.SIGKILL, 1), (signal.SIGINT, 2)])
 def test_interrupted_campaign_resumes_with_identical_results(tmp_path, sig, jobs):
     path = tmp_path / "r.jsonl"
-    code = SCRIPT.format(here=str(HERE), toy=TOY, path=str(path), jobs=jobs)
+    code = SCRIPT.format(here=str(HERE), path=str(path), jobs=jobs)
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 60
     while time.time() < deadline:

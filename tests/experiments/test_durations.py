@@ -6,7 +6,7 @@ import math
 import pytest
 
 from biased_mppi.experiments import durations
-from biased_mppi.reports.registry import EXPERIMENTS
+from biased_mppi.paper.registry import EXPERIMENTS
 
 TABLE = {
     "probe_seconds": 0.01,

@@ -7,11 +7,12 @@ from pathlib import Path
 import pytest
 
 from biased_mppi.experiments import ResultsStore, grid, run_campaign
-from biased_mppi.experiments.campaign import resolve_scenario
 from biased_mppi.experiments.executors import RAY_HINT, ExecutorUnavailable, LocalExecutor, make_executor
 
 HERE = Path(__file__).resolve().parent
-TOY = "toy_scenario:ToyScenario"
+from toy_scenario import ToyScenario  # noqa: E402  (tests/experiments is on sys.path)
+
+TOY = ToyScenario
 
 
 def strip(rows):
@@ -20,7 +21,7 @@ def strip(rows):
 
 
 def toy_specs(runs=3):
-    return grid(resolve_scenario(TOY), ["good", "bad", "fixed"], [10, 20], range(runs))
+    return grid(TOY(), ["good", "bad", "fixed"], [10, 20], range(runs))
 
 
 def test_ray_executor_gives_the_local_rows_and_resumes_a_local_campaign(tmp_path):
@@ -58,10 +59,10 @@ import sys
 sys.path.insert(0, {str(HERE)!r})
 import biased_mppi.cli
 from biased_mppi.experiments import ResultsStore, grid, run_campaign
-from biased_mppi.experiments.campaign import resolve_scenario
-from biased_mppi.reports import reproduce, registry
-specs = grid(resolve_scenario({TOY!r}), ["good"], [10], range(2))
-run_campaign({TOY!r}, {{}}, specs, ResultsStore({str(tmp_path / 'r.jsonl')!r}, "toy"), jobs=2)
+from toy_scenario import ToyScenario
+from biased_mppi.paper import reproduce, registry
+specs = grid(ToyScenario(), ["good"], [10], range(2))
+run_campaign(ToyScenario, {{}}, specs, ResultsStore({str(tmp_path / 'r.jsonl')!r}, "toy"), jobs=2)
 assert "ray" not in sys.modules, "ray was imported"
 """
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

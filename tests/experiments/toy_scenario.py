@@ -1,8 +1,14 @@
 """A fast deterministic scenario for campaign tests (no JAX): metrics depend only on (method, K, seed)."""
 
 import time
+from typing import NamedTuple
 
 import numpy as np
+
+
+class ToyRecord(NamedTuple):
+    total_cost: float
+    ok: bool
 
 
 class ToyScenario:
@@ -15,15 +21,24 @@ class ToyScenario:
     def uses_samples(self, method):
         return method != "fixed"
 
+    def check(self, method, num_samples):
+        if method not in self.methods:
+            raise ValueError(f"toy: unknown method {method!r}; choose from {list(self.methods)}")
+        if self.uses_samples(method) and (not isinstance(num_samples, int) or num_samples < 1):
+            raise ValueError(f"toy: {method} needs K >= 1; got K = {num_samples!r}")
+
     def describe(self, method, num_samples):
         return {"delay": self.delay, "K": num_samples}
 
-    def make_runner(self, method, num_samples):
+    def episode_fn(self, method, num_samples, record_plans=False):
         offset = {"good": 0.0, "bad": 5.0, "fixed": 3.0}[method]
 
         def run(seed):
             time.sleep(self.delay)
             rng = np.random.default_rng([seed, num_samples or 0, len(method)])
-            return {"total_cost": float(offset + rng.normal()), "ok": bool(rng.random() > 0.2)}
+            return ToyRecord(total_cost=float(offset + rng.normal()), ok=bool(rng.random() > 0.2))
 
-        return run
+        return None, run
+
+    def metrics(self, record):
+        return {"total_cost": record.total_cost, "ok": record.ok}

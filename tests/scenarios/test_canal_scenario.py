@@ -31,6 +31,15 @@ def _line(p0, p1, n, psi):
     return np.column_stack([p, np.full(n, psi)])
 
 
+def _record(states, goals):
+    """A hand-made run of joint states [N + 1, A*6] towards goals [A, 2] (no fallbacks, no shares)."""
+    n, a = len(states) - 1, len(goals)
+    layout = canal.CanalLayout(start=states[0], goals=goals, paths=None, branches=[("west", "east")] * a)
+    return canal.CanalRecord(states=states, controls=np.zeros((n, 4 * a)), local_goals=None, planned_states=None,
+                             predicted=None, priority=None, shares=None, own_shares=None, eta=None,
+                             fallback=np.zeros((n, a), bool), layout=layout, source_names=(), own_source_names=())
+
+
 # ---------------------------------------------------------------------- layouts
 @pytest.mark.parametrize("seed", range(8))
 def test_layouts_are_valid_and_seeded(seed):
@@ -77,7 +86,7 @@ def test_a_clean_run_is_a_success_with_time_and_distance():
     tracks = [_line([10, 50], [30, 50], n, 0.0), _line([120, 48], [100, 48], n, np.pi),
               _line([68, 10], [68, 30], n, np.pi / 2), _line([110, 52], [90, 52], n, np.pi)]
     goals = np.array([[30, 50], [100, 48], [68, 30], [90, 52]], float)
-    m = SCENARIO.metrics(_states(tracks), goals)
+    m = SCENARIO.metrics(_record(_states(tracks), goals))
     assert m["success"] and m["arrived"] and not m["collision"] and not m["deadlock"]
     assert m["arrived_count"] == 4
     # first within 1 m of the goal: 19 m of 20 covered, at step 95 (0.2 m per step)
@@ -91,7 +100,7 @@ def test_overlapping_hulls_are_a_vessel_collision():
     tracks = [_line([60, 50], [70, 50], n, 0.0), _line([80, 50], [70.5, 50], n, np.pi),
               _line([68, 10], [68, 12], n, np.pi / 2), _line([110, 52], [108, 52], n, np.pi)]
     goals = np.array([[90, 50], [40, 50], [68, 30], [90, 52]], float)
-    m = SCENARIO.metrics(_states(tracks), goals)
+    m = SCENARIO.metrics(_record(_states(tracks), goals))
     assert m["vessel_collision"] and m["collision"] and not m["wall_collision"]
     assert not m["success"] and not m["deadlock"]
 
@@ -102,7 +111,7 @@ def test_touching_a_quay_is_a_wall_collision():
     tracks = [_line([90, 52], [90, 55.9], n, np.pi / 2), _line([120, 48], [118, 48], n, np.pi),
               _line([68, 10], [68, 12], n, np.pi / 2), _line([110, 50], [108, 50], n, np.pi)]
     goals = np.array([[90, 40], [40, 50], [68, 30], [90, 52]], float)
-    m = SCENARIO.metrics(_states(tracks), goals)
+    m = SCENARIO.metrics(_record(_states(tracks), goals))
     assert m["wall_collision"] and m["collision"] and not m["vessel_collision"]
     assert m["min_wall_clearance"] < 0.2
 
@@ -113,10 +122,10 @@ def test_the_time_limit_without_collision_is_a_deadlock():
     tracks = [_line([20, 50], [21, 50], n, 0.0), _line([120, 48], [119, 48], n, np.pi),
               _line([68, 10], [68, 11], n, np.pi / 2), _line([110, 52], [109, 52], n, np.pi)]
     goals = np.array([[90, 50], [40, 50], [68, 30], [90, 52]], float)
-    m = sc.metrics(_states(tracks), goals)
+    m = sc.metrics(_record(_states(tracks), goals))
     assert m["deadlock"] and not m["success"] and not m["collision"] and m["arrived_count"] == 0
     assert math.isnan(m["time_to_arrival"]) and math.isnan(m["distance_travelled"])
-    shorter = sc.metrics(_states([t[:30] for t in tracks]), goals)  # stopped before the limit: not a deadlock
+    shorter = sc.metrics(_record(_states([t[:30] for t in tracks]), goals))  # stopped before the limit: not a deadlock
     assert not shorter["deadlock"]
 
 
@@ -196,7 +205,7 @@ def test_the_canal_planners_step_estimated_goals_back_off_land():
 def test_a_short_seeded_episode_runs_and_is_deterministic():
     sc = CanalScenario(num_steps=30, chunk=15, horizon=20)
     _, run = sc.episode_fn("biased", 16, record_plans=True)
-    rec, lay = run(3)
+    rec = run(3)
     assert rec.states.shape == (31, 24) and np.isfinite(rec.states).all()
     assert rec.predicted.shape == (30, 4, 21, 2) and np.isfinite(rec.predicted).all()
     # two stages: five ancillary joint samples, the previous plan, the recombined samples
@@ -208,7 +217,10 @@ def test_a_short_seeded_episode_runs_and_is_deterministic():
     # the vessels set off towards their goals (3 s from rest)
     s = rec.states.reshape(31, 4, 6)
     assert (s[-1, :, 3] > 0.2).all()
-    m = sc.metrics(rec.states, lay.goals, int(rec.fallback.sum()))
+    m = sc.metrics(rec)
     assert m["deadlock"] and not m["collision"] and not m["success"]  # the 3 s limit, nobody there yet
-    again, _ = run(3)
+    assert m["branches"] == ["-".join(b) for b in sc.layout(3).branches]
+    assert set(m["shares"]) == set(rec.source_names) and set(m["own_shares"]) == set(rec.own_source_names)
+    np.testing.assert_allclose(sum(m["shares"].values()), 1.0, atol=1e-4)
+    again = run(3)
     np.testing.assert_array_equal(rec.states, again.states)

@@ -163,9 +163,13 @@ def _straight(start, goal, t_start, speed, n, dt=0.1):
 
 
 def _episode(t_give_way, t_stand_on, n=200):
+    """A hand-made run (no fallbacks): both vessels along their nominal paths at 1.7 m/s."""
     gw = _straight(crossing.NOMINAL_STARTS[0, :2], crossing.GOALS[0], t_give_way, 1.7, n)
     so = _straight(crossing.NOMINAL_STARTS[1, :2], crossing.GOALS[1], t_stand_on, 1.7, n)
-    return np.concatenate([gw, so], axis=1)
+    states = np.concatenate([gw, so], axis=1)
+    return crossing.CrossingRecord(states=states, controls=np.zeros((n, 8)), planned_states=None,
+                                   estimated_goals=None, priority=None, shares=None, eta=None,
+                                   fallback=np.zeros((n, 2), bool))
 
 
 def test_metrics_when_the_stand_on_vessel_passes_first():
@@ -216,7 +220,7 @@ def test_a_short_seeded_biased_episode_runs_end_to_end():
     assert s[-1, 0, 0] - s[0, 0, 0] > 0.5 and s[-1, 1, 1] - s[0, 1, 1] > 0.5
     np.testing.assert_allclose(rec.planned_states[:, 0, 0], rec.states[:-1], atol=1e-5)
     np.testing.assert_array_equal(rec.shares.shape, (40, 2, len(ctrl.source_names)))
-    m = sc.metrics(rec.states, int(rec.fallback.sum()))
+    m = sc.metrics(rec)
     assert not m["collision"] and m["fallbacks"] == 0 and m["steps"] == 40
     again = run(0)
     np.testing.assert_array_equal(again.states, rec.states)  # same seed, same run

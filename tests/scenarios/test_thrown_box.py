@@ -78,38 +78,46 @@ def _line(x_from, x_to, steps, y=0.0):
     return np.stack([xs, np.full_like(xs, y), np.zeros_like(xs)], axis=1)
 
 
+def _record(states, throw):
+    """A hand-made run: robot states [N + 1, 3] against ``throw``, no fallbacks."""
+    n = len(states) - 1
+    return tb.EpisodeRecord(states=states, controls=np.zeros((n, 2)), controller_states=None, box_position=None,
+                            box_velocity=None, planned_states=None, shares=None, fallback=np.zeros(n, bool),
+                            throw=throw)
+
+
 def test_collision_metric_on_hand_made_trajectories():
     sc = ThrownBoxScenario()
     landed = _throw([0.0, 2.0], [0.0, 0.0], time=0.5, speed=2.0)  # at rest at the origin from t = 1.5 s
     # Standing still at the start: no collision; the gap is 5 - 0.5 - 0.25.
-    m = sc.metrics(np.tile(tb.X0, (101, 1)), landed)
+    m = sc.metrics(_record(np.tile(tb.X0, (101, 1)), landed))
     assert not m["collision"] and abs(m["min_clearance"] - 4.25) < 1e-5
     assert not m["reached"] and math.isnan(m["time_to_goal"])
     # Driving straight through the landed box at 1 m/s (centre over centre): collision, gap -0.75;
     # strictly within 0.2 m of the goal (2.7, 0) first at x = 2.6, step 76.
     states = _line(-5.0, 5.0, 100)
-    m = sc.metrics(states, landed)
+    m = sc.metrics(_record(states, landed))
     assert m["collision"] and abs(m["min_clearance"] + 0.75) < 1e-5
     assert m["reached"] and abs(m["time_to_goal"] - 7.6) < 1e-9
     # Passing 0.76 m beside the box's centre: 1 cm clear; 0.74 m: 1 cm into it.
-    assert not sc.metrics(_line(-5.0, 5.0, 100, y=0.76), landed)["collision"]
-    m = sc.metrics(_line(-5.0, 5.0, 100, y=0.74), landed)
+    assert not sc.metrics(_record(_line(-5.0, 5.0, 100, y=0.76), landed))["collision"]
+    m = sc.metrics(_record(_line(-5.0, 5.0, 100, y=0.74), landed))
     assert m["collision"] and abs(m["min_clearance"] + 0.01) < 1e-5
     # A jump across the box between two control steps (both end points 1 m from its centre): the
     # sub-step check still sees the overlap.
     states = np.tile([-1.0, 0.0, 0.0], (101, 1))
     states[51:] = [1.0, 0.0, 0.0]
     gaps_at_steps = np.linalg.norm(states[:, :2], axis=1) - 0.75
-    assert gaps_at_steps.min() > 0.2 and sc.metrics(states, landed)["collision"]
+    assert gaps_at_steps.min() > 0.2 and sc.metrics(_record(states, landed))["collision"]
     # A box flying through a robot that waits 1.2 m above the landing point, 0.45 m clear of where the
     # box ends: the collision happens in flight.
     waiting = np.tile([0.0, 1.2, 0.0], (101, 1))
-    m = sc.metrics(waiting, landed)
+    m = sc.metrics(_record(waiting, landed))
     assert m["collision"] and abs(m["min_clearance"] + 0.75) < 1e-5
     # A diverged simulation is a collision.
     states = _line(-5.0, 5.0, 100)
     states[10, 0] = np.nan
-    assert sc.metrics(states, landed)["collision"]
+    assert sc.metrics(_record(states, landed))["collision"]
 
 
 # ---------------------------------------------------------------------- braking against classic MPPI
@@ -143,8 +151,7 @@ def test_seeded_run_braking_avoids_a_box_that_classic_mppi_hits():
     # XLA on one thread or several): classic MPPI overlaps the box by 0.61 m and reaches the goal at
     # 4.8 s, Biased-MPPI stops 0.28 m clear and reaches it at 8.0 s.
     sc = ThrownBoxScenario()
-    biased = sc.make_runner("biased", 300)(4)
-    classic = sc.make_runner("classic", 300)(4)
+    biased, classic = (sc.metrics(sc.episode_fn(method, 300)[1](4)) for method in ("biased", "classic"))
     assert classic["collision"] and classic["min_clearance"] < -0.3, classic
     assert not biased["collision"] and biased["min_clearance"] > 0.1, biased
     assert biased["reached"] and classic["reached"]
@@ -189,15 +196,16 @@ def test_descriptions_differ_between_presets_and_unknown_presets_are_refused():
 
 def test_a_short_seeded_halton_sg_episode_runs_and_is_finite():
     sc = ThrownBoxScenario(sampling="halton-sg", num_steps=12)
-    ctrl, fn = sc.episode_fn("biased", 32)
+    ctrl, run = sc.episode_fn("biased", 32)
     assert ctrl.config.plan_filter == SavitzkyGolay(9, 2)
-    ep = fn(jax.random.key(0), sc.throw(0))
+    ep = run(0)
+    assert all(np.array_equal(x, y) for x, y in zip(ep.throw, sc.throw(0)))  # the seed's throw
     states, controls = np.asarray(ep.states), np.asarray(ep.controls)
     assert states.shape == (13, 3) and np.all(np.isfinite(states)) and np.all(np.isfinite(controls))
     lower, upper = np.asarray(unicycle.LOWER), np.asarray(unicycle.UPPER)
     assert np.all(controls >= lower - 1e-6) and np.all(controls <= upper + 1e-6)
     assert not np.any(np.asarray(ep.fallback)) and states[-1, 0] > tb.X0[0] + 0.5  # it drives off
-    again = fn(jax.random.key(0), sc.throw(0))
+    again = run(0)
     np.testing.assert_array_equal(np.asarray(again.states), states)  # seeded: the same run again
 
 
@@ -207,29 +215,30 @@ def test_the_report_refuses_rows_of_another_sampling(tmp_path):
     row = {"method": "biased", "K": 16, "seed": 0, "collision": False, "min_clearance": 0.3, "time_to_goal": 5.0,
            "reached": True, "config": {"sampling": "white"}}
     with pytest.raises(ValueError, match="one folder, one sampling"):
-        render(tmp_path, [row], ThrownBoxScenario(sampling="halton-sg"), replay_runs=False)
+        render(tmp_path, [row], ThrownBoxScenario(sampling="halton-sg"), replay=False)
     assert not (tmp_path / "table.md").exists()
-    render(tmp_path, [dict(row, config={})], ThrownBoxScenario(), replay_runs=False)  # no "sampling": white
+    render(tmp_path, [dict(row, config={})], ThrownBoxScenario(), replay=False)  # no "sampling": white
     assert "sampling white" in (tmp_path / "table.md").read_text()
 
 
 def test_reproduce_and_the_command_default_to_the_same_sampling():
-    from biased_mppi import cli
-    from biased_mppi.reports.registry import EXPERIMENTS, THROWN_BOX_SAMPLING
+    from biased_mppi.paper.registry import EXPERIMENTS, THROWN_BOX_SAMPLING
 
-    assert cli.THROWN_BOX_SAMPLING == THROWN_BOX_SAMPLING == "white"
+    command_default = {o.name: o.default for o in EXPERIMENTS["thrown-box"].options}["sampling"]
+    assert command_default == THROWN_BOX_SAMPLING == ThrownBoxScenario.sampling == "white"
     for preset in EXPERIMENTS["thrown-box"].presets.values():
         assert preset.options["sampling"] == THROWN_BOX_SAMPLING
 
 
 def test_same_options_counts_an_option_at_its_default_as_left_out():
-    from biased_mppi.experiments.campaign import same_options
+    from biased_mppi.experiments.contract import same_options
 
-    assert same_options("thrown-box", {}, {"sampling": "white"})
-    assert same_options("thrown-box", {"sampling": "knots"}, {"sampling": "knots"})
-    assert not same_options("thrown-box", {}, {"sampling": "halton-sg"})
-    assert not same_options("thrown-box", {"sampling": "white"}, {"sampling": "knots"})
-    assert not same_options("thrown-box", {"num_steps": 40}, {"sampling": "white"})
+    tb = ThrownBoxScenario
+    assert same_options(tb, {}, {"sampling": "white"})
+    assert same_options(tb, {"sampling": "knots"}, {"sampling": "knots"})
+    assert not same_options(tb, {}, {"sampling": "halton-sg"})
+    assert not same_options(tb, {"sampling": "white"}, {"sampling": "knots"})
+    assert not same_options(tb, {"num_steps": 40}, {"sampling": "white"})
 
 
 # ---------------------------------------------------------------------- CLI

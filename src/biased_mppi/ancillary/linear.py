@@ -1,34 +1,23 @@
 """Linear-quadratic ancillary controllers synthesised with python-control.
 
-``linearize`` differentiates the nonlinear discrete model with ``jax.jacfwd``; ``dlqr_gain`` calls
-``control.dlqr`` (slycot underneath). The resulting policy u = u_eq - K (x - x_eq), with the angle
-errors wrapped, is an ordinary ``FeedbackPolicy``.
+``linearize`` (re-exported from ``models.linearization``) differentiates the nonlinear discrete model
+with ``jax.jacfwd``; ``dlqr_gain`` calls ``control.dlqr`` (slycot underneath). The resulting policy
+u = u_eq - K (x - x_eq), with the angle errors wrapped, is an ordinary ``FeedbackPolicy``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import control
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.core.proposals import FeedbackPolicy
+from biased_mppi.models.linearization import linearize
 from biased_mppi.numerics import wrap_angle
 
 __all__ = ["linearize", "dlqr_gain", "lqr_policy"]
-
-
-def linearize(dynamics: Callable, x_eq, u_eq, params=None) -> tuple[np.ndarray, np.ndarray]:
-    """(A [n, n], B [n, m]) of x_next = dynamics(x, u, params) at (x_eq, u_eq), in float64 NumPy."""
-    # Concrete even when called while JAX traces (a policy built inside jit): the synthesis is NumPy.
-    with jax.ensure_compile_time_eval():
-        x_eq = jnp.asarray(x_eq, jnp.float32)
-        u_eq = jnp.asarray(u_eq, jnp.float32)
-        a = jax.jacfwd(dynamics, argnums=0)(x_eq, u_eq, params)
-        b = jax.jacfwd(dynamics, argnums=1)(x_eq, u_eq, params)
-    return np.asarray(a, np.float64), np.asarray(b, np.float64)
 
 
 def dlqr_gain(a, b, q, r) -> np.ndarray:

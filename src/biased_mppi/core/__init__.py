@@ -13,12 +13,20 @@ from biased_mppi.core.multiagent import (
 )
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
 from biased_mppi.core.samplers import Sampler, coloured, halton_spline, knots, white
-from biased_mppi.core.temperature import EtaBand, FixedTemperature
-from biased_mppi.core.weighting import classic_control_cost, normalized_weights, sanitize_costs
+from biased_mppi.core.temperature import EtaBand, FixedTemperature, TemperatureRule
+from biased_mppi.core.weighting import (
+    BiasedWeighting,
+    ClassicWeighting,
+    Weighting,
+    classic_control_cost,
+    normalized_weights,
+    sanitize_costs,
+)
 
 __all__ = [
     "MPPIConfig", "Controller", "ControllerState", "StepInfo", "FeedbackPolicy", "OpenLoop", "constant",
     "Sampler", "white", "knots", "coloured", "halton_spline", "SavitzkyGolay",
-    "EtaBand", "FixedTemperature", "classic_control_cost", "normalized_weights", "sanitize_costs",
+    "EtaBand", "FixedTemperature", "TemperatureRule", "Weighting", "BiasedWeighting", "ClassicWeighting",
+    "classic_control_cost", "normalized_weights", "sanitize_costs",
     "TwoStageController", "TwoStageInfo", "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant",
 ]

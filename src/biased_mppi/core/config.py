@@ -1,5 +1,9 @@
 """The controller's configuration: static, immutable, validated when it is built.
 
+Everything a step needs that does not change between steps is derived here once and cached on the
+frozen instance: the [m, m] covariances, the bounds, the noise factor L, and the weighting's
+control-cost term (``Weighting.bind``). The instance hashes by identity (a static jit argument).
+
 Notation (used in every docstring of ``biased_mppi.core``):
   T  horizon (number of inputs in a plan)      K  total samples per step
   J  ancillary controllers (one sample each)   n  state dimension      m  input dimension
@@ -11,18 +15,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from typing import Any, Literal
 
 import jax
 import numpy as np
 
 from biased_mppi.core.samplers import Sampler, White
-from biased_mppi.core.temperature import EtaBand, FixedTemperature, TemperatureRule
+from biased_mppi.core.temperature import FixedTemperature, TemperatureRule
+from biased_mppi.core.weighting import WEIGHTINGS, ControlCost, Weighting
 
 __all__ = ["MPPIConfig", "Weighting", "ShiftFill"]
 
-Weighting = Literal["biased", "classic"]
 ShiftFill = Literal["repeat", "zero"]
 
 
@@ -77,10 +80,13 @@ class MPPIConfig:
       noise_cov: Sigma_s, the sampling covariance: scalar, [m] diagonal or [m, m].
       lower, upper: input bounds, scalars or [m] (None: unbounded). Samples are clipped to them before
         the rollout, and the clipped sequences are averaged.
-      temperature: the initial lambda (> 0). The authors use 0.1 everywhere.
-      temperature_rule: ``FixedTemperature()`` or ``EtaBand(eta_min, eta_max, ...)``.
+      temperature: the initial lambda (> 0).
+      temperature_rule: ``FixedTemperature()``, ``EtaBand(eta_min, eta_max, ...)`` or any object with
+        the ``TemperatureRule`` methods (``core.temperature``).
       weighting: ``"biased"`` (paper: w ~ exp(-S/lambda), no importance term, right for any mix of
-        proposals) or ``"classic"`` (information-theoretic MPPI, see ``core.weighting``).
+        proposals), ``"classic"`` (information-theoretic MPPI, see ``core.weighting``), or any object
+        with the ``Weighting`` attributes. A name is replaced by its built-in object, which still
+        equals the name (``config.weighting == "classic"``); ``weighting_name`` is the name as a str.
       natural_cov: Sigma for ``"classic"``; None means Sigma = Sigma_s.
       shift_fill: how the plan's last input is filled after the one-step shift: ``"repeat"`` the last
         input, ``"zero"`` (zeros clipped into the bounds), or a length-m value.
@@ -105,7 +111,7 @@ class MPPIConfig:
     upper: float | tuple | np.ndarray | None = None
     temperature: float = 0.1
     temperature_rule: TemperatureRule = dataclasses.field(default_factory=FixedTemperature)
-    weighting: Weighting = "biased"
+    weighting: Literal["biased", "classic"] | Weighting = "biased"
     natural_cov: float | tuple | np.ndarray | None = None
     shift_fill: ShiftFill | tuple | np.ndarray = "repeat"
     include_plan: bool = True
@@ -131,13 +137,30 @@ class MPPIConfig:
         if not (isinstance(self.temperature, (int, float)) and math.isfinite(self.temperature)
                 and self.temperature > 0):
             raise ValueError(f"temperature (lambda) must be a finite number > 0, got {self.temperature!r}")
-        if not isinstance(self.temperature_rule, (FixedTemperature, EtaBand)):
-            raise ValueError("temperature_rule must be FixedTemperature() or EtaBand(...)")
-        self.temperature_rule.validate()
-        if self.weighting not in ("biased", "classic"):
-            raise ValueError(f"weighting must be 'biased' or 'classic', got {self.weighting!r}")
-        if self.natural_cov is not None and self.weighting != "classic":
-            raise ValueError("natural_cov only matters for weighting='classic'; remove it or switch weighting")
+        rule = self.temperature_rule
+        missing = [name for name in ("update", "validate") if not callable(getattr(rule, name, None))]
+        if missing:
+            raise ValueError(
+                f"temperature_rule {rule!r} lacks the TemperatureRule method(s) {missing}: it needs "
+                "update(temperature, eta) -> temperature (traceable) and validate(), e.g. FixedTemperature() or "
+                "EtaBand(eta_min, eta_max) (see biased_mppi.core.temperature)"
+            )
+        rule.validate()
+        weighting = self.weighting
+        if isinstance(weighting, str):
+            if weighting not in WEIGHTINGS:
+                raise ValueError(f"weighting must be one of {sorted(WEIGHTINGS)} or a Weighting object "
+                                 f"(name, bind(config)), got {weighting!r}")
+            weighting = WEIGHTINGS[weighting]
+        else:
+            missing = [what for what, ok in (("name", isinstance(getattr(weighting, "name", None), str)),
+                                             ("bind", callable(getattr(weighting, "bind", None)))) if not ok]
+            if missing:
+                raise ValueError(
+                    f"weighting {weighting!r} lacks the Weighting attribute(s) {missing}: it needs a str name and "
+                    "bind(config) -> control_cost or None; use 'biased', 'classic' or see biased_mppi.core.weighting"
+                )
+        object.__setattr__(self, "weighting", weighting)
         if isinstance(self.shift_fill, str):
             if self.shift_fill not in ("repeat", "zero"):
                 raise ValueError(f"shift_fill must be 'repeat', 'zero' or a length-{m} value, got {self.shift_fill!r}")
@@ -157,37 +180,16 @@ class MPPIConfig:
         if missing:
             raise ValueError(f"sampler {sampler!r} lacks the Sampler method(s) {missing} (see biased_mppi.core.samplers)")
         sampler.validate(int(self.horizon), m)
-        precision = None
-        if self.weighting == "classic":
-            precision = sampler.temporal_precision(int(self.horizon), m)
-            if precision is None:
-                raise ValueError(
-                    f"weighting='classic' needs the density the samples are drawn from, and {type(sampler).__name__} "
-                    "has no usable one on R^T (knot noise lives in a subspace, Halton points are deterministic, "
-                    "coloured noise with a large beta has a numerically singular covariance). Use "
-                    "weighting='biased' (no importance term, valid for any sampler) or a white/coloured sampler"
-                )
-            precision = np.asarray(precision, dtype=np.float64)
-            if np.allclose(precision, np.eye(int(self.horizon))[None]):
-                precision = None  # white: the per-step formula, no [T, T] quadratic form
         if self.plan_filter is not None:
             if not (callable(getattr(self.plan_filter, "apply", None))
                     and callable(getattr(self.plan_filter, "validate", None))):
                 raise ValueError("plan_filter must have apply(plan) and validate(horizon), e.g. SavitzkyGolay(9, 2)")
             self.plan_filter.validate(int(self.horizon))
-        rule = self.temperature_rule
-        if isinstance(rule, EtaBand) and not (rule.min_temperature <= self.temperature <= rule.max_temperature):
+        low, high = getattr(rule, "min_temperature", None), getattr(rule, "max_temperature", None)
+        if low is not None and high is not None and not (low <= self.temperature <= high):
             raise ValueError(
-                f"temperature (lambda_0 = {self.temperature}) is outside the eta band's clip range "
-                f"[{rule.min_temperature}, {rule.max_temperature}]; choose lambda_0 inside it or widen the range"
-            )
-        if self.weighting == "classic" and isinstance(rule, EtaBand):
-            warnings.warn(
-                "weighting='classic' with EtaBand: the classic control-cost term scales with lambda, so keeping eta "
-                "in a band drives lambda to its upper clip and the task cost stops mattering (measured). Use "
-                "FixedTemperature() with the classic weighting.",
-                UserWarning,
-                stacklevel=3,
+                f"temperature (lambda_0 = {self.temperature}) is outside the temperature rule's clip range "
+                f"[{low}, {high}]; choose lambda_0 inside it or widen the range"
             )
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
@@ -201,7 +203,10 @@ class MPPIConfig:
         object.__setattr__(self, "_lower", lo)
         object.__setattr__(self, "_upper", hi)
         object.__setattr__(self, "_fill", fill)
-        object.__setattr__(self, "_temporal_precision", precision)
+        diagonal = np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
+        object.__setattr__(self, "_noise_factor", np.sqrt(np.diag(cov)) if diagonal else np.linalg.cholesky(cov))
+        # Last: a weighting's bind may read every derived array above.
+        object.__setattr__(self, "_control_cost", weighting.bind(self))
 
     # Hashing by identity keeps the config usable as a static jit argument despite array fields.
     __hash__ = object.__hash__
@@ -225,9 +230,27 @@ class MPPIConfig:
         return self._lower, self._upper
 
     @property
+    def noise_factor(self) -> np.ndarray:
+        """L with Sigma_s = L L': the square roots of the diagonal [m] when Sigma_s is diagonal, else the
+        Cholesky factor [m, m] (float64)."""
+        return self._noise_factor
+
+    @property
+    def weighting_name(self) -> str:
+        """The weighting's name ("biased", "classic", or a custom weighting's ``name``)."""
+        return self.weighting.name
+
+    @property
+    def control_cost(self) -> ControlCost | None:
+        """The weighting's control-cost term bound to this config (``Weighting.bind``):
+        ``control_cost(plan [T, m], samples [T, m, N], temperature []) -> [N]``, or None (no term)."""
+        return self._control_cost
+
+    @property
     def temporal_precision(self) -> np.ndarray | None:
-        """The sampler's temporal precision [m, T, T] for the classic weighting (None: white or 'biased')."""
-        return self._temporal_precision
+        """The sampler's temporal precision [m, T, T] used by the classic weighting, in the config's dtype
+        (None: white noise, or another weighting)."""
+        return getattr(self._control_cost, "temporal_precision", None)
 
     @property
     def fill_value(self) -> np.ndarray | None:

@@ -6,7 +6,7 @@ One step (paper Sec. III, notes in ``config``):
      plan U for the rest (z from the config's sampler, Sigma_s = L L'). All are clipped to the bounds.
   2. One batched rollout through the model, feedback policies evaluated on their own rollout's state
      at every horizon step; S_k = sum_t running_cost(x_{t+1}, u_t, t) + terminal_cost(x_T).
-  3. Weights (``core.weighting``), new plan U* = sum_k w_k V_k (the clipped, actually applied
+  3. Weights from S_k plus the weighting's control-cost term (``core.weighting``), new plan U* = sum_k w_k V_k (the clipped, actually applied
      sequences), optionally filtered (``plan_filter``); apply U*[0]; lambda follows the temperature
      rule; the plan is shifted one step.
 
@@ -16,13 +16,15 @@ average); NaN costs count as +inf. If no sample is left, or the average is not f
 back to the previous (shifted) plan and flags ``info.fallback``.
 
 Called eagerly (no tracers), ``step`` returns the input and the step info as NumPy arrays, read from
-two packed buffers: every output array of a jitted call costs ~2 us of dispatch, which at K = 100
-was a third of the step. Under ``jit``, ``vmap`` or ``scan`` it returns JAX arrays as usual.
+two packed buffers (``stepping.Packing``). Under ``jit``, ``vmap`` or ``scan`` it returns JAX arrays
+as usual.
 
 Conventions: the model is ``dynamics(x, u, params) -> x_next`` for one state x [n] and input u [m];
 ``running_cost(x_next, u, t, params) -> scalar`` is charged on the state that u_t leads to (t is
 0..T-1); ``terminal_cost(x_T, params) -> scalar`` is optional. The library vectorises them over
-samples (internally states are [n, K], samples last, which is ~2x faster on the CPU than [K, n]).
+samples (internally states are [n, K], samples last). Extension points (the weighting, the
+temperature rule, the sampler, the plan filter) are protocols checked by ``MPPIConfig``; rationale
+and measurements behind this module's choices: ``docs/core.md``.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
 from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_policy_output,
                                        perturbations, shift_plan, traced_policy_output)
-from biased_mppi.core.weighting import classic_control_cost_of_samples, normalized_weights, sanitize_costs
+from biased_mppi.core.weighting import normalized_weights, sanitize_costs
 
 __all__ = ["Controller", "ControllerState", "StepInfo"]
 
@@ -54,7 +56,8 @@ class StepInfo(NamedTuple):
     """What one step saw and decided (returned, never stored).
 
     costs: [K] S_k, the rollout costs (NaN already turned into +inf).
-    control_costs: [K] the classic weighting's control-cost term (zeros for 'biased').
+    control_costs: [K] the weighting's control-cost term (``MPPIConfig.control_cost``; zeros for
+      'biased' and for samples with an infinite cost).
     weights: [K] non-negative, summing to 1 (all zero on fallback).
     eta: [] the weight normaliser, sum_k exp(-(S_k - min S)/lambda) (0 on fallback).
     temperature: [] the lambda these weights used.
@@ -149,6 +152,14 @@ class Controller(SteppingController):
     def num_ancillary(self) -> int:
         """J."""
         return len(self.ancillary)
+
+    def recording(self) -> Controller:
+        """The same controller with ``record_samples=True``: its steps also return every sampled input
+        sequence and rollout (``StepInfo.sampled_controls`` / ``sampled_states``). Same model, costs,
+        ancillary controllers and settings, so from the same state it takes the same steps."""
+        if self.config.record_samples:
+            return self
+        return dataclasses.replace(self, config=dataclasses.replace(self.config, record_samples=True))
 
     # ------------------------------------------------------------------ internals
     def _check_ancillary(self, x, params):
@@ -301,24 +312,14 @@ class Controller(SteppingController):
         lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
         placeholder = jnp.clip(jnp.zeros_like(lo), lo, hi)  # what the feedback columns of ``controls`` hold
 
-        if cfg.weighting == "classic":
-            nat = cfg.natural_cov_matrix
-            samp = cfg.sampling_cov
-            nat_p = jnp.asarray(np.linalg.inv(nat), dtype)
-            temporal = cfg.temporal_precision
-            if temporal is None:
-                samp_p = None if np.allclose(nat, samp) else jnp.asarray(np.linalg.inv(samp), dtype)
-                extra = ()
-            else:
-                samp_p = None
-                extra = (jnp.asarray(temporal, dtype), jnp.asarray(np.linalg.inv(np.linalg.cholesky(samp)), dtype))
-            control_costs = classic_control_cost_of_samples(plan, controls, temperature, nat_p, samp_p, *extra)
-            if fb_index.size:
-                fb_costs = classic_control_cost_of_samples(plan, fb_seq, temperature, nat_p, samp_p, *extra)
-                control_costs = control_costs.at[fb_index].set(fb_costs)
-            control_costs = jnp.where(jnp.isfinite(costs), control_costs, 0.0)
-        else:
+        control_cost = cfg.control_cost  # the weighting's term, bound once with the config (or None)
+        if control_cost is None:
             control_costs = jnp.zeros_like(costs)
+        else:
+            control_costs = control_cost(plan, controls, temperature)
+            if fb_index.size:  # the feedback columns' true inputs in place of their placeholders
+                control_costs = control_costs.at[fb_index].set(control_cost(plan, fb_seq, temperature))
+            control_costs = jnp.where(jnp.isfinite(costs), control_costs, 0.0)
         total = costs + control_costs
         weights, eta, ok = normalized_weights(total, temperature)
         average = jnp.einsum("tmk,k->tm", controls, weights)

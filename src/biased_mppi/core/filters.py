@@ -6,8 +6,8 @@ and shifts it for the next step; ``StepInfo.plan`` is the filtered plan.
 
 ``SavitzkyGolay(window, order)``: the least-squares polynomial smoother of Savitzky and Golay along the
 horizon, per input, exactly as ``scipy.signal.savgol_filter(plan, window, order, axis=0,
-mode="interp")`` (the authors' setting in their unicycle example: window 9, order 2). Linear in the
-plan, so it is one fixed [T, T] matrix, computed once from scipy's filter and applied as a matmul.
+mode="interp")`` (defaults: window 9, order 2). Linear in the plan, so it is one fixed [T, T]
+matrix, computed once per horizon from scipy's filter and applied as a matmul.
 """
 
 from __future__ import annotations

@@ -27,7 +27,8 @@ One step of ``TwoStageController`` (K = ``config.num_samples``, J ancillary cont
      (0..J) with a discarded part costs +inf (weight 0); NaN counts as +inf.
   5. Biased weights (``normalized_weights``), lambda by the temperature rule, U* = sum_k w_k V_k with
      V_k the chosen (clipped, actually applied) per-agent sequences, optional ``plan_filter``; U*[0]
-     is applied. The classic weighting is refused: a recombined sample has no simple density.
+     is applied. A weighting with a control-cost term (the classic one) is refused: a recombined
+     sample has no simple density.
 
 No survivor: if every pool sample of agent a is discarded, agent a is *pinned* to its un-perturbed
 plan slice (pool index J) in every joint sample that can still be valid (sample J and all
@@ -222,10 +223,10 @@ class TwoStageController(SteppingController):
         for name in ("interaction_cost", "agent_terminal_cost", "interaction_terminal_cost", "discard"):
             if getattr(self, name) is not None and not callable(getattr(self, name)):
                 raise TypeError(f"{name} must be callable or None")
-        if cfg.weighting != "biased":
+        if cfg.control_cost is not None:
             raise ValueError(
-                "TwoStageController needs weighting='biased': a recombined joint sample stacks parts chosen among "
-                "each agent's survivors, so it has no simple density for the classic importance term"
+                f"TwoStageController needs weighting='biased' (got {cfg.weighting_name!r}): a recombined joint sample "
+                "stacks parts chosen among each agent's survivors, so it has no simple density for a control-cost term"
             )
         if not cfg.include_plan:
             raise ValueError("TwoStageController needs include_plan=True: the plan sample is what an agent without "

@@ -1,19 +1,19 @@
-"""Standard-normal noise for the Gaussian samples.
+"""Standard-normal noise for the Gaussian samples, and the key of each control step.
 
-Two generators, chosen by ``MPPIConfig.noise``:
+Two generators, named by a sampler's ``generator`` (``core.samplers``: ``white()`` uses ``"hash"``,
+``white("jax")`` the other):
 
-* ``"jax"``: ``jax.random.normal`` with the state's key (threefry by default). Exact JAX semantics;
-  on the CPU it is the largest single cost of a controller step (~0.3 ms for 50k float32 normals).
+* ``"jax"``: ``jax.random.normal`` with the step's key (threefry by default). Exact JAX semantics.
 * ``"hash"`` (default): a counter-based generator. Two 32-bit seeds are hashed from the key's words
   (no threefry round); the i-th pair of 32-bit words is an integer hash (rounds of a 32-bit
   xor-shift-multiply finaliser) of the counter i and the seeds, and Box-Muller turns each pair into
   two normals: radius sqrt(-2 log u1) from 24 bits, angle from the other word (2 bits of quadrant,
-  22 of offset, evaluated by the polynomials of ``numerics``). Several times cheaper than threefry
-  here; the tails are exact out to ~5.8 sigma. Its moments, independence across keys and normality
-  are tested in ``tests/core/test_numerics_noise.py``.
+  22 of offset, evaluated by the polynomials of ``numerics``). The tails are exact out to ~5.8 sigma.
 
 Both take a key and return ``[*shape]`` float32 (cast by the caller); the same key gives the same
-noise.
+noise. ``step_key(key, step)`` derives step t's key from the controller's key by a counter-based hash.
+Tests (moments, normality, independence across keys): ``tests/core/test_numerics_noise.py``
+(``test_noise_is_standard_normal``, ``test_noise_keys``). Why a second generator: ``docs/core.md``.
 """
 
 from __future__ import annotations

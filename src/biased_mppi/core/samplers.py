@@ -15,25 +15,25 @@ Samplers (factories return frozen dataclasses):
 * ``white(generator)``: independent N(0, 1) at every step. C = I.
 * ``knots(spacing | num_knots, kind, normalize)``: N(0, 1) at n knots over the horizon, interpolated
   to the T steps by a fixed matrix W [T, n] (``linear``; ``cubic``: Catmull-Rom, C1; ``rbf``: a
-  Gaussian-kernel interpolant, the KMPPI construction). C = W W'. With ``normalize`` (default) each
-  row of W is scaled to unit norm, so C[t, t] = 1 and the marginal is exactly Sigma_s at every step
-  (plain linear interpolation dips to 1/2 halfway between knots). Draws n/T as many normals as white.
+  Gaussian-kernel interpolant). C = W W'. With ``normalize`` (default) each row of W is scaled to
+  unit norm, so C[t, t] = 1 and the marginal is exactly Sigma_s at every step. Draws n/T as many
+  normals as white.
   Rank n < T: no density on R^T, so the classic weighting refuses it.
 * ``coloured(beta)``: stationary Gaussian noise with a power-law spectrum S(f) ~ f^-beta (beta per
-  input; 0 is white, 1 pink, 2 brown, as in iCEM). The spectrum is that of a period-2T signal (lowest
+  input; 0 is white, 1 pink, 2 brown). The spectrum is that of a period-2T signal (lowest
   frequency 1/(2T) per step, no wrap-around between the plan's ends); C is its autocorrelation, a
   Toeplitz matrix with C[t, t] = 1, drawn as z = C^(1/2) w with white w.
-* ``halton_spline(reuse, ...)``: the authors' scheme (mppi_torch "halton"): N scrambled Halton points
+* ``halton_spline(reuse, ...)``: N scrambled Halton points
   in [0, 1)^(n m) (n = T // 2 knots), mapped to normals by the inverse normal CDF, and smoothed per
   input and sample by a linear smoothing spline (FITPACK ``splrep(k=1, s=0.5)``) evaluated at the T
-  steps. ``reuse=True`` (theirs): one set computed once and reused at every step (deterministic; the
-  key is ignored). ``reuse=False``: each step applies a random Cranley-Patterson shift (u + s mod 1,
-  s uniform from the key) to the same points and interpolates the knots linearly (the data-dependent
-  smoothing spline cannot run inside ``jit``). Quasi-random, not Gaussian: no density. The per-step
-  variance is not normalised (the authors' scaling); C is estimated by ``temporal_covariance``.
+  steps. ``reuse=True``: one set computed once and reused at every step (deterministic; the key is
+  ignored). ``reuse=False``: each step applies a random Cranley-Patterson shift (u + s mod 1, s
+  uniform from the key) to the same points and interpolates the knots linearly (no smoothing
+  spline). Quasi-random, not Gaussian: no density. The per-step variance is not normalised; C is
+  estimated by ``temporal_covariance``.
 
-Adding a sampler needs no change to the controller: any object with the three methods of
-``Sampler`` can be passed as ``MPPIConfig(sampler=...)``.
+Adding a sampler needs no change to the controller: any object with the methods of ``Sampler`` can
+be passed as ``MPPIConfig(sampler=...)``. Where each scheme comes from and why: ``docs/core.md``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,9 @@
 """What every controller of the core shares around its pure step: the initial state, the checks of an
 eager call, the packed eager fast path, and the trace-time checks of a policy's output.
 
-The packed fast path: a jitted call costs ~2 us of dispatch per output array, and a step info has a
-dozen or more, which at K = 100 was a third of the step. Eagerly, a step therefore returns its info
-packed in two buffers (floats; ints and bools as int32), and ``Packing.unpack`` cuts them into NumPy
-views on the host. Under ``jit``, ``vmap`` or ``scan`` nothing is packed.
+The packed fast path: eagerly, a step returns its info packed in two buffers (floats; ints and bools
+as int32), and ``Packing.unpack`` cuts them into NumPy views on the host. Under ``jit``, ``vmap`` or
+``scan`` nothing is packed. Why (the dispatch cost per output array): ``docs/core.md``.
 """
 
 from __future__ import annotations
@@ -157,11 +156,11 @@ def shift_plan(config, plan):
 
 def perturbations(config, z):
     """eps = L z for unit-scale noise z [T, m, N] and Sigma_s = L L' (the square roots of the diagonal
-    when Sigma_s is diagonal: no matmul)."""
-    cov = config.sampling_cov
-    if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
-        return jnp.asarray(np.sqrt(np.diag(cov)), z.dtype)[None, :, None] * z
-    return jnp.einsum("ij,tjk->tik", jnp.asarray(np.linalg.cholesky(cov), z.dtype), z)
+    when Sigma_s is diagonal: no matmul). L is the config's ``noise_factor``, computed once."""
+    factor = config.noise_factor
+    if factor.ndim == 1:
+        return jnp.asarray(factor, z.dtype)[None, :, None] * z
+    return jnp.einsum("ij,tjk->tik", jnp.asarray(factor, z.dtype), z)
 
 
 def traced_policy_output(what: str, policy, init, args: tuple, init_args: tuple, signature: str, init_signature: str):

@@ -1,18 +1,41 @@
 """Temperature (lambda) rules: how lambda changes from one control step to the next.
 
-A rule is a frozen dataclass with ``update(temperature, eta) -> temperature``; both arguments are
-traced scalars, so the rule runs inside ``jit``. ``eta`` is the normaliser of the weights,
-sum_k exp(-(S_k - min S) / lambda), in [1, K]: roughly the number of samples that carry weight.
+A rule is any object with the two methods of ``TemperatureRule`` (``update(temperature, eta) ->
+temperature``, traced; ``validate()``), typically a frozen dataclass whose fields are its
+hyperparameters, as an optax transformation's closure holds them. ``MPPIConfig(temperature_rule=...)``
+accepts any such object. ``eta`` is the normaliser of the weights, sum_k exp(-(S_k - min S) / lambda),
+in [1, K]: roughly the number of samples that carry weight. Built-ins: ``FixedTemperature``,
+``EtaBand`` (the paper's).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Protocol, runtime_checkable
 
 import jax.numpy as jnp
 
 __all__ = ["FixedTemperature", "EtaBand", "TemperatureRule"]
+
+
+@runtime_checkable
+class TemperatureRule(Protocol):
+    """What the controller needs from a temperature rule.
+
+    ``update(temperature, eta) -> temperature``: lambda [] for the next step from this step's lambda []
+    and eta [] (both traced scalars of the config's dtype); pure and traceable (``jnp.where``, not
+    ``if``), called inside the jitted step only when the step produced valid weights.
+    ``validate()``: raise ``ValueError`` with a fix if the hyperparameters are impossible (called when
+    the config is built).
+
+    Optional: a rule that clips lambda to a range exposes it as ``min_temperature`` and
+    ``max_temperature``; the config then refuses an initial temperature outside it.
+    """
+
+    def update(self, temperature, eta): ...
+
+    def validate(self) -> None: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,5 +88,3 @@ class EtaBand:
         factor = jnp.where(eta > self.eta_max, self.decrease, jnp.where(eta < self.eta_min, self.increase, 1.0))
         return jnp.clip(temperature * factor, self.min_temperature, self.max_temperature)
 
-
-TemperatureRule = FixedTemperature | EtaBand

@@ -1,11 +1,15 @@
-"""Experiments: campaigns of scenario x method x K x seed, resumable results, summaries.
+"""Experiments: campaigns of any scenario (method x K x seed), resumable results that never mix settings,
+executors, statistics and duration estimates.
 
-Layering: experiments import scenarios and core, never plotting or the CLI.
+The scenario contract is ``contract.Scenario``; a campaign gets a scenario *factory* (its class) and
+options, never a name, and knows nothing of the paper's experiments (``biased_mppi.paper`` does).
 """
 
-from biased_mppi.experiments.campaign import RunSpec, grid, run_campaign
+from biased_mppi.experiments.campaign import CampaignInterrupted, SettingsMismatch, open_results, run_campaign
+from biased_mppi.experiments.contract import RunSpec, Scenario, check_grid, grid, make_runner
 from biased_mppi.experiments.executors import LocalExecutor, RayExecutor, make_executor
 from biased_mppi.experiments.store import ResultsError, ResultsStore
 
-__all__ = ["RunSpec", "grid", "run_campaign", "ResultsStore", "ResultsError", "LocalExecutor", "RayExecutor",
-           "make_executor"]
+__all__ = ["RunSpec", "Scenario", "grid", "check_grid", "make_runner", "run_campaign", "open_results",
+           "CampaignInterrupted", "SettingsMismatch", "ResultsStore", "ResultsError", "LocalExecutor",
+           "RayExecutor", "make_executor"]

@@ -23,7 +23,8 @@ from collections import deque
 from collections.abc import Iterator, Sequence
 from typing import Any, Protocol
 
-from biased_mppi.experiments.campaign import RunSpec, _init_worker, _run_one
+from biased_mppi.experiments.contract import RunSpec, ScenarioFactory
+from biased_mppi.experiments.worker import Worker, _init_process, _run_in_process, single_thread_xla
 
 __all__ = ["Executor", "LocalExecutor", "RayExecutor", "ExecutorUnavailable", "make_executor", "EXECUTORS"]
 
@@ -40,7 +41,7 @@ class Executor(Protocol):
 
     name: str
 
-    def rows(self, scenario_name: str, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]: ...
+    def rows(self, factory: ScenarioFactory, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]: ...
 
     def describe(self) -> str: ...
 
@@ -58,17 +59,18 @@ class LocalExecutor:
     def describe(self) -> str:
         return f"local, {self.jobs} worker process(es)" if self.jobs > 1 else "local, in-process"
 
-    def rows(self, scenario_name: str, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]:
+    def rows(self, factory: ScenarioFactory, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]:
         if self.jobs <= 1:
-            _init_worker(scenario_name, options)
+            single_thread_xla()
+            worker = Worker(factory, options)
             for spec in specs:
-                yield _run_one(spec)
+                yield worker.run(spec)
             return
         ctx = multiprocessing.get_context("spawn")
-        pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_init_worker,
-                                      initargs=(scenario_name, options))
+        pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_init_process,
+                                      initargs=(factory, options))
         try:
-            futures = [pool.submit(_run_one, spec) for spec in specs]  # already grouped by (method, K)
+            futures = [pool.submit(_run_in_process, spec) for spec in specs]  # already grouped by (method, K)
             for fut in cf.as_completed(futures):
                 yield fut.result()
         except BaseException:  # Ctrl-C, a failed run, or the consumer stopped (GeneratorExit)
@@ -81,13 +83,14 @@ class LocalExecutor:
 
 
 class _RayWorker:
-    """A Ray actor's body: the scenario is built once per actor, runners are cached as in a process."""
+    """A Ray actor's body: one ``Worker`` (the scenario built once, one compiled group at a time)."""
 
-    def __init__(self, scenario_name: str, options: dict):
-        _init_worker(scenario_name, options)
+    def __init__(self, factory: ScenarioFactory, options: dict):
+        single_thread_xla()
+        self.worker = Worker(factory, options)
 
-    def run(self, spec: RunSpec) -> dict:
-        return _run_one(RunSpec(*spec))
+    def run(self, spec: tuple) -> dict:
+        return self.worker.run(RunSpec(*spec))
 
 
 def import_ray():
@@ -132,10 +135,10 @@ class RayExecutor:
         where = f"cluster at {self.address}" if self.address else "local Ray instance"
         return f"ray, {where}" + (f", {self.jobs} actor(s)" if self.jobs else "")
 
-    def rows(self, scenario_name: str, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]:
+    def rows(self, factory: ScenarioFactory, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]:
         ray = self._connect()
         worker_cls = ray.remote(num_cpus=1)(_RayWorker)
-        actors = [worker_cls.remote(scenario_name, options) for _ in range(min(self.workers(), len(specs)))]
+        actors = [worker_cls.remote(factory, options) for _ in range(min(self.workers(), len(specs)))]
         queue = deque(specs)
         in_flight: dict[Any, Any] = {}  # object ref -> actor
 

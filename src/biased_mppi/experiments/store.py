@@ -5,6 +5,18 @@ every further line is one tidy row ``{"scenario", "method", "K", "seed", <metric
 ...}``. A row is written with a single ``write`` of a complete line, flushed and fsynced, as soon as
 its run finishes, so a killed campaign loses at most the run in flight.
 
+Every line is strict JSON (RFC 8259 has no NaN or Infinity). A non-finite float anywhere in a line,
+nested dicts and lists included, is written as a one-key object naming it, and read back as that float:
+
+    float("nan") -> {"$float": "nan"}    float("inf") -> {"$float": "inf"}    float("-inf") -> {"$float": "-inf"}
+
+so NaN stays distinct from ``null`` (a method without samples has ``"K": null``, an unset setting is
+``null``), and the strings "nan" / "inf" stay strings. ``"$float"`` is a reserved key: ``append`` refuses
+a row holding a dict with it. ``rows`` (and ``header``) hold the decoded values: real floats, NaN included.
+Files written before this encoding hold bare ``NaN`` / ``Infinity`` / ``-Infinity`` tokens; they load
+unchanged in meaning (Python's ``json`` reads those tokens as the same floats), which is why the format
+version is still 1. A reader older than this encoding would see the ``{"$float": ...}`` objects as dicts.
+
 On opening an existing file:
   * a file whose header is missing or names another format or experiment is *foreign*: ResultsError;
   * a line that is not valid JSON, or a row without its keys, is *corruption*: ResultsError naming
@@ -16,15 +28,18 @@ On opening an existing file:
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["ResultsStore", "ResultsError", "FORMAT", "run_key"]
+__all__ = ["ResultsStore", "ResultsError", "FORMAT", "run_key", "dumps_line", "loads_line"]
 
 FORMAT = "biased-mppi-results"
 FORMAT_VERSION = 1
 KEY_FIELDS = ("scenario", "method", "K", "seed")
+FLOAT_TAG = "$float"
+_NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
 class ResultsError(RuntimeError):
@@ -33,6 +48,38 @@ class ResultsError(RuntimeError):
 
 def run_key(row: dict) -> tuple:
     return tuple(row[k] for k in KEY_FIELDS)
+
+
+def _encode(value):
+    """``value`` with every non-finite float (nested in dicts, lists, tuples) replaced by its tag object."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return {FLOAT_TAG: "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")}
+    if isinstance(value, dict):
+        if FLOAT_TAG in value:
+            raise ResultsError(f"{FLOAT_TAG!r} is a reserved key of the results format; rename it in {value!r}")
+        return {k: _encode(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_encode(v) for v in value]
+    return value
+
+
+def _decode_object(obj: dict):
+    """``json.loads`` object hook: a tag object back to its float; any other object unchanged."""
+    if FLOAT_TAG not in obj:
+        return obj
+    if len(obj) != 1 or obj[FLOAT_TAG] not in _NON_FINITE:
+        raise ValueError(f"malformed {FLOAT_TAG!r} object {obj!r}")
+    return _NON_FINITE[obj[FLOAT_TAG]]
+
+
+def dumps_line(value: dict) -> str:
+    """One strict-JSON line (no newline) of a header or row, non-finite floats tagged (module docstring)."""
+    return json.dumps(_encode(value), allow_nan=False)
+
+
+def loads_line(line: str):
+    """The value of one line written by ``dumps_line`` (or an older line with bare NaN / Infinity)."""
+    return json.loads(line, object_hook=_decode_object)
 
 
 class ResultsStore:
@@ -51,9 +98,10 @@ class ResultsStore:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             header = {"format": FORMAT, "format_version": FORMAT_VERSION, "experiment": experiment, **(meta or {})}
             with open(self.path, "w") as f:
-                f.write(json.dumps(header) + "\n")
+                f.write(dumps_line(header) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
+            self.header = header
         self._done = {run_key(r) for r in self.rows}
 
     # ------------------------------------------------------------------
@@ -65,8 +113,8 @@ class ResultsStore:
         if not complete:
             raise ResultsError(f"{self.path}: not a {FORMAT} file (no header line)")
         try:
-            header = json.loads(complete[0])
-        except json.JSONDecodeError:
+            header = loads_line(complete[0])
+        except ValueError:  # JSONDecodeError, or a malformed tag object
             raise ResultsError(f"{self.path}: not a {FORMAT} file (line 1 is not a JSON header)") from None
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise ResultsError(f"{self.path}: not a {FORMAT} file (foreign header {complete[0][:80]!r})")
@@ -83,8 +131,8 @@ class ResultsStore:
             if not line.strip():
                 continue
             try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
+                row = loads_line(line)
+            except ValueError:  # JSONDecodeError, or a malformed tag object
                 raise ResultsError(f"{self.path}: line {number} is corrupt (not valid JSON): {line[:80]!r}") from None
             if not isinstance(row, dict) or any(k not in row for k in KEY_FIELDS):
                 raise ResultsError(f"{self.path}: line {number} is corrupt (missing {KEY_FIELDS}): {line[:80]!r}")
@@ -109,7 +157,7 @@ class ResultsStore:
         key = run_key(row)
         if key in self._done:
             raise ResultsError(f"run {key} is already in {self.path}")
-        line = json.dumps(row, allow_nan=True, sort_keys=False) + "\n"
+        line = dumps_line(row) + "\n"
         with open(self.path, "a") as f:
             f.write(line)
             f.flush()

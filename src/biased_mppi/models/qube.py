@@ -31,8 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi import numerics
-from biased_mppi.ancillary.linear import linearize
 from biased_mppi.models.integrators import rk4
+from biased_mppi.models.linearization import linearize
 
 __all__ = ["QubeParams", "NOMINAL", "G", "DT", "V_MAX", "SUBSTEPS", "THETA_REF", "perturbed",
            "derivative", "dynamics", "upright_energy", "energy", "total_energy",

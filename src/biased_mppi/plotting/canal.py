@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from biased_mppi.plotting.vessels import METHOD_TITLES, VESSEL_COLOURS, _hull  # noqa: E402
+from biased_mppi.plotting.vessels import METHOD_TITLES, VESSEL_COLOURS, hull_outline  # noqa: E402
 
 __all__ = ["draw_map", "draw_run", "map_figure", "animate_canal"]
 
@@ -49,11 +49,11 @@ def draw_run(ax, states, goals, paths=None, k=None, plans=None, predicted=None, 
         ax.add_patch(Circle(goals[a], 1.0, facecolor="none", edgecolor=colour, lw=1.5, zorder=4))
         if every:
             for j in range(0, k, every):
-                ax.add_patch(Polygon(_hull(s[j, a, :3], 0.9 * hull_scale, 0.45 * hull_scale), closed=True,
+                ax.add_patch(Polygon(hull_outline(s[j, a, :3], 0.9 * hull_scale, 0.45 * hull_scale), closed=True,
                                      facecolor=colour, alpha=0.35, lw=0, zorder=3))
         face = "tab:red" if collided else colour
-        ax.add_patch(Polygon(_hull(s[k, a, :3], 0.9 * hull_scale, 0.45 * hull_scale), closed=True, facecolor=face,
-                             edgecolor="k", lw=0.6, zorder=6))
+        ax.add_patch(Polygon(hull_outline(s[k, a, :3], 0.9 * hull_scale, 0.45 * hull_scale), closed=True,
+                             facecolor=face, edgecolor="k", lw=0.6, zorder=6))
         if plans is not None and k < len(plans):
             ax.plot(plans[k, a, :, 0], plans[k, a, :, 1], color=colour, lw=2.0, alpha=0.9, zorder=5)
         if predicted is not None and k < len(predicted):

@@ -16,21 +16,34 @@ ANCILLARY_COLOURS = {"ebc": "tab:orange", "lqr": "tab:purple", "lqi": "tab:green
 
 def influence_figure(path, dt, states, controls, snapshots, names, title=""):
     """states [N + 1, 4], controls [N, 1]; snapshots: list of dict(step, samples [K, T], plan [T],
-    shares [J], ancillary [J, T]) for the chosen instants; names: the J ancillary names."""
+    shares [J], ancillary [J, T]) for the chosen instants; names: the J ancillary names. The legend
+    entries are drawn artists themselves (the first of each kind), so they show the styles used.
+    Returns the figure."""
     fig, axes = plt.subplots(3, 1, figsize=(12, 9), sharex=True, constrained_layout=True,
                              gridspec_kw=dict(height_ratios=[2.2, 1, 1]))
     t = np.arange(len(controls)) * dt
     ax = axes[0]
     ax.step(t, controls[:, 0], where="post", color="k", lw=1.4, label="applied input")
+    labelled = set()
+
+    def once(label):
+        """``label`` for the first artist of its kind, none for the others."""
+        if label in labelled:
+            return "_nolegend_"
+        labelled.add(label)
+        return label
+
     for snap in snapshots:
         k = snap["step"]
         tt = (k + np.arange(snap["plan"].shape[0])) * dt
-        ax.plot(tt, snap["samples"].T, color="0.6", lw=0.4, alpha=0.35)
+        for sample in snap["samples"]:
+            ax.plot(tt, sample, color="0.6", lw=0.4, alpha=0.35, label=once("samples"))
         top = int(np.argmax(snap["shares"]))
         name = names[top]
         for j, other in enumerate(names):
             if j != top:
-                ax.plot(tt, snap["ancillary"][j], color=ANCILLARY_COLOURS.get(other, f"C{j}"), lw=1.0, ls=":")
+                ax.plot(tt, snap["ancillary"][j], color=ANCILLARY_COLOURS.get(other, f"C{j}"), lw=1.0, ls=":",
+                        label=once(f"{other.upper()} input sequence"))
         if snap["shares"][top] >= 0.01:
             ax.plot(tt, snap["ancillary"][top], color=ANCILLARY_COLOURS.get(name, "C3"), lw=2.6, ls="--",
                     label=f"t = {k * dt:.2f} s: most influential {name.upper()} "
@@ -38,12 +51,12 @@ def influence_figure(path, dt, states, controls, snapshots, names, title=""):
         else:
             ax.plot(tt, snap["ancillary"][top], color=ANCILLARY_COLOURS.get(name, "C3"), lw=1.0, ls=":",
                     label=f"t = {k * dt:.2f} s: no ancillary controller carries weight")
-        ax.plot(tt, snap["plan"], color="tab:blue", lw=2.2)
-        ax.axvline(k * dt, color="0.3", lw=0.8, ls="--")
-    ax.plot([], [], color="tab:blue", lw=2.2, label="planned input sequence")
-    ax.plot([], [], color="0.6", lw=0.8, label="samples")
+        ax.plot(tt, snap["plan"], color="tab:blue", lw=2.2, label=once("planned input sequence"))
+        ax.axvline(k * dt, color="0.3", lw=0.8, ls="--", label=once("instants shown"))
     ax.set_ylabel("voltage [V]")
-    ax.legend(fontsize=8, loc="upper right")
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(labels)), key=lambda i: labels[i].startswith("t = "))  # the instants last
+    ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=8, loc="upper right")
     ax.set_title(title)
     ts = np.arange(len(states)) * dt
     axes[1].plot(ts, states[:, 0], label="theta (arm)")
@@ -59,3 +72,4 @@ def influence_figure(path, dt, states, controls, snapshots, names, title=""):
     axes[0].set_xlim(0, min(len(controls), max(last, 100)) * dt)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return fig

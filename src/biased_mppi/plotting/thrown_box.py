@@ -16,7 +16,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-__all__ = ["draw_scene", "sample_panel", "fig8", "animate_run", "METHOD_TITLES"]
+__all__ = ["draw_scene", "sample_panel", "samples_shown", "fig8", "animate_run", "METHOD_TITLES"]
 
 METHOD_TITLES = {"classic": "MPPI", "biased": "Biased-MPPI (braking ancillary)"}
 ROBOT_COLOUR = "tab:blue"
@@ -62,6 +62,13 @@ def sample_panel(ax, sampled_positions, costs, *, top=50, highlight=None, cmap="
     return norm
 
 
+def samples_shown(top: int, num_samples: int) -> str:
+    """Which samples ``sample_panel(..., top=top)`` draws out of K = num_samples, in words."""
+    if num_samples <= top:
+        return f"all {num_samples} samples"
+    return f"the {top} lowest-cost of K = {num_samples} samples"
+
+
 def _axes_limits(ax, goal, start):
     ax.set_xlim(min(start[0], -2.5) - 0.5, goal[0] + 1.3)
     ax.set_ylim(-2.0, 3.0)
@@ -75,7 +82,8 @@ def fig8(path, panels, goal, robot_radius, box_radius, cost_radius, top=50, titl
     """One panel per method, each with its own colour scale (the costs differ by orders of magnitude
     between methods; the colour bars give the values). panels: list of dict(method, time, robot [3],
     trail [L, 2], box [2], samples [K, T + 1, 2], costs [K], plan [T + 1, 2] (the new plan rolled
-    out), braking (index or None), share (braking's weight share or None), collided (whole run))."""
+    out), braking (index or None), share (braking's weight share or None), collided (whole run)). Each
+    panel's title says which samples it draws (``samples_shown``). Returns the figure."""
     fig, axes = plt.subplots(len(panels), 1, figsize=(8.5, 3.6 * len(panels)), constrained_layout=True,
                              squeeze=False)
     for ax, p in zip(axes[:, 0], panels):
@@ -88,7 +96,7 @@ def fig8(path, panels, goal, robot_radius, box_radius, cost_radius, top=50, titl
         outcome = "collided later" if p["collided"] else "no collision in the run"
         extra = "" if p.get("share") is None else f", braking weight {100 * p['share']:.0f}%"
         ax.set_title(f"{METHOD_TITLES.get(p['method'], p['method'])}: t = {p['time']:.1f} s, the box has just landed"
-                     f"{extra} ({outcome})", fontsize=10)
+                     f"{extra}\n{outcome}; showing {samples_shown(top, len(p['costs']))}", fontsize=10)
         sm = plt.cm.ScalarMappable(norm=norm, cmap="viridis")
         fig.colorbar(sm, ax=ax, label="sample cost S_k", shrink=0.9)
         ax.legend(loc="upper left", fontsize=8)
@@ -96,6 +104,7 @@ def fig8(path, panels, goal, robot_radius, box_radius, cost_radius, top=50, titl
         fig.suptitle(title, fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return fig
 
 
 def _frame_steps(n, frames, focus):

@@ -15,15 +15,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-__all__ = ["draw_crossing", "crossing_figure", "animate_crossing", "VESSEL_COLOURS", "METHOD_TITLES"]
+from biased_mppi.models.roboat import LENGTH, WIDTH  # noqa: E402
+
+__all__ = ["draw_crossing", "crossing_figure", "animate_crossing", "hull_outline", "VESSEL_COLOURS", "METHOD_TITLES"]
 
 VESSEL_COLOURS = ("tab:orange", "tab:blue", "tab:green", "tab:purple")
 METHOD_TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
-LENGTH, WIDTH = 0.90, 0.45
 
 
-def _hull(pose, length=LENGTH, width=WIDTH):
-    """Corners [5, 2] of a pointed hull outline at pose (x, y, psi)."""
+def hull_outline(pose, length=LENGTH, width=WIDTH):
+    """Corners [5, 2] of a pointed hull outline (for drawing) at pose (x, y, psi) [m, m, rad]."""
     x, y, psi = pose
     local = np.array([[-0.5, -0.5], [0.3, -0.5], [0.5, 0.0], [0.3, 0.5], [-0.5, 0.5]]) * [length, width]
     c, s = np.cos(psi), np.sin(psi)
@@ -39,7 +40,7 @@ def draw_crossing(ax, states, k, planned, estimated_goals, goals, limits, collid
         ax.plot(s[: k + 1, a, 0], s[: k + 1, a, 1], color=colour, lw=1.0, alpha=0.6)
         ax.add_patch(Circle(goals[a], 0.5, facecolor="none", edgecolor=colour, lw=1.8, zorder=4))
         face = "tab:red" if collided else colour
-        ax.add_patch(Polygon(_hull(s[k, a, :3]), closed=True, facecolor=face, edgecolor="k", lw=0.8, zorder=6))
+        ax.add_patch(Polygon(hull_outline(s[k, a, :3]), closed=True, facecolor=face, edgecolor="k", lw=0.8, zorder=6))
         if planned is not None and k < len(planned):
             plan = planned[k, a].reshape(planned.shape[2], a_count, 6)
             for b in range(a_count):

@@ -49,7 +49,7 @@ Planner episodes (``PlannerConfig``; goal-directed, interacting traffic): ``epis
 episodes ``scenarios.canal.CanalScenario(learned=False).episode_fn(method, K = 50)`` (so that the
 data never depends on a predictor), alternating IA-MPPI ("classic") and Biased-IA-MPPI ("biased"),
 seeds 100000 + 10000 seed + i (disjoint from the evaluation seeds 0..999). Each episode gives four
-vessel trajectories (``CanalRecord.states``) with their routes (``CanalLayout.paths``), goals and
+vessel trajectories (``CanalRecord.states``) with their routes (``CanalRecord.layout.paths``), goals and
 arrivals; a vessel's trajectory is cut before its centre first comes within 0.3 m of land (or the
 state turns non-finite). Windows every 0.2 s (``window_stride`` = 2), inside the record only (an
 episode stops when every vessel has arrived, at a collision or at 120 s: no window runs past it), at
@@ -388,7 +388,7 @@ def generate_trajectories(key, count: int, config: DatasetConfig | None = None,
 
 
 def _episode_runners(config: PlannerConfig) -> dict:
-    """method -> the canal scenario's ``seed -> (CanalRecord, CanalLayout)`` (compiled once)."""
+    """method -> the canal scenario's ``run(seed) -> CanalRecord`` (compiled once)."""
     from biased_mppi.scenarios.canal import CanalScenario
 
     scenario = CanalScenario(learned=False)
@@ -417,7 +417,8 @@ def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = 
     for i in range(episodes):
         method = config.methods[i % len(config.methods)]
         episode_seed = config.seed_base + config.seed_stride * seed + i
-        record, layout = runners[method](episode_seed)
+        record = runners[method](episode_seed)
+        layout = record.layout
         states = np.asarray(record.states, np.float32).reshape(len(record.states), NUM_AGENTS, roboat.STATE_DIM)
         clearance = np.asarray(canal.distance_field(jnp.asarray(states[..., :2])))  # [N + 1, A]
         bad = ~np.isfinite(states).all(axis=-1) | ~(clearance >= config.min_water)

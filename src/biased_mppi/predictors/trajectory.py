@@ -54,6 +54,7 @@ position at t = 0, onto t = 0, dt, ..., steps dt (held at the last point beyond 
 from __future__ import annotations
 
 import functools
+import hashlib
 import io
 import json
 from importlib import resources
@@ -263,6 +264,11 @@ def save_predictor(predictor: TrajectoryPredictor, path: Path) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **{k: np.asarray(v, np.float32) for k, v in arrays.items()})
+
+
+def weights_digest(path: str | Path | None = None) -> str:
+    """The first 12 hex digits of the sha256 of the weights file (default: the shipped one): which weights ran."""
+    return hashlib.sha256(_read_bytes(path, ".npz")).hexdigest()[:12]
 
 
 def _read_bytes(path, suffix: str) -> bytes:

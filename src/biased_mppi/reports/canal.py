@@ -30,7 +30,7 @@ from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
 from biased_mppi.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.scenarios.vessel_base import vessel_hits
 
-__all__ = ["render", "table_two", "ablation_table", "paired_rows", "predictor_table", "choose_seed", "replay", "PAPER_TABLE_II"]
+__all__ = ["render", "table_two", "ablation_table", "paired_rows", "predictor_table", "choose_seed", "replay_run", "PAPER_TABLE_II"]
 
 # Paper Table II (50 runs): successes, deadlocks, collisions, runs with rule violations.
 PAPER_TABLE_II = {
@@ -191,11 +191,12 @@ def choose_seed(rows: list[dict]) -> int:
     return contrast_seed([r for r in rows if r["K"] == top], lambda r: not r["success"])
 
 
-def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) -> dict:
+def replay_run(scenario: CanalScenario, method: str, num_samples: int, seed: int) -> dict:
     """Re-run one episode with every planner's plan recorded (deterministic given the seed)."""
-    ctrl, run = scenario.episode_fn(method, num_samples, record_plans=True)
-    rec, layout = run(seed)
-    metrics = scenario.metrics(rec.states, layout.goals, int(rec.fallback.sum()))
+    _, run = scenario.episode_fn(method, num_samples, record_plans=True)
+    rec = run(seed)
+    layout = rec.layout
+    metrics = scenario.metrics(rec)
     poses = rec.states.reshape(len(rec.states), -1, 6)[:, :, :3]
     hits = np.flatnonzero(vessel_hits(poses) | wall_hits(scenario.canal, poses).any(axis=1))
     a = layout.goals.shape[0]
@@ -204,19 +205,19 @@ def replay(scenario: CanalScenario, method: str, num_samples: int, seed: int) ->
     return dict(method=method, seed=seed, K=num_samples, states=rec.states, plans=plans,
                 predicted=rec.predicted, goals=layout.goals, paths=layout.paths, metrics=metrics,
                 collision_step=int(hits[0]) if hits.size else None,
-                shares=dict(zip(ctrl.source_names, np.asarray(rec.shares, float).mean(axis=(0, 1)).round(4).tolist())))
+                shares=dict(zip(rec.source_names, np.asarray(rec.shares, float).mean(axis=(0, 1)).round(4).tolist())))
 
 
-def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay_runs: bool):
+def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay: bool):
     """The runs the figures show (``reports.replay``): the ``choose_seed`` run of every method at the
     largest K."""
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
     seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
-    return replayed_runs(out, methods, lambda m: replay(scenario, m, k, seed), REPLAY_ARRAYS,
-                         half=("plans", "predicted"), replay_runs=replay_runs)
+    return replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
+                         half=("plans", "predicted"), replay=replay)
 
 
-def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay_runs: bool = True,
+def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay: bool = True,
            frames: int = 60) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written."""
     from biased_mppi.plotting.campaign import box_plots
@@ -243,7 +244,7 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
     )
     ablation = ablation_table(rows)
     rows = [r for r in rows if r["method"] in METHOD_ORDER]
-    runs, replayed = _replayed_runs(out, rows, scenario, replay_runs)
+    runs, replayed = _replayed_runs(out, rows, scenario, replay)
     table = (header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n"
              + markdown_table(rows, METRICS, RATE_METRICS) + "\n\n" + predictor_table() + "\n")
     if ablation:

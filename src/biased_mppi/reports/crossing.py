@@ -24,12 +24,10 @@ import numpy as np
 
 from biased_mppi.experiments.stats import contrast_seed, finite, markdown_table
 from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
-from biased_mppi.scenarios import ia_mppi
 from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
-from biased_mppi.scenarios.sampling import describe_sampling
 from biased_mppi.scenarios.vessel_base import hulls_overlap
 
-__all__ = ["render", "table_one", "choose_seed", "replay", "PAPER_TABLE_I"]
+__all__ = ["render", "table_one", "choose_seed", "replay_run", "PAPER_TABLE_I"]
 
 # Paper Table I (50 runs): collisions, runs with rule violations, time to arrival [s] mean, std,
 # distance travelled [m] mean, std (successful runs).
@@ -96,11 +94,11 @@ def choose_seed(rows: list[dict]) -> int:
     return contrast_seed(rows, lambda r: r["collision"] or r["rule_violation"])
 
 
-def replay(scenario: CrossingScenario, method: str, num_samples: int, seed: int) -> dict:
+def replay_run(scenario: CrossingScenario, method: str, num_samples: int, seed: int) -> dict:
     """Re-run one episode with every planner's plan recorded (deterministic given the seed)."""
     _, run = scenario.episode_fn(method, num_samples, record_plans=True)
     rec = run(seed)
-    metrics = scenario.metrics(rec.states, int(rec.fallback.sum()))
+    metrics = scenario.metrics(rec)
     poses = rec.states.reshape(len(rec.states), 2, 6)[:, :, :3]
     hits = np.flatnonzero(hulls_overlap(poses[:, 0], poses[:, 1]))
     collision_step = int(hits[0]) if hits.size else None
@@ -116,7 +114,7 @@ def replay(scenario: CrossingScenario, method: str, num_samples: int, seed: int)
                 estimated_goals=rec.estimated_goals, steps=steps, metrics=metrics, collision_step=collision_step)
 
 
-def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None, replay_runs: bool = True,
+def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None, replay: bool = True,
            frames: int = 50) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written."""
     from biased_mppi.plotting.vessels import METHOD_TITLES, animate_crossing, crossing_figure
@@ -124,7 +122,8 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     out = Path(out)
     scenario = scenario or CrossingScenario()
     written = {}
-    noise = describe_sampling(scenario.sampling)
+    sampler, plan_filter = scenario.sampler_and_filter()
+    weights, geometry = scenario.cost_settings()
     header = (
         "# Crossing (paper Sec. V-A, Table I), two simulated quarter-scale Roboats\n\n"
         "Collision: the 0.90 m x 0.45 m hulls overlap (checked 10 times per control period). Rule violation: "
@@ -133,9 +132,9 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
         "counted over all runs; time to arrival (both within 0.5 m of their goals) and distance travelled "
         "(mean per vessel) are mean +- std over the successful runs (arrived, no collision). The paper's "
         "numbers are from 50 runs per K with its own vessel simulator.\n\n"
-        f"Both methods ran with: sampling stages `{scenario.stages}`, noise `{noise['preset']}` "
-        f"({noise['sampler']}, plan filter {noise['plan_filter']}), costs `{scenario.costs}` "
-        f"({ia_mppi.cost_variant(scenario.costs)[0]._asdict()}; {ia_mppi.cost_variant(scenario.costs)[1]._asdict()}). "
+        f"Both methods ran with: sampling stages `{scenario.stages}`, noise `{scenario.sampling}` "
+        f"({sampler!r}, plan filter {plan_filter!r}), costs `{scenario.costs}` "
+        f"({weights._asdict()}; {geometry._asdict()}). "
         "Where this differs from the paper and the authors' code, and why: `docs/deviations.md`; how the "
         "sampling was chosen: `docs/vessels.md`.\n\n"
     )
@@ -144,8 +143,8 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
     seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
-    runs, replayed = replayed_runs(out, methods, lambda m: replay(scenario, m, k, seed), REPLAY_ARRAYS,
-                                   half=("planned",), replay_runs=replay_runs)
+    runs, replayed = replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
+                                   half=("planned",), replay=replay)
     if runs is None:
         return written
     seed, k = runs[0]["seed"], runs[0]["K"]

@@ -29,8 +29,8 @@ def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> d
 
     from biased_mppi.core import Controller
 
-    ctrl, fn = scenario.episode_fn("biased", num_samples)
-    ep = fn(jax.random.key(seed))
+    ctrl, run = scenario.episode_fn("biased", num_samples)
+    ep = run(seed)
     shares = np.asarray(ep.shares)[:, : ctrl.num_ancillary]  # [N, J]
     steps = []
     for j in range(ctrl.num_ancillary):  # the step where each ancillary controller leads most clearly
@@ -42,8 +42,7 @@ def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> d
             break
         steps.append(fallback)
     steps = sorted(set(steps))[:3]
-    recorder = Controller(dataclasses.replace(ctrl.config, record_samples=True), ctrl.dynamics, ctrl.running_cost,
-                          ctrl.terminal_cost, ctrl.ancillary)
+    recorder = ctrl.recording()
     snaps = {"steps": np.array(steps)}
     samples, plans, share_list, anc = [], [], [], []
     for k in steps:
@@ -61,9 +60,10 @@ def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> d
     return snaps
 
 
-def render(out: Path, rows: list[dict], scenario: QubeScenario | None = None, episode_samples: int | None = None,
-           replay: bool = True) -> dict[str, Path]:
-    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+def render(out: Path, rows: list[dict], scenario: QubeScenario | None = None, replay: bool = True,
+           frames: int | None = None, episode_samples: int | None = None) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written. ``replay``: re-run the
+    one episode Fig. 6 shows when its saved data are missing; ``frames``: unused (no animation)."""
     out = Path(out)
     written = {}
     methods = [m for m in ("biased", "classic", "switching") if any(r["method"] == m for r in rows)]

@@ -47,18 +47,18 @@ def load_replays(path: Path, arrays: Sequence[str]) -> list[dict]:
     return runs
 
 
-def replayed_runs(out: Path, methods: Sequence[str], replay: Callable[[str], dict], arrays: Sequence[str],
-                  half: Sequence[str] = (), replay_runs: bool = True) -> tuple[list[dict] | None, bool]:
+def replayed_runs(out: Path, methods: Sequence[str], run: Callable[[str], dict], arrays: Sequence[str],
+                  half: Sequence[str] = (), replay: bool = True) -> tuple[list[dict] | None, bool]:
     """(the runs the figures show, whether they were replayed now): those saved in ``out/REPLAY_FILE``
-    when they cover ``methods``, else, if ``replay_runs``, ``replay(method)`` for each method, saved;
+    when they cover ``methods``, else, if ``replay``, ``run(method)`` for each method, saved;
     else (None, False)."""
     cache = Path(out) / REPLAY_FILE
     if cache.exists():
         runs = load_replays(cache, arrays)
         if [r["method"] for r in runs] == list(methods):
             return runs, False
-    if not (replay_runs and methods):
+    if not (replay and methods):
         return None, False
-    runs = [replay(m) for m in methods]
+    runs = [run(m) for m in methods]
     save_replays(cache, runs, arrays, half)
     return runs, True

@@ -30,7 +30,7 @@ from biased_mppi.scenarios.thrown_box import (
     box_state, clearances,
 )
 
-__all__ = ["render", "collision_table", "sampling_of", "choose_seed", "replay", "save_replay", "load_replay"]
+__all__ = ["render", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
 
 PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
 SAMPLING_TEXT = {
@@ -92,20 +92,19 @@ def choose_seed(rows: list[dict]) -> int:
     return contrast_seed(rows, lambda r: r["collision"])
 
 
-def replay(scenario: ThrownBoxScenario, method: str, num_samples: int, seed: int) -> dict:
+def replay_run(scenario: ThrownBoxScenario, method: str, num_samples: int, seed: int) -> dict:
     """Re-run one episode and record every sample at the step the box lands."""
     import jax
 
     from biased_mppi.core import Controller
 
-    ctrl, fn = scenario.episode_fn(method, num_samples)
-    throw = scenario.throw(seed)
-    ep = fn(jax.random.key(seed), throw)
+    ctrl, run = scenario.episode_fn(method, num_samples)
+    ep = run(seed)
+    throw = ep.throw
     n = scenario.num_steps
     dt = unicycle.DT
     k = int(min(n - 1, math.ceil(float(throw.landing_time) / dt - 1e-6)))
-    recorder = Controller(dataclasses.replace(ctrl.config, record_samples=True), ctrl.dynamics, ctrl.running_cost,
-                          ctrl.terminal_cost, ctrl.ancillary)
+    recorder = ctrl.recording()
     cstate = jax.tree.map(lambda a: a[k], ep.controller_states)
     estimate = BoxEstimate(ep.box_position[k], ep.box_velocity[k])
     _, _, info = recorder.step(cstate, ep.states[k], estimate)
@@ -150,11 +149,11 @@ def load_replay(path: Path, seed: int, num_samples: int) -> dict | None:
     return data
 
 
-def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = None, replay_runs: bool = True,
+def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = None, replay: bool = True,
            frames: int = 60) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written.
 
-    replay_runs: re-run the replayed episodes whose saved data (replay_<method>.npz) are missing;
+    replay: re-run the replayed episodes whose saved data (replay_<method>.npz) are missing;
     False renders from saved data only and skips the figures when they are missing."""
     from biased_mppi.plotting.thrown_box import METHOD_TITLES, animate_run, fig8
 
@@ -188,9 +187,9 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
         k = sorted({r["K"] for r in rows if r["method"] == m})[-1]
         runs[m] = load_replay(out / f"replay_{m}.npz", seed, k)
         if runs[m] is None:
-            if not replay_runs:
+            if not replay:
                 return written
-            runs[m] = replay(scenario, m, k, seed)
+            runs[m] = replay_run(scenario, m, k, seed)
             save_replay(out / f"replay_{m}.npz", runs[m])
     panels = []
     for m in methods:
@@ -200,8 +199,7 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
                            samples=r["samples"], costs=r["costs"], plan=r["plan"], braking=r["braking"], share=r["share"],
                            collided=r["collided"]))
     fig8(out / "fig8.png", panels, GOAL, ROBOT_RADIUS, BOX_RADIUS, BOX_RADIUS + COST_MARGIN,
-         title=f"Top 50 of K = {runs[methods[0]]['K']} sampled trajectories when the box lands (seed {seed}), "
-               "coloured by cost")
+         title=f"Sampled trajectories when the box lands (seed {seed}, K = {runs[methods[0]]['K']}), coloured by cost")
     written["fig8"] = out / "fig8.png"
     for m in methods:
         r = runs[m]

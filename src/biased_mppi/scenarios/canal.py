@@ -1,48 +1,50 @@
 """The canal experiment of the paper (Sec. V-B, Table II): four vessels in an urban canal.
 
-Map: our stand-in for the paper's Herengracht section (``maps.load_canal()``, a 139 x 71 m
+Map: our stand-in for the paper's Herengracht section (``maps.load_canal(map_name)``: a 139 x 71 m
 3-way junction whose west arm and south branch pass under bridges that narrow the 12 m channel to
-6 m; the real map is not public). Collision checking uses shapely (exact); the planners'
-static-obstacle cost uses the map's precomputed distance field (JAX bilinear lookup).
+6 m). Collision checking uses the map's polygons (shapely, exact); the planners' static-obstacle cost
+and goal step-back use a 0.1 m mask of its distance field (``CanalMap.clearance_mask``, one gather).
+Vessels, states and inputs as in ``scenarios.crossing`` (``models.roboat``, 10 Hz, joint state [A*6]).
 
-Randomised runs (``CanalScenario.layout``; identical seeds give identical layouts for every method):
-  starts: every branch gets at least one vessel (a random permutation of the three branches plus one
-          more at random); a vessel starts at rest at a distance U(SLOTS[branch]) m from the junction
-          along its branch's centre line, U(+-LATERAL) m across it, heading towards the junction
-          (+- U(START_HEADING) rad). The slots lie beyond the bridges in the west and south
-          branches, so those trips pass under a bridge.
+Layouts (``layout(seed)``, drawn with ``np.random.default_rng([seed, 0])``: the same for every method):
+  starts: every branch gets at least one vessel (a random permutation of BRANCHES plus one more at
+          random); a vessel starts at rest at a distance U(SLOTS[branch]) m from the junction along its
+          branch's centre line, U(+-LATERAL) m across it, heading towards the junction
+          (+- U(START_HEADING) rad). The west and south slots lie beyond the bridges.
   goals:  in one of the two other branches (at random), placed like the starts.
   Starts are at least MIN_SEPARATION m apart, goals too, every goal at least GOAL_CLEARANCE m
   from every start, and no branch holds more than MAX_GOALS_PER_BRANCH goals (a draw that breaks
   these is drawn again).
 Each vessel has a global path from its start to its goal along the branch centre lines via the
-junction (``CanalMap.global_path``) and follows a local goal LOOKAHEAD m further along it
-(``maps.local_goal``), re-computed every control period.
+junction (``CanalMap.global_path``, padded to PATH_POINTS) and follows the local goal ``lookahead`` =
+LOOKAHEAD m further along it (``maps.local_goal``), re-computed every control period. Planner a's
+initial state (its sampling noise) comes from ``jax.random.key(seed)`` fold_in 1 + a.
 
 Planners (``scenarios.ia_mppi``; every vessel plans for all four and applies its own first input;
-the others' goals are estimated at constant velocity, clipped at 10 m, and stepped back along the
-line to the first point at least WALL_CLEARANCE from land when they fall on land, as the IA-MPPI
-paper does). Shared by the methods, as in the crossing: the sampling stages (``stages``: IA-MPPI's
-two stages by default, ``core.multiagent``: stage 1 discards a vessel's samples that come within
-WALL_CLEARANCE of land; or one joint stage), the noise (``sampling``: a knot every 10 steps) and the
-costs (``costs``: our weights and ranges, or the authors'):
-  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
-           eta in [5, 10], the paper's weighting, with five ancillary controllers: the crossing
-           experiment's Go-Slow, Go-Fast, Braking and Go-to-Goal, and the learned one
-           (``ancillary.vessels.agent_track_prediction``): a vessel's trajectory predicted by our
-           learned model (``predictors.trajectory``) tracked by the H-infinity controller. Each
-           planner predicts its own vessel along its own global path (which only it knows) and the
-           others from their last second of observed states and the map.
+the others' goals are estimated at constant velocity, clipped at ``RuleGeometry.goal_clip``, and
+stepped back along the line to the first point at least WALL_CLEARANCE from land). All methods share
+the sampling stages (``stages``: "two-stage", whose stage 1 discards a vessel's samples that come within
+WALL_CLEARANCE of land, or "joint"), the noise (``sampling``, default "knots10") and the costs
+(``costs``, default "ours"), built once per scenario:
+  biased:  Biased-IA-MPPI: T = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
+           eta in [5, 10], the paper's weighting, with five ancillary controllers
+           (``vessel_base.ancillary_recipe``): the crossing's Go-Slow, Go-Fast, Braking and Go-to-Goal,
+           and the learned one: a vessel's trajectory predicted by ``predictors.trajectory`` tracked by
+           the H-infinity controller. Each planner predicts its own vessel along its own global path
+           (which only it knows) and the others from their last second (HISTORY states) and the map.
+           ``learned=False``: the four only.
   classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
-  biased-no-learned (ABLATION): Biased-IA-MPPI without the learned ancillary (the ablation).
-Cost: ``ia_mppi`` with the static-obstacle term obstacle(p) = [sdf(p) < WALL_CLEARANCE] (a vessel's
-centre within WALL_CLEARANCE m of land; weight 1000 per step, like a vessel collision), looked up in
-a 0.1 m mask of the distance field (``CanalMap.clearance_mask``).
+  biased-no-learned (ABLATION): Biased-IA-MPPI without the learned ancillary.
+``describe()`` reads these settings from the planner that runs and the scenario's objects.
+Cost: ``ia_mppi`` plus the static-obstacle term obstacle(p) = [sdf(p) < WALL_CLEARANCE] (a vessel's
+centre within WALL_CLEARANCE m of land; weight ``CostWeights.obstacle`` = 1000 per step).
 
-Episodes end when every vessel has arrived, at a collision, or at NUM_STEPS (the time limit);
-they are simulated in chunks of CHUNK steps and stop after the chunk in which that happens.
+Episodes end when every vessel has arrived, at a collision, or at ``num_steps`` = NUM_STEPS (1200
+steps, 120 s: the time limit); they are simulated in chunks of ``chunk`` = CHUNK steps and stop after
+the chunk in which that happens.
 
-Metrics per run (instants: SUBSTEPS per control period, poses interpolated linearly):
+Record: ``CanalRecord`` (with its ``CanalLayout`` and the names of its weight shares). Metrics per
+run (instants: SUBSTEPS per control period, poses interpolated linearly):
   vessel_collision: two hulls (LENGTH x WIDTH rectangles) overlap at some instant;
   wall_collision:   a hull intersects land (the map's polygons, shapely) at some instant;
   collision:        either (or the simulation diverged);
@@ -58,10 +60,10 @@ Metrics per run (instants: SUBSTEPS per control period, poses interpolated linea
   distance_travelled: path length of each vessel from its start to its first arrival, averaged over
                     the vessels [m] (NaN unless arrived);
   arrived_count, min_distance (centres), min_wall_clearance (centres, signed), fallbacks, steps;
+  branches: "start-goal" branch of every vessel;
   shares / own_shares: the planners' weight by source, over the joint samples / on their own
-                    vessel's part (``CanalRecord``), averaged over the steps and the four planners.
-
-What to expect: ``docs/canal.md`` (measured campaigns, the ablation of the learned ancillary).
+                    vessel's part, averaged over the steps and the four planners (None without).
+Measured campaigns and the ablation of the learned ancillary: ``docs/canal.md``.
 """
 
 from __future__ import annotations
@@ -76,15 +78,17 @@ import jax.numpy as jnp
 import numpy as np
 import shapely
 
-from biased_mppi.ancillary import vessels
 from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import CanalMap, load_canal, local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.sampling import describe_sampling, sampling_preset
-from biased_mppi.scenarios.vessel_base import (finite_prefix, hull_corners, interpolate_poses, min_pair_distance,
-                                               path_length, poses, time_chunk, vessel_hits)
+from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
+                                        weighting_name)
+from biased_mppi.scenarios.sampling import sampling_preset
+from biased_mppi.scenarios.vessel_base import (ancillary_recipe, finite_prefix, hull_corners, interpolate_poses,
+                                               min_pair_distance, path_length, poses, sampling_stages, time_chunk,
+                                               vessel_hits)
 
 __all__ = ["CanalScenario", "ABLATION", "CanalLayout", "CanalRecord", "wall_hits",
            "give_way_violations", "NUM_AGENTS", "BRANCHES", "SLOTS", "ARRIVAL_RADIUS", "LOOKAHEAD",
@@ -140,7 +144,7 @@ class _ChunkOutputs(NamedTuple):
 
 
 class CanalRecord(NamedTuple):
-    """One closed-loop run of N steps, A vessels, horizon T.
+    """One closed-loop run of N steps, A vessels, horizon T, of one seed's ``layout``.
 
     states: [N + 1, A*6].  controls: [N, A*4].  local_goals: [N, A, 2] the true local goals.
     planned_states: [N, A, T + 1, A*6] or None.  predicted: [N, A, T + 1, 2] each vessel's learned
@@ -150,6 +154,8 @@ class CanalRecord(NamedTuple):
     the source of its joint samples (``source_names``).  own_shares: [N, A, P'] each planner's weight
     on its own vessel's part by source (``agent_source_names``: ancillary j alone or recombined,
     'plan', 'gaussian'; two-stage only, else None).  eta: [N, A].  fallback: [N, A] bool.
+    layout: the seed's ``CanalLayout``.  source_names: [P] the names of ``shares``' last axis.
+    own_source_names: [P'] those of ``own_shares`` (() without them).
     """
 
     states: np.ndarray
@@ -162,6 +168,9 @@ class CanalRecord(NamedTuple):
     own_shares: np.ndarray | None
     eta: np.ndarray
     fallback: np.ndarray
+    layout: CanalLayout
+    source_names: tuple[str, ...]
+    own_source_names: tuple[str, ...]
 
 
 # ---------------------------------------------------------------------- geometry of the metrics
@@ -207,7 +216,7 @@ def give_way_violations(states: np.ndarray, priority: np.ndarray, ahead: float =
 # ---------------------------------------------------------------------- the scenario
 @dataclasses.dataclass(frozen=True)
 class CanalScenario:
-    """The canal experiment as a campaign scenario."""
+    """The canal experiment as a campaign scenario (``experiments.contract.Scenario``)."""
 
     num_steps: int = NUM_STEPS
     horizon: int = 100
@@ -223,10 +232,26 @@ class CanalScenario:
     map_name: str = "herengracht_standin"
     name: str = "canal"
     methods: tuple[str, ...] = ("biased", "classic", ABLATION)
+    _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # built once (an unknown preset, cost variant or stages fail here, before anything compiles); the
+        # controllers, the closed loop and describe() use these very objects
+        if self.stages not in ia_mppi.SAMPLING:
+            raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
+        object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
 
     @property
     def canal(self) -> CanalMap:
         return load_canal(self.map_name)
+
+    def sampler_and_filter(self):
+        """The (sampler, plan_filter or None) every method's controllers get (``sampling_preset``)."""
+        return self._setup[0]
+
+    def cost_settings(self) -> tuple[ia_mppi.CostWeights, ia_mppi.RuleGeometry]:
+        """The (weights, geometry) every method plans with (``ia_mppi.cost_variant(costs)``)."""
+        return self._setup[1]
 
     @property
     def model(self) -> roboat.RoboatParams:
@@ -289,19 +314,23 @@ class CanalScenario:
     def uses_predictor(self, method: str) -> bool:
         return method == "biased" and self.learned
 
-    @functools.cache
-    def ancillary(self, method: str) -> tuple:
-        """Biased-IA-MPPI's ancillary controllers (none for IA-MPPI): the crossing's four, plus the
-        learned one (tracking the predictor's trajectory) unless ``learned=False``; per-vessel for the
-        two-stage sampler, joint (every vessel on one controller) for one joint stage."""
+    def check(self, method: str, num_samples: int | None) -> None:
+        """ValueError (one line) unless (method, K) can run; builds nothing."""
+        check_method(self.name, method, self.methods)
+        check_samples(self.name, method, num_samples, len(self._ancillary_recipe(method)))
+
+    def _ancillary_recipe(self, method: str) -> tuple:
         if method not in ("biased", ABLATION):
             return ()
-        learned = self.uses_predictor(method)
-        if self.stages == "two-stage":
-            extra = (vessels.agent_track_prediction(),) if learned else ()
-            return vessels.agent_ancillaries() + extra
-        extra = (vessels.track_prediction(NUM_AGENTS),) if learned else ()
-        return vessels.vessel_ancillaries(NUM_AGENTS) + extra
+        return ancillary_recipe(self.stages, NUM_AGENTS, learned=self.uses_predictor(method))
+
+    @functools.cache
+    def ancillary(self, method: str) -> tuple:
+        """Biased-IA-MPPI's ancillary controllers (none for IA-MPPI), built once: the crossing's four,
+        plus the learned one (tracking the predictor's trajectory) unless ``learned=False`` or the
+        ablation; per-vessel for the two-stage sampler, joint for one joint stage
+        (``vessel_base.ancillary_recipe``)."""
+        return tuple(make() for make in self._ancillary_recipe(method))
 
     def free(self):
         """The goal step-back's test: p [2] -> True at least WALL_CLEARANCE m from land."""
@@ -323,27 +352,37 @@ class CanalScenario:
         return cost
 
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
-        if method not in self.methods:
-            raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
-        sampler, plan_filter = sampling_preset(self.sampling)
+        """A fresh planner of ``method`` (``overrides``: more ``MPPIConfig`` settings)."""
+        check_method(self.name, method, self.methods)
+        sampler, plan_filter = self.sampler_and_filter()
         overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
-        weights, geometry = ia_mppi.cost_variant(self.costs)
+        weights, geometry = self.cost_settings()
         return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
                                        weights=weights, geometry=geometry, obstacle=self.obstacle(),
                                        model=self.model, sampling=self.stages, **overrides)
 
+    @functools.lru_cache(maxsize=8)
+    def _controller(self, method: str, num_samples: int) -> Controller:
+        """The planner that runs (and that ``describe`` reads), built once per (method, K)."""
+        self.check(method, num_samples)
+        return self.controller(method, num_samples)
+
     def describe(self, method: str, num_samples: int | None) -> dict:
+        """The settings (method, K) runs with, read from its planner and the scenario's objects."""
+        ctrl = self._controller(method, num_samples)
+        cfg = ctrl.config
+        weights, geometry = self.cost_settings()
         return {
-            "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, "horizon": self.horizon,
-            "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)), "temperature0": self.temperature,
-            "eta": [self.eta_min, self.eta_max], "weighting": "biased", "sampling": self.stages,
-            "noise": describe_sampling(self.sampling),
-            "ancillary": [a.name for a in self.ancillary(method)], "lookahead": self.lookahead,
+            "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, "horizon": cfg.horizon,
+            "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg, roboat.INPUT_DIM), "temperature0": cfg.temperature,
+            "eta": eta_band(cfg), "weighting": weighting_name(cfg), "sampling": sampling_stages(ctrl),
+            "noise": {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)},
+            "ancillary": ancillary_names(ctrl), "lookahead": self.lookahead,
             "slots": SLOTS, "lateral": LATERAL, "wall_clearance": WALL_CLEARANCE, "arrival_radius": ARRIVAL_RADIUS,
-            "costs": self.costs, "weights": ia_mppi.cost_variant(self.costs)[0]._asdict(),
-            "geometry": ia_mppi.cost_variant(self.costs)[1]._asdict(), "goal_step_back": "to the first free point",
-            "coriolis": False, "hull": [roboat.LENGTH, roboat.WIDTH],
+            "costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict(),
+            "goal_step_back": "to the first free point", "coriolis": self.model.coriolis,
+            "hull": [roboat.LENGTH, roboat.WIDTH],
             **({"predictor": _predictor_digest()} if self.uses_predictor(method) else {}),
         }
 
@@ -355,7 +394,7 @@ class CanalScenario:
         dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
         horizon = self.horizon
         lookahead = self.lookahead
-        geometry = ia_mppi.cost_variant(self.costs)[1]
+        geometry = self.cost_settings()[1]
         free = self.free()
         if self.uses_predictor(method):
             from biased_mppi.predictors import trajectory
@@ -411,8 +450,10 @@ class CanalScenario:
         return (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype), history)
 
     def episode_fn(self, method: str, num_samples: int, record_plans: bool = False):
-        """(controller, ``seed -> (CanalRecord, CanalLayout)``); compiles once, reused for every seed."""
-        ctrl = self.controller(method, num_samples)
+        """(controller, ``run(seed) -> CanalRecord``); compiles once, reused for every seed
+        (``record_plans``: keep every planner's plan and the learned predictions in the record)."""
+        ctrl = self._controller(method, num_samples)
+        own_names = tuple(getattr(ctrl, "agent_source_names", ()))
         chunk = self.chunk_fn(ctrl, method, record_plans)
 
         def run(seed: int):
@@ -425,8 +466,8 @@ class CanalScenario:
 
             states, out = run_in_chunks(chunk, carry, layout.start, self.num_steps, self.chunk, finished,
                                         jnp.asarray(layout.paths))
-            record = CanalRecord(**{**out._asdict(), "states": states})
-            return record, layout
+            return CanalRecord(**{**out._asdict(), "states": states}, layout=layout,
+                               source_names=tuple(ctrl.source_names), own_source_names=own_names)
 
         return ctrl, run
 
@@ -437,21 +478,6 @@ class CanalScenario:
         fn = dataclasses.replace(self, chunk=steps).chunk_fn(ctrl, method)
         layout = self.layout(0)
         return time_chunk(fn, (self.initial_carry(ctrl, method, 0, layout), jnp.asarray(layout.paths)), steps)
-
-    def make_runner(self, method: str, num_samples: int | None):
-        ctrl, run = self.episode_fn(method, num_samples)
-
-        def mean_shares(shares, names):  # over steps and planners
-            return None if shares is None else dict(zip(names, np.asarray(shares, np.float64).mean(axis=(0, 1)).tolist()))
-
-        def runner(seed: int) -> dict:
-            record, layout = run(seed)
-            return {**self.metrics(record.states, layout.goals, int(record.fallback.sum())),
-                    "branches": ["-".join(b) for b in layout.branches],
-                    "shares": mean_shares(record.shares, ctrl.source_names),
-                    "own_shares": mean_shares(record.own_shares, getattr(ctrl, "agent_source_names", ()))}
-
-        return runner
 
     # ------------------------------------------------------------------ metrics
     def _finished(self, recent: np.ndarray, states: np.ndarray, goals: np.ndarray) -> bool:
@@ -465,10 +491,12 @@ class CanalScenario:
         fine = interpolate_poses(poses(recent), SUBSTEPS)
         return bool(vessel_hits(fine).any() or wall_hits(self.canal, fine).any())
 
-    def metrics(self, states: np.ndarray, goals: np.ndarray, fallbacks: int = 0) -> dict:
-        """The run's metrics (module docstring) from joint states [N + 1, A*6] and goals [A, 2]."""
-        states = np.asarray(states, np.float64)
-        goals = np.asarray(goals, np.float64)
+    def metrics(self, record: CanalRecord) -> dict:
+        """The run's metrics (module docstring) from its joint states [N + 1, A*6], its layout's goals
+        [A, 2] and branches, its fallbacks and its weight shares."""
+        states = np.asarray(record.states, np.float64)
+        goals = np.asarray(record.layout.goals, np.float64)
+        fallbacks = int(np.asarray(record.fallback).sum())
         n = len(states) - 1
         pose = poses(states)
         finite, keep = finite_prefix(pose)
@@ -505,6 +533,9 @@ class CanalScenario:
             "min_wall_clearance": float(np.asarray(self.canal.distance_field(centres)).min()),
             "fallbacks": int(fallbacks),
             "steps": int(n),
+            "branches": ["-".join(b) for b in record.layout.branches],
+            "shares": _mean_shares(record.shares, record.source_names),
+            "own_shares": _mean_shares(record.own_shares, record.own_source_names),
         }
 
     @staticmethod
@@ -524,6 +555,14 @@ class CanalScenario:
         return bool(np.asarray(head_on).any()), bool(give_way.any())
 
 
+def _mean_shares(shares, names) -> dict | None:
+    """{source name: its weight share averaged over the steps and planners} of shares [N, A, P]; None
+    stays None."""
+    if shares is None:
+        return None
+    return dict(zip(names, np.asarray(shares, np.float64).mean(axis=(0, 1)).tolist()))
+
+
 def own_predictions(predicted):
     """[A, ...]: each planner's entry for its own vessel, from per-planner ones [A, A, ...] (e.g. the
     predictions [A, A, T + 1, 2]; None stays None)."""
@@ -537,11 +576,9 @@ def own_predictions(predicted):
 def _predictor_digest() -> str:
     """The first 12 hex digits of the SHA-256 of the shipped predictor weights (rows made with other
     weights say so)."""
-    import hashlib
-
     from biased_mppi.predictors import trajectory
 
-    return hashlib.sha256(trajectory._read_bytes(None, ".npz")).hexdigest()[:12]
+    return trajectory.weights_digest()
 
 
 def _pad(path: np.ndarray, points: int) -> np.ndarray:

@@ -1,46 +1,48 @@
 """The crossing experiment of the paper (Sec. V-A, Table I): two vessels must cross each other's paths.
 
 Setup: two identical quarter-scale Roboats (``models.roboat``, exact model for planner and plant,
-10 Hz) start at rest on perpendicular straight paths that intersect at the origin:
-  vessel 0 (give-way): from (-D, 0) heading +x (psi = 0) to its goal (D, 0);
-  vessel 1 (stand-on): from (0, -D) heading +y (psi = pi/2) to its goal (0, D);   D = 8.5 m.
-Vessel 1 comes from vessel 0's starboard (right) side, so it has the right of way and vessel 0 must
-give way. Each vessel has a global path, the straight line from its (jittered) start to its goal
-(~17 m: the paper's vessels travel 17-22 m), and follows its true local goal LOOKAHEAD m ahead of
-its nearest path point (``maps.local_goal``, re-computed every control period, as the paper's Fig. 4
-and our canal). With the canal's 20 m lookahead and a 17 m path the local goal is the path's end
-from the start; a shorter lookahead throttles the 10 s horizon (in the canal 8 m held the vessels to
-~0.9 m/s), so we keep the canal's. Each seed jitters both starts (what the paper leaves free):
-along the path U(START_ALONG) m, across it U(START_LATERAL) m, heading U(START_HEADING) rad;
-and it seeds both planners' sampling noise. Identical seeds give identical starts for both methods.
+10 Hz, DT = 0.1 s; joint state [A*6] vessel-major [x, y, psi, u, v, r] in m, rad, m/s, rad/s; joint
+input [A*4] thrusts in N) start at rest on perpendicular straight paths that intersect at the origin:
+  vessel 0 (GIVE_WAY): from (-D, 0) heading +x (psi = 0) to its goal (D, 0);
+  vessel 1 (STAND_ON): from (0, -D) heading +y (psi = pi/2) to its goal (0, D);   D = 8.5 m.
+Vessel 1 comes from vessel 0's starboard (right) side, so it has the right of way. Each vessel's
+global path is the straight line from its (jittered) start to its goal (``paths``); it follows the
+local goal ``lookahead`` = LOOKAHEAD = 20 m ahead of its nearest path point (``maps.local_goal``),
+re-computed every control period.
 
-Planners (``scenarios.ia_mppi``; every vessel plans for both and applies its own first input; the
-other vessel's goal estimated at constant velocity, clipped at 10 m). Shared by the two methods:
-the sampling stages (``stages``: IA-MPPI's two stages by default, ``core.multiagent``; or one joint
-stage), the noise (``sampling``: a knot every 10 steps by default, ``scenarios.sampling``) and the
-costs (``costs``: our weights and ranges by default, or the authors'):
-  biased:  Biased-IA-MPPI: T_H = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
-           eta in [5, 10], the paper's weighting (no importance term), plus the four ancillary
-           controllers Go-Slow, Go-Fast, Braking, Go-to-Goal (``ancillary.vessels``): with two stages,
-           each vessel's own version joins its pool and one joint sample per controller has every
-           vessel on it; with one joint stage, that joint sample only.
+Seeds: ``start(seed)`` jitters both starts (``np.random.default_rng([seed, 0])``): along the path
+U(START_ALONG) m, across it U(START_LATERAL) m, heading U(START_HEADING) rad, the same for every
+method; planner a's initial state (its sampling noise) comes from ``jax.random.key(seed)`` fold_in
+1 + a.
+
+Planners (``scenarios.ia_mppi``): every vessel plans for both and applies its own first input; the
+other vessel's goal is estimated at constant velocity, clipped at ``RuleGeometry.goal_clip``. Both
+methods share the sampling stages (``stages``: "two-stage", IA-MPPI's, ``core.multiagent``, or
+"joint"), the noise (``sampling``: a preset of ``scenarios.sampling``, default "knots10") and the
+costs (``costs``: a variant of ``ia_mppi.COST_VARIANTS``, default "ours"), built once per scenario:
+  biased:  Biased-IA-MPPI: T = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
+           eta in [5, 10], the paper's weighting, plus the four ancillary controllers Go-Slow,
+           Go-Fast, Braking, Go-to-Goal (``vessel_base.ancillary_recipe``): per vessel with two stages
+           (each vessel's own version joins its pool, and one joint sample per controller has every
+           vessel on it), one joint sample per controller with one joint stage.
   classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
-Episodes last until both vessels have arrived, a collision, or NUM_STEPS (300 steps = 30 s);
-they are simulated in chunks of 50 steps and stop after the chunk in which that happens.
+``describe()`` reads these settings from the planner that runs and the scenario's cost objects.
+Episodes last until both vessels have arrived, a collision, or ``num_steps`` = NUM_STEPS (300 steps,
+30 s); they are simulated in chunks of ``chunk`` = 50 steps and stop after the chunk in which that
+happens.
 
-Metrics per run:
+Record: ``CrossingRecord``. Metrics per run:
   collision:      the hulls (rectangles LENGTH x WIDTH = 0.90 m x 0.45 m centred on each vessel's
                   position and aligned with its heading) overlap at some instant, checked on
-                  SUBSTEPS = 10 instants per control period (poses interpolated linearly);
+                  SUBSTEPS = 10 instants per control period (poses interpolated linearly), or the
+                  simulation diverged;
   min_distance:   the smallest centre distance [m];
   give_way_violation: the give-way vessel crosses the stand-on vessel's path (its straight line from
                   start to goal) ahead of it: at the crossing instant the stand-on vessel has not yet
-                  reached the crossing point and is less than AHEAD = 6 m before it along its path
-                  (the planners' own give-way term, ``RuleGeometry.give_way_ahead``);
+                  reached the crossing point and is less than AHEAD = 6 m before it along its path;
   head_on_violation: at some step the vessels meet head-on with the other on a vessel's starboard
                   side (``ia_mppi.head_on_flags``: within 4 m, opposite headings within 45 deg, both
-                  moving): the wrong side (the rule: keep right, pass port to port). Never arises in
-                  this geometry; kept so that the metric means the same in every scenario;
+                  moving);
   rule_violation: either of the two;
   arrived:        both came within ARRIVAL_RADIUS = 0.5 m of their goals (first passage);
   success:        arrived and no collision;
@@ -50,6 +52,7 @@ Metrics per run:
   stand_on_first: the stand-on vessel crossed the give-way vessel's path first;
   fallbacks:      planner steps whose costs were all infinite (both planners summed); steps: the
                   episode's length.
+Why these settings, and what they measured: ``docs/vessels.md``.
 """
 
 from __future__ import annotations
@@ -63,15 +66,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biased_mppi.ancillary import vessels
 from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.sampling import describe_sampling, sampling_preset
-from biased_mppi.scenarios.vessel_base import (finite_prefix, hulls_overlap, interpolate_poses, path_length, poses,
-                                               time_chunk)
+from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
+                                        weighting_name)
+from biased_mppi.scenarios.sampling import sampling_preset
+from biased_mppi.scenarios.vessel_base import (ancillary_recipe, finite_prefix, hulls_overlap, interpolate_poses,
+                                               path_length, poses, sampling_stages, time_chunk)
 
 __all__ = ["CrossingScenario", "CrossingRecord", "crossing_events",
            "GOALS", "NOMINAL_STARTS", "GIVE_WAY", "STAND_ON", "ARRIVAL_RADIUS", "AHEAD", "SUBSTEPS",
@@ -157,7 +161,7 @@ def crossing_events(positions: np.ndarray, crosser: int, owner: int, track_start
 # ---------------------------------------------------------------------- the scenario
 @dataclasses.dataclass(frozen=True)
 class CrossingScenario:
-    """The crossing experiment as a campaign scenario."""
+    """The crossing experiment as a campaign scenario (``experiments.contract.Scenario``)."""
 
     num_steps: int = NUM_STEPS
     horizon: int = 100
@@ -172,47 +176,78 @@ class CrossingScenario:
     stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), both methods
     name: str = "crossing"
     methods: tuple[str, ...] = ("biased", "classic")
+    _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # built once (an unknown preset, cost variant or stages fail here, before anything compiles); the
+        # controllers, the closed loop and describe() use these very objects
+        if self.stages not in ia_mppi.SAMPLING:
+            raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
+        object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
 
     @property
     def model(self) -> roboat.RoboatParams:
         """The vessel model of the planners and of the simulated plant."""
         return roboat.NOMINAL if self.coriolis else roboat.WITHOUT_CORIOLIS
 
+    def sampler_and_filter(self):
+        """The (sampler, plan_filter or None) both methods' controllers get (``sampling_preset``)."""
+        return self._setup[0]
+
+    def cost_settings(self) -> tuple[ia_mppi.CostWeights, ia_mppi.RuleGeometry]:
+        """The (weights, geometry) both methods plan with (``ia_mppi.cost_variant(costs)``)."""
+        return self._setup[1]
+
     # ------------------------------------------------------------------ recipes
     def uses_samples(self, method: str) -> bool:
         return method in self.methods
 
+    def check(self, method: str, num_samples: int | None) -> None:
+        """ValueError (one line) unless (method, K) can run; builds nothing."""
+        check_method(self.name, method, self.methods)
+        check_samples(self.name, method, num_samples, len(self._ancillary_recipe(method)))
+
+    def _ancillary_recipe(self, method: str) -> tuple:
+        return ancillary_recipe(self.stages, NUM_AGENTS) if method == "biased" else ()
+
     @functools.cache
-    def ancillary(self):
-        """The four ancillary controllers: joint proposals (every vessel on one controller) for the joint
-        stage, per-vessel ones for the two-stage sampler."""
-        if self.stages == "two-stage":
-            return vessels.agent_ancillaries()
-        return vessels.vessel_ancillaries(NUM_AGENTS)
+    def ancillary(self, method: str) -> tuple:
+        """The method's ancillary controllers, built once: the four of ``vessel_base.ancillary_recipe``
+        for biased (per vessel for the two-stage sampler, joint for one joint stage), none for classic."""
+        return tuple(make() for make in self._ancillary_recipe(method))
 
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
-        if method not in self.methods:
-            raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
-        anc = self.ancillary() if method == "biased" else ()
-        sampler, plan_filter = sampling_preset(self.sampling)
+        """A fresh planner of ``method`` (``overrides``: more ``MPPIConfig`` settings)."""
+        check_method(self.name, method, self.methods)
+        sampler, plan_filter = self.sampler_and_filter()
         overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
-        weights, geometry = ia_mppi.cost_variant(self.costs)
-        return ia_mppi.make_controller(NUM_AGENTS, num_samples, anc, horizon=self.horizon,
+        weights, geometry = self.cost_settings()
+        return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
                                        eta=(self.eta_min, self.eta_max), temperature=self.temperature,
                                        weights=weights, geometry=geometry, model=self.model,
                                        sampling=self.stages, **overrides)
 
+    @functools.lru_cache(maxsize=8)
+    def _controller(self, method: str, num_samples: int) -> Controller:
+        """The planner that runs (and that ``describe`` reads), built once per (method, K)."""
+        self.check(method, num_samples)
+        return self.controller(method, num_samples)
+
     def describe(self, method: str, num_samples: int | None) -> dict:
+        """The settings (method, K) runs with, read from its planner and the scenario's cost objects."""
+        ctrl = self._controller(method, num_samples)
+        cfg = ctrl.config
+        weights, geometry = self.cost_settings()
         return {
             "num_steps": self.num_steps, "dt": roboat.DT, "starts": NOMINAL_STARTS.tolist(), "goals": GOALS.tolist(),
             "jitter": {"along": START_ALONG, "lateral": START_LATERAL, "heading": START_HEADING},
-            "horizon": self.horizon, "K": num_samples, "noise_cov": list(ia_mppi.noise_cov(1)),
-            "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
-            "sampling": self.stages, "noise": describe_sampling(self.sampling),
-            "ancillary": [a.name for a in self.ancillary()] if method == "biased" else [],
-            "costs": self.costs, "weights": ia_mppi.cost_variant(self.costs)[0]._asdict(),
-            "geometry": ia_mppi.cost_variant(self.costs)[1]._asdict(),
-            "coriolis": self.coriolis, "arrival_radius": ARRIVAL_RADIUS, "hull": [roboat.LENGTH, roboat.WIDTH],
+            "horizon": cfg.horizon, "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg, roboat.INPUT_DIM),
+            "temperature0": cfg.temperature, "eta": eta_band(cfg), "weighting": weighting_name(cfg),
+            "sampling": sampling_stages(ctrl),
+            "noise": {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)},
+            "ancillary": ancillary_names(ctrl),
+            "costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict(),
+            "coriolis": self.model.coriolis, "arrival_radius": ARRIVAL_RADIUS, "hull": [roboat.LENGTH, roboat.WIDTH],
             "global_paths": "straight, start to goal", "lookahead": self.lookahead,
         }
 
@@ -246,7 +281,7 @@ class CrossingScenario:
         """A jitted ``(carry, paths [A, P, 2]) -> (carry, outputs)`` running ``chunk`` closed-loop steps;
         carry = (controller states [A], joint state [A*6], held right-of-way flags [A, A])."""
         dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
-        geometry = ia_mppi.cost_variant(self.costs)[1]
+        geometry = self.cost_settings()[1]
         lookahead = self.lookahead
 
         def body(carry, _, paths):
@@ -267,8 +302,9 @@ class CrossingScenario:
         return jax.jit(run)
 
     def episode_fn(self, method: str, num_samples: int, record_plans: bool = False):
-        """(controller, ``seed -> CrossingRecord``); compiles once, reused for every seed."""
-        ctrl = self.controller(method, num_samples)
+        """(controller, ``run(seed) -> CrossingRecord``); compiles once, reused for every seed
+        (``record_plans``: keep every planner's plan in the record)."""
+        ctrl = self._controller(method, num_samples)
         chunk = self.chunk_fn(ctrl, record_plans)
 
         def run(seed: int) -> CrossingRecord:
@@ -293,15 +329,6 @@ class CrossingScenario:
         carry = (cstates, x, jnp.zeros((NUM_AGENTS, NUM_AGENTS), x.dtype))
         return time_chunk(fn, (carry, jnp.asarray(self.paths(self.start(0)))), steps)
 
-    def make_runner(self, method: str, num_samples: int | None):
-        _, run = self.episode_fn(method, num_samples)
-
-        def runner(seed: int) -> dict:
-            rec = run(seed)
-            return self.metrics(rec.states, int(rec.fallback.sum()))
-
-        return runner
-
     # ------------------------------------------------------------------ metrics
     def _finished(self, states: np.ndarray) -> bool:
         pose = poses(states)
@@ -312,9 +339,10 @@ class CrossingScenario:
             return True
         return bool(hulls_overlap(pose[:, 0], pose[:, 1]).any())
 
-    def metrics(self, states: np.ndarray, fallbacks: int = 0) -> dict:
-        """The run's metrics (module docstring) from joint states [N + 1, A*6]."""
-        states = np.asarray(states, np.float64)
+    def metrics(self, record: CrossingRecord) -> dict:
+        """The run's metrics (module docstring) from its joint states [N + 1, A*6] and fallbacks."""
+        states = np.asarray(record.states, np.float64)
+        fallbacks = int(np.asarray(record.fallback).sum())
         n = len(states) - 1
         pose = poses(states)
         finite, keep = finite_prefix(pose)

@@ -26,14 +26,10 @@ body velocity (u, v), yaw rate r, goal g from ``PlannerParams.goals``, d = ||p -
   backward   relu(-u)
   velocity   u^2 + v^2
   yaw_rate   r^2
-  speed      (u - v_ref)^2,  v_ref = V_CRUISE min(1, d / SLOW_RADIUS)   [S: the re-implementation
-             penalises (||(u, v)|| - v_ref)^2 with a constant v_ref = 0.3 m/s (a lab setup); with
-             the total speed, sway made up for missing surge and the planned vessels crabbed
-             sideways at ~1 m/s; a constant v_ref makes them circle their goals; 1.8 m/s suits the
-             quarter-scale boat's 2 m/s top speed]
-  sway       v^2  [S: added, with the change above: a vessel moves ahead, not sideways]
-  heading    2 (1 - cos(bearing(g - p) - psi)) if d > 0.5 m (= wrap(.)^2 to second order, bounded,
-             no atan2 in the rollout)
+  speed      (u - v_ref)^2,  v_ref = V_CRUISE min(1, d / SLOW_RADIUS)  (V_CRUISE = 1.8 m/s, 3 m)
+  sway       v^2
+  heading    2 (1 - cos(bearing(g - p) - psi)) if d > heading_deadband (= wrap(.)^2 to second order,
+             bounded, no atan2 in the rollout)
 Between vessels (p_ij = p_j - p_i, all with the geometry in ``RuleGeometry``):
   collision  [||p_ij|| < collision_radius], each unordered pair
   head_on    ordered pairs (i, j): j within head_on_range in i's right-side cone (within cone of
@@ -44,38 +40,26 @@ Between vessels (p_ij = p_j - p_i, all with the geometry in ``RuleGeometry``):
              course at the plan's start (PlannerParams.course), centred on j's predicted position:
              i is ahead (0 < along < give_way_ahead) and on the other side of j's path than it was
              at the plan's start (lateral sign flipped). Waiting on its own side, or passing
-             behind j, costs nothing. [S: the re-implementation charges "crossing ahead of j's
-             constant-velocity path"; a plain box ahead of j, tried first, let the give-way vessel
-             escape the box forwards, along j's course, and the two then sailed side by side]
+             behind j, costs nothing.
   stand_on   wrap(psi_j - course_j)^2 for every j with the right of way over someone: the stand-on
              vessel keeps its course
   obstacle   sum_i obstacle(p_i) for a user hook ``obstacle(p [2]) -> cost`` (None: open water)
-Weights (``CostWeights``): the per-vessel ones are the authors' PyTorch re-implementation's
-[C] (2, 1, 0.05, 0.01, 5, 1), plus sway 2 [S]. The interaction weights are re-tuned [S] for our 17 m crossing: the
-re-implementation's 100 (collision) and 20 (rules) per step are smaller than what two seconds of
-delay cost in the goal term summed over a 100-step horizon (~2 x 1.8 m/s x 2.5 s x 80 steps ~ 700),
-so the rules would be ignored; here collision 1000, head-on and give-way 100 per step, stand-on 5.
-
-Ranges [S]: the re-implementation's 2 m (head-on) and 5 m (right of way) were set for a lab arena at
-v_ref = 0.3 m/s, 17 s of warning; at our 1.8 m/s, 5 m leave under 3 s, too late for the planners
-to settle who goes first. Here 4 m and 10 m (RuleGeometry).
+Weights and ranges by name (``COST_VARIANTS``): "ours" (the defaults of ``CostWeights`` and
+``RuleGeometry``) and "authors" (the PyTorch re-implementation's).
 
 Right of way (``right_of_way``, at the plan's start, from the observed joint state): j has priority
 over i if ||p_ij|| < row_range, j is in front-right of i (in i's body frame x > 0, y < 0), they
 cross roughly perpendicular (j heads within cone of i's port side: |wrap(psi_j - psi_i - pi/2)| <
 cone) and j moves (> moving_speed). Closed loops hold the flag (``hold_right_of_way``) until j has
-crossed i's course line. [S] The notes also require i to move; we drop that: otherwise
-the rule switches off as soon as the give-way vessel has stopped to give way, and it sets off again.
+crossed i's course line.
 
 Goal estimation (``estimate_goals``): the ego vessel uses its true local goal; any other j is
 expected at g_j = p_j + v_j T DT (world velocity, constant over the horizon), clipped to within
-``RuleGeometry.goal_clip`` = 10 m of p_j [S; the authors clip at 3 m, the ``authors`` cost variant].
-Measured (crossing, K = 500, knots every 10 steps, 4 seeds per method): with 3 m both methods broke
-the give-way rule in 2-3 of 4 runs and arrived in 20-29 s; with 10 m none did, in 15-17 s. A 3 m
-clip makes a planner expect the other vessel to stop 3 m ahead, well short of the intersection it
-is heading for. A vessel at rest is expected to stay where it is. With a map (``free``), an
-estimate inside land (or too close to it) is stepped back along the line from p_j to the first
-free point (``step_back``), as the IA-MPPI paper does.
+``RuleGeometry.goal_clip`` of p_j. A vessel at rest is expected to stay where it is. With a map
+(``free``), an estimate inside land (or too close to it) is stepped back along the line from p_j to
+the first free point (``step_back``), as the IA-MPPI paper does.
+
+Why these terms, weights and ranges, and what they measured: ``docs/vessels.md``.
 """
 
 from __future__ import annotations
@@ -407,9 +391,8 @@ def hold_right_of_way(held, x, geometry: RuleGeometry = RuleGeometry()):
     """[A, A]: the right of way, kept once established. ``held`` [A, A] is the previous step's
     (zeros at the start). A held flag (i gives way to j) stays until j is no longer on i's starboard
     side (it has crossed i's course line) or is out of range; ``right_of_way`` can set it anew.
-    [S] Without it the flag dropped as soon as the waiting give-way vessel had the stand-on vessel
-    abeam (no longer in its front-right quadrant), and the give-way vessel then set off across its
-    bow. Each vessel can keep this from its own observations: still communication-free."""
+    Each vessel can keep this from its own observations: still communication-free (why it is held:
+    ``docs/vessels.md``)."""
     s = jnp.asarray(x).reshape(-1, roboat.STATE_DIM)
     c, sn = jnp.cos(s[:, 2]), jnp.sin(s[:, 2])
     dx = s[None, :, 0] - s[:, None, 0]
@@ -461,10 +444,10 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
     return applied, cstates, infos, params
 
 
-# The cost settings a scenario can run with, by name, the same for both methods [S]: ``ours`` (the
-# module docstring's re-tuned weights and ranges) and ``authors`` (the PyTorch re-implementation's:
-# collision 100 within 1.0 m, head-on and right of way 20, stand-on 5, head-on range 2 m, right of
-# way 5 m, other vessels' goals clipped at 3 m).
+# The cost settings a scenario can run with, by name, the same for both methods: ``ours`` (our re-tuned
+# weights and ranges, the defaults) and ``authors`` (the PyTorch re-implementation's: collision 100
+# within 1.0 m, head-on and right of way 20, stand-on 5, head-on range 2 m, right of way 5 m, other
+# vessels' goals clipped at 3 m; docs/vessels.md).
 COST_VARIANTS = {
     "ours": (CostWeights(), RuleGeometry()),
     "authors": (CostWeights(collision=100.0, head_on=20.0, give_way=20.0, stand_on=5.0),

@@ -1,24 +1,28 @@
 """The rotary-pendulum experiment of the paper (Sec. IV): swing-up and arm tracking on a QUBE-Servo 2.
 
-Task: from hanging down (theta = 0, alpha = pi) swing the pendulum up and bring the arm to
-theta_r = 1 rad; running cost C_p = 100((theta - theta_r)^2 + wrap(alpha)^2) + theta_dot^2 + 2 alpha_dot^2;
-50 Hz, episodes of 250 steps (5 s).
+Task: from hanging down (X0: theta = 0, alpha = pi) swing the pendulum up and bring the arm to
+theta_r = THETA_REF = 1 rad. Running cost C_p = 100((theta - theta_r)^2 + wrap(alpha)^2) + theta_dot^2
++ 2 alpha_dot^2 (``models.qube.running_cost``); 50 Hz (DT = 0.02 s), episodes of ``num_steps`` = 250
+steps (5 s); inputs in volts, clipped to +-V_MAX = 10 V. States x = [theta, alpha, theta_dot,
+alpha_dot] (rad, rad/s).
 
-Model uncertainty (paper): every plant parameter is multiplied by (1 + gamma), gamma ~ N(0, 0.05) read
-as a standard deviation, drawn from the run's seed, so all methods face the same plant for one seed.
-The controllers keep the nominal model.
+Plant: every parameter of ``models.qube`` multiplied by (1 + gamma), gamma ~ N(0, PARAM_STD = 0.05)
+(``qube.perturbed``). The controllers keep the nominal model.
 
-Methods:
-  biased:    Biased-MPPI, T = 50, Sigma_s = 0.5, lambda_0 = 0.1, eta in [2, 5], ancillary samples
-             LQR, LQI and EBC (closed-loop policies in the rollout).
-  classic:   the same MPPI with Gaussian samples only: the paper's weighting (exp(-S/lambda)/eta)
-             and eta band, no ancillary samples (the paper's "MPPI" baseline).
-  switching: the paper's switching controller EBC -> LQR -> LQI (no sampling; K does not apply).
+Seeds: ``run(seed)`` uses ``jax.random.key(seed)``: fold_in 0 draws the plant (the same for every
+method), fold_in 1 the controller's initial state (its sampling noise).
 
-Metrics per run:
-  total_cost:   sum_{t=0}^{250} C_p(x_t) (the paper's, states x_0..x_250 of the plant);
-  total_effort: sum_{t=0}^{249} |u_t| (volts);
-  swung_up:     |wrap(alpha)| < 0.1 rad over the whole last second (50 steps);
+Methods (``describe()`` records what each ran with):
+  biased:    Biased-MPPI: T = 50, Sigma_s = 0.5, lambda_0 = 0.1, eta in [2, 5], the paper's weighting,
+             ancillary samples LQR, LQI and EBC (``ANCILLARY``; closed-loop policies in the rollout).
+  classic:   the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
+  switching: the paper's switching controller EBC -> LQR -> LQI (``SWITCHING``; no sampling, no K).
+
+Record: ``loop.Episode`` (states [N + 1, 4], controls [N, 1], fallback [N], ...; the switching run has
+no controller fields). Metrics per run:
+  total_cost:   sum_{t=0}^{N} C_p(x_t) over the plant states x_0..x_N (inf if the run diverged);
+  total_effort: sum_{t=0}^{N-1} |u_t| (volts);
+  swung_up:     |wrap(alpha)| < 0.1 rad over the whole last second (UPRIGHT_WINDOW = 50 steps);
   upright_time: seconds until |wrap(alpha)| < 0.2 rad for the rest of the episode (NaN unless that
                 rest is at least the last second);
   final_theta_error: |theta - theta_r| at the end;  fallbacks: steps whose costs were all infinite.
@@ -39,8 +43,10 @@ from biased_mppi.core import Controller, EtaBand, MPPIConfig
 from biased_mppi.loop import Episode, run_episode
 from biased_mppi.models import qube
 from biased_mppi.numerics import wrap_angle
+from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
+                                        weighting_name)
 
-__all__ = ["QubeScenario", "X0", "THETA_REF", "METRICS", "RATE_METRICS"]
+__all__ = ["QubeScenario", "X0", "THETA_REF", "METRICS", "RATE_METRICS", "ANCILLARY", "SWITCHING"]
 
 X0 = np.array([0.0, np.pi, 0.0, 0.0])
 THETA_REF = 1.0
@@ -48,6 +54,11 @@ METRICS = ("total_cost", "total_effort", "upright_time", "final_theta_error")
 RATE_METRICS = ("swung_up",)
 PARAM_STD = 0.05
 UPRIGHT_WINDOW = 50
+# Biased-MPPI's ancillary controllers (built once per scenario; the count is known without building)
+ANCILLARY = {"biased": (qube_ctrl.lqr, functools.partial(qube_ctrl.lqi, theta_ref=THETA_REF),
+                        qube_ctrl.energy_swing_up)}
+# the switching baseline's thresholds [rad, rad, rad/s] (``ancillary.qube.switching_mode``)
+SWITCHING = {"alpha_catch": 0.2, "alpha_track": 0.05, "alpha_dot_track": 0.1}
 
 
 def _cost(x, u, t, params):
@@ -56,7 +67,7 @@ def _cost(x, u, t, params):
 
 @dataclasses.dataclass(frozen=True)
 class QubeScenario:
-    """The pendulum experiment as a campaign scenario."""
+    """The pendulum experiment as a campaign scenario (``experiments.contract.Scenario``)."""
 
     num_steps: int = 250
     horizon: int = 50
@@ -71,32 +82,47 @@ class QubeScenario:
     def uses_samples(self, method: str) -> bool:
         return method in ("biased", "classic")
 
+    def check(self, method: str, num_samples: int | None) -> None:
+        """ValueError (one line) unless (method, K) can run; builds nothing. switching ignores K."""
+        check_method(self.name, method, self.methods)
+        if self.uses_samples(method):
+            check_samples(self.name, method, num_samples, len(ANCILLARY.get(method, ())))
+
     @functools.cache
-    def ancillary(self):
-        return (qube_ctrl.lqr(), qube_ctrl.lqi(theta_ref=THETA_REF), qube_ctrl.energy_swing_up())
+    def ancillary(self, method: str) -> tuple:
+        """The method's ancillary controllers (``ANCILLARY``), built once."""
+        return tuple(make() for make in ANCILLARY.get(method, ()))
 
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
+        """A fresh controller of a sampling method (``overrides``: more ``MPPIConfig`` settings)."""
+        if not self.uses_samples(method):
+            raise ValueError(f"{method!r} is not a sampling method of {self.name}")
         cfg = MPPIConfig(
             horizon=self.horizon, num_samples=num_samples, state_dim=4, control_dim=1,
             noise_cov=self.noise_cov, lower=-qube.V_MAX, upper=qube.V_MAX, temperature=self.temperature,
             temperature_rule=EtaBand(self.eta_min, self.eta_max), **overrides,
         )
-        model = _nominal_dynamics
-        if method == "biased":
-            return Controller(cfg, model, _cost, ancillary=self.ancillary())
-        if method == "classic":
-            return Controller(cfg, model, _cost)
-        raise ValueError(f"{method!r} is not a sampling method of {self.name}")
+        return Controller(cfg, _nominal_dynamics, _cost, ancillary=self.ancillary(method))
+
+    @functools.lru_cache(maxsize=8)
+    def _controller(self, method: str, num_samples: int) -> Controller:
+        """The controller that runs (and that ``describe`` reads), built once per (method, K)."""
+        self.check(method, num_samples)
+        return self.controller(method, num_samples)
 
     def describe(self, method: str, num_samples: int | None) -> dict:
+        """The settings (method, K) runs with, read from its controller (or the switching rule's)."""
         d = {"num_steps": self.num_steps, "dt": qube.DT, "theta_ref": THETA_REF, "param_std": PARAM_STD,
              "x0": X0.tolist(), "v_max": qube.V_MAX}
         if self.uses_samples(method):
-            d.update(horizon=self.horizon, K=num_samples, noise_cov=self.noise_cov, temperature0=self.temperature,
-                     eta=[self.eta_min, self.eta_max], weighting="biased",
-                     ancillary=[a.name for a in self.ancillary()] if method == "biased" else [])
+            ctrl = self._controller(method, num_samples)
+            cfg = ctrl.config
+            d.update(horizon=cfg.horizon, K=cfg.num_samples, noise_cov=noise_cov_of(cfg),
+                     temperature0=cfg.temperature, eta=eta_band(cfg), weighting=weighting_name(cfg),
+                     ancillary=ancillary_names(ctrl))
         else:
-            d.update(controller="switching EBC->LQR->LQI", alpha_catch=0.2, alpha_track=0.05, alpha_dot_track=0.1)
+            self.check(method, num_samples)
+            d.update(controller="switching EBC->LQR->LQI", **SWITCHING)
         return d
 
     # ------------------------------------------------------------------ episodes
@@ -104,22 +130,27 @@ class QubeScenario:
         """The perturbed plant of one seed (the same for every method)."""
         return qube.perturbed(jax.random.fold_in(jax.random.key(seed), 0), std=PARAM_STD)
 
-    def episode_fn(self, method: str, num_samples: int | None):
-        """A jitted ``seed_key -> (Episode-like arrays)`` for one method; compile once, call per seed."""
+    def episode_fn(self, method: str, num_samples: int | None, record_plans: bool = False):
+        """(controller or None, ``run(seed) -> Episode``) of one method, compiled once and reused for
+        every seed. The switching controller's Episode has no controller fields (None) and no
+        fallbacks; ``record_plans`` changes nothing here."""
+        del record_plans
+        self.check(method, num_samples)
         x0 = jnp.asarray(X0, jnp.float32)
         steps = self.num_steps
         if self.uses_samples(method):
-            ctrl = self.controller(method, num_samples)
+            ctrl = self._controller(method, num_samples)
 
-            def run(seed_key):
+            def episode(seed_key):
                 plant = qube.perturbed(jax.random.fold_in(seed_key, 0), std=PARAM_STD)
                 state = ctrl.init(jax.random.fold_in(seed_key, 1))
                 return run_episode(ctrl, state, x0, steps, plant=qube.dynamics, plant_params=plant)
 
-            return ctrl, jax.jit(run)
-        policy = qube_ctrl.switching(theta_ref=THETA_REF)
+            jitted = jax.jit(episode)
+            return ctrl, lambda seed: jitted(jax.random.key(seed))
+        policy = qube_ctrl.switching(theta_ref=THETA_REF, **SWITCHING)
 
-        def run_switching(seed_key):
+        def switching_episode(seed_key):
             plant = qube.perturbed(jax.random.fold_in(seed_key, 0), std=PARAM_STD)
 
             def body(carry, t):
@@ -130,27 +161,16 @@ class QubeScenario:
                 return (x_next, ps), (x_next, u)
 
             _, (xs, us) = jax.lax.scan(body, (x0, policy.init(x0, None)), jnp.arange(steps))
-            return jnp.concatenate([x0[None], xs]), us
+            return Episode(states=jnp.concatenate([x0[None], xs]), controls=us, controller_states=None, eta=None,
+                           temperature=None, fallback=jnp.zeros(steps, bool), shares=None, best_cost=None)
 
-        return None, jax.jit(run_switching)
+        jitted = jax.jit(switching_episode)
+        return None, lambda seed: jitted(jax.random.key(seed))
 
-    def make_runner(self, method: str, num_samples: int | None):
-        _, fn = self.episode_fn(method, num_samples)
-
-        def run(seed: int) -> dict:
-            out = fn(jax.random.key(seed))
-            if isinstance(out, Episode):
-                states, controls = np.asarray(out.states), np.asarray(out.controls)
-                fallbacks = int(np.asarray(out.fallback).sum())
-            else:
-                states, controls = (np.asarray(a) for a in out)
-                fallbacks = 0
-            return self.metrics(states, controls, fallbacks)
-
-        return run
-
-    def metrics(self, states: np.ndarray, controls: np.ndarray, fallbacks: int = 0) -> dict:
-        """The run's metrics from plant states [N + 1, 4] and inputs [N, 1]."""
+    def metrics(self, record: Episode) -> dict:
+        """The run's metrics (module docstring) from its Episode: plant states [N + 1, 4], inputs [N, 1]."""
+        states, controls = np.asarray(record.states), np.asarray(record.controls)
+        fallbacks = int(np.asarray(record.fallback).sum())
         cost = np.asarray(jax.vmap(lambda x: _cost(x, None, None, None))(jnp.asarray(states)), np.float64)
         alpha = np.abs(np.asarray(wrap_angle(jnp.asarray(states[:, 1]))))
         up = alpha < 0.2
@@ -166,7 +186,7 @@ class QubeScenario:
             "swung_up": bool(finite and (alpha[-UPRIGHT_WINDOW:] < 0.1).all()),
             "upright_time": upright_time,
             "final_theta_error": float(abs(states[-1, 0] - THETA_REF)),
-            "fallbacks": int(fallbacks),
+            "fallbacks": fallbacks,
         }
 
 

@@ -1,9 +1,10 @@
 """Named sampling settings for the experiments: a sampler and an optional plan filter, shared by every
 method of an experiment (a baseline is never given other noise than the method it is compared with).
 
-A scenario stores the preset's *name* (so it travels through campaign options and results files) and
-records the objects' own settings (``describe``) so that results made with different sampling never
-mix in one folder.
+A scenario stores the preset's *name* (so it travels through campaign options and results files),
+builds the preset once and gives those very objects to every method's controllers; its ``describe()``
+records their repr (read from the controller's config), so that results made with different sampling
+never mix in one folder.
 
   white      white noise, no filter (what the peers use; our default before smooth sampling)
   knots      N(0, Sigma_s) at a knot every 5 steps, linear interpolation, unit per-step variance
@@ -17,7 +18,7 @@ from __future__ import annotations
 from biased_mppi.core.filters import SavitzkyGolay
 from biased_mppi.core.samplers import halton_spline, knots, white
 
-__all__ = ["SAMPLING_PRESETS", "sampling_preset", "describe_sampling"]
+__all__ = ["SAMPLING_PRESETS", "sampling_preset"]
 
 SAMPLING_PRESETS = ("white", "knots", "knots10", "halton", "halton-sg")
 
@@ -36,8 +37,3 @@ def sampling_preset(name: str):
         return halton_spline(reuse=True), SavitzkyGolay(9, 2)
     raise ValueError(f"unknown sampling preset {name!r}; choose from {list(SAMPLING_PRESETS)}")
 
-
-def describe_sampling(name: str) -> dict:
-    """What a preset actually runs, for a results file's settings."""
-    sampler, plan_filter = sampling_preset(name)
-    return {"preset": name, "sampler": repr(sampler), "plan_filter": repr(plan_filter)}

@@ -1,59 +1,45 @@
 """The thrown-box experiment of the paper (Sec. VI), in simulation: a unicycle drives to a goal at full
 speed and a box is thrown into its path halfway.
 
-Task: start at X0 = (-5, 0) heading +x, reach GOAL = (2.7, 0); 10 Hz, episodes of 100 steps (10 s:
-Biased-MPPI waits behind the landed box for a while, so 8 s cut some of its runs short).
-The robot is the unicycle of ``models.unicycle`` (|v| <= 2 m/s, |w| <= 1 rad/s); its model is exact.
+Task: start at X0 = (-5, 0) heading +x, reach GOAL = (2.7, 0); 10 Hz (DT = 0.1 s), episodes of
+``num_steps`` = 100 steps (10 s). The robot is the unicycle of ``models.unicycle`` (state [x, y, theta]
+in m and rad, input [v, w] with |v| <= 2 m/s, |w| <= 1 rad/s); its model is exact.
 
-The box (a disc of radius BOX_RADIUS = 0.5 m, as in the authors' simulation) rests at its start until
-the throw, flies in a straight line at constant speed to a landing point on the robot's line y = 0
-and stays there (``Throw``, ``box_state``). Each seed draws one throw (``sample_throw``), the same for
-every method:
-  landing point  (x_l, 0), x_l ~ U[LANDING_X]             (around the middle of the way)
-  start          (x_l + U[START_DX], U[START_Y])          (beside the path, like the authors' y = 2)
+The box, a disc of radius BOX_RADIUS = 0.5 m, rests at its start until the throw, flies in a straight
+line at constant speed to a landing point on the robot's line y = 0 and stays there (``Throw``,
+``box_state``). Each seed draws one throw (``sample_throw``), the same for every method:
+  landing point  (x_l, 0), x_l ~ U[LANDING_X]
+  start          (x_l + U[START_DX], U[START_Y])
   speed          U[THROW_SPEED] m/s
   landing time   U[LANDING_TIME] s; the throw time is the landing time minus the flight time.
-Both MPPIs drive at about 1.7 m/s on average (noise clipped at v = 2), reaching x ~ -1.7 at t = 2 s, so
-the box comes down in the robot's path 0.1-2.2 m in front of it (``lead_at_landing``) shortly before
-it gets there: the paper's situation (the authors' simulation: from y = 2 at t = 2.2 s to y = 0 in 1 s).
 
-The controllers see the box through a perfect estimate of its current position and velocity (the
-motion-capture system of the paper) and predict it with a constant-velocity model over the horizon:
-at horizon step t the box is predicted at p_b + v_b (t + 1) DT. While the box flies, the prediction
-therefore sweeps on across the path; it does not know the box will stop.
+The controllers see the box's current position and velocity exactly (``BoxEstimate``) and predict it
+at constant velocity over the horizon: at horizon step t the box is at p_b + v_b (t + 1) DT.
 
-Cost (paper): C = ||p - p_goal|| + 100 [||p - p_box|| < d], charged on every predicted state. The
-paper writes d = 0.5 for the distance between the robot and the box; with a box of radius 0.5 m
-that would allow driving through half of it, so here d is measured from the box's edge:
-d = BOX_RADIUS + COST_MARGIN = 1.0 m between centres (the authors' example code penalises, with 50,
-within 1 m). The true collision uses the geometry instead: a robot disc of ROBOT_RADIUS = 0.25 m
-(about half the Jackal's width) touches the box when the centres are closer than 0.75 m.
+Cost (``running_cost``), charged on every predicted state: C = ||p - GOAL|| + COLLISION_COST = 100
+while ||p - p_box|| < BOX_RADIUS + COST_MARGIN = 1.0 m (between centres). The true collision is
+geometric: the robot disc (ROBOT_RADIUS = 0.25 m) overlaps the box, centres closer than 0.75 m.
 
-Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the paper's weighting):
-  biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence).
+Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the paper's weighting, and
+the same sampler and plan filter: ``sampling``, a preset of ``scenarios.sampling``, default "white";
+``describe()`` records the preset's name and the repr of the very objects the controllers got):
+  biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence, ``ANCILLARY``).
   classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
 
-Sampling (``sampling``: a preset of ``scenarios.sampling``; both methods always get the same sampler and
-plan filter, built once per scenario):
-  "white":     white noise N(0, Sigma_s) redrawn every step, no plan filter (the default, and what every
-               run before the option existed used, so a results folder without the option is white);
-  "halton-sg": the authors' setting in their Jackal example: their Halton-spline noise computed once
-               and reused at every step (``samplers.halton_spline(reuse=True)``) and a Savitzky-Golay
-               filter (window 9, order 2) on every new plan;
-  "halton":    the same noise without the filter;
-  "knots":     N(0, 1) at a knot every 5 steps, linearly interpolated (``samplers.knots(5)``), no filter.
-``describe()`` records the preset's name and the repr of the very sampler and filter the controllers
-get; the ``thrown-box`` command names the sampling in the results header and refuses to resume a
-folder made with another. Measured per preset, and why white is the default: docs/thrown-box.md.
+Seeds: ``run(seed)`` draws the throw from ``jax.random.key(seed)`` fold_in 0 and the controller's
+initial state (its sampling noise) from fold_in 1.
 
-Metrics per run:
-  collision:     the robot disc overlapped the true box at some instant (checked on 10 sub-steps per
-                 control period: both move along straight segments in between);
+Record: ``EpisodeRecord`` (states, controls, controller states, box estimates, plans, shares,
+fallback, throw). Metrics per run:
+  collision:     the robot disc overlapped the true box at some instant (checked on SUBSTEPS = 10
+                 sub-steps per control period, both moving along straight segments in between), or
+                 the simulation diverged;
   min_clearance: the smallest gap between the robot disc and the box [m] (negative: penetration);
   time_to_goal:  seconds until the robot is within GOAL_TOLERANCE = 0.2 m of the goal (NaN if never);
   reached:       the goal was reached;  fallbacks: steps whose costs were all infinite;
-  and the throw itself (throw_time, throw_speed, landing_x) and lead_at_landing, the robot's distance
-  in x to the landing point at the moment the box lands (what makes a throw hard).
+  throw_time, throw_speed, landing_x, landing_time: the throw; lead_at_landing: the landing point's x
+                 minus the robot's at the moment the box lands.
+Why these ranges, the cost radius and the sampling default: ``docs/thrown-box.md``.
 """
 
 from __future__ import annotations
@@ -70,11 +56,13 @@ import numpy as np
 from biased_mppi.core import Controller, EtaBand, MPPIConfig, constant
 from biased_mppi.core.controller import ControllerState
 from biased_mppi.models import unicycle
+from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
+                                        weighting_name)
 from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
            "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",
-           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING"]
+           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING", "ANCILLARY"]
 
 X0 = np.array([-5.0, 0.0, 0.0])
 GOAL = np.array([2.7, 0.0])
@@ -92,6 +80,14 @@ THROW_SPEED = (1.5, 3.0)  # m/s
 LANDING_TIME = (2.2, 2.9)  # s
 
 SAMPLING = SAMPLING_PRESETS  # the names ThrownBoxScenario.sampling accepts
+
+
+def _braking():
+    return constant(jnp.zeros(2), name="braking")  # the zero-velocity sequence
+
+
+# Biased-MPPI's ancillary controllers (built once per scenario; the count is known without building)
+ANCILLARY = {"biased": (_braking,)}
 
 METRICS = ("min_clearance", "time_to_goal")
 RATE_METRICS = ("collision", "reached")
@@ -180,7 +176,8 @@ class EpisodeRecord(NamedTuple):
     controller_states: ControllerState with a leading [N] axis, the state *before* each step.
     box_position, box_velocity: [N, 2] the box estimate given to step k (at t = k DT).
     planned_states: [N, T + 1, 3] each step's new plan rolled out.
-    shares: [N, P] each proposal's weight share.  fallback: [N] bool.
+    shares: [N, P] each proposal's weight share (the controller's ``source_names``).  fallback: [N] bool.
+    throw: the run's throw (its seed's, ``ThrownBoxScenario.throw``).
     """
 
     states: jax.Array
@@ -191,11 +188,12 @@ class EpisodeRecord(NamedTuple):
     planned_states: jax.Array
     shares: jax.Array
     fallback: jax.Array
+    throw: Throw
 
 
 @dataclasses.dataclass(frozen=True)
 class ThrownBoxScenario:
-    """The thrown-box experiment as a campaign scenario."""
+    """The thrown-box experiment as a campaign scenario (``experiments.contract.Scenario``)."""
 
     num_steps: int = 100
     horizon: int = 50
@@ -221,10 +219,19 @@ class ThrownBoxScenario:
     def uses_samples(self, method: str) -> bool:
         return method in self.methods
 
-    def ancillary(self):
-        return (constant(jnp.zeros(2), name="braking"),)
+    def check(self, method: str, num_samples: int | None) -> None:
+        """ValueError (one line) unless (method, K) can run; builds nothing."""
+        check_method(self.name, method, self.methods)
+        check_samples(self.name, method, num_samples, len(ANCILLARY.get(method, ())))
+
+    @functools.cache
+    def ancillary(self, method: str) -> tuple:
+        """The method's ancillary controllers (``ANCILLARY``), built once."""
+        return tuple(make() for make in ANCILLARY.get(method, ()))
 
     def controller(self, method: str, num_samples: int, **overrides) -> Controller:
+        """A fresh controller of ``method`` (``overrides``: more ``MPPIConfig`` settings)."""
+        check_method(self.name, method, self.methods)
         sampler, plan_filter = self.sampler_and_filter()
         settings = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
         cfg = MPPIConfig(
@@ -232,25 +239,29 @@ class ThrownBoxScenario:
             noise_cov=self.noise_cov, lower=unicycle.LOWER, upper=unicycle.UPPER, temperature=self.temperature,
             temperature_rule=EtaBand(self.eta_min, self.eta_max), **settings,
         )
-        if method == "biased":
-            return Controller(cfg, unicycle.dynamics, running_cost, ancillary=self.ancillary())
-        if method == "classic":
-            return Controller(cfg, unicycle.dynamics, running_cost)
-        raise ValueError(f"{method!r} is not a method of {self.name}; choose from {list(self.methods)}")
+        return Controller(cfg, unicycle.dynamics, running_cost, ancillary=self.ancillary(method))
+
+    @functools.lru_cache(maxsize=8)
+    def _controller(self, method: str, num_samples: int) -> Controller:
+        """The controller that runs (and that ``describe`` reads), built once per (method, K)."""
+        self.check(method, num_samples)
+        return self.controller(method, num_samples)
 
     def describe(self, method: str, num_samples: int | None) -> dict:
-        sampler, plan_filter = self.sampler_and_filter()
+        """The settings (method, K) runs with, read from its controller."""
+        ctrl = self._controller(method, num_samples)
+        cfg = ctrl.config
         return {
             "num_steps": self.num_steps, "dt": unicycle.DT, "x0": X0.tolist(), "goal": GOAL.tolist(),
             "v_max": unicycle.V_MAX, "w_max": unicycle.W_MAX, "box_radius": BOX_RADIUS,
             "robot_radius": ROBOT_RADIUS, "cost_radius": BOX_RADIUS + COST_MARGIN, "collision_cost": COLLISION_COST,
             "throw": {"landing_x": LANDING_X, "start_dx": START_DX, "start_y": START_Y, "speed": THROW_SPEED,
                       "landing_time": LANDING_TIME},
-            "horizon": self.horizon, "K": num_samples, "noise_cov": self.noise_cov,
-            "temperature0": self.temperature, "eta": [self.eta_min, self.eta_max], "weighting": "biased",
-            "ancillary": ["braking"] if method == "biased" else [],
-            "sampling": self.sampling, "sampler": repr(sampler),
-            "plan_filter": None if plan_filter is None else repr(plan_filter),
+            "horizon": cfg.horizon, "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg),
+            "temperature0": cfg.temperature, "eta": eta_band(cfg), "weighting": weighting_name(cfg),
+            "ancillary": ancillary_names(ctrl),
+            "sampling": self.sampling, "sampler": repr(cfg.sampler),
+            "plan_filter": None if cfg.plan_filter is None else repr(cfg.plan_filter),
         }
 
     # ------------------------------------------------------------------ episodes
@@ -277,31 +288,33 @@ class ThrownBoxScenario:
         )
         return EpisodeRecord(states=jnp.concatenate([x0[None], xs]), controls=us, controller_states=cstates,
                              box_position=bpos, box_velocity=bvel, planned_states=planned, shares=shares,
-                             fallback=fallback)
+                             fallback=fallback, throw=throw)
+
+    def episode_fn(self, method: str, num_samples: int, record_plans: bool = False):
+        """(controller, ``run(seed) -> EpisodeRecord``) against the seed's throw; compiled once and
+        reused for every seed. Plans are always recorded (``record_plans`` changes nothing)."""
+        del record_plans
+        return self._episode_fn(method, num_samples)
 
     @functools.lru_cache(maxsize=4)  # the report replays runs the campaign just compiled
-    def episode_fn(self, method: str, num_samples: int):
-        """(controller, jitted ``(seed_key, throw) -> EpisodeRecord``); compile once, call per seed."""
-        ctrl = self.controller(method, num_samples)
+    def _episode_fn(self, method: str, num_samples: int):
+        ctrl = self._controller(method, num_samples)
 
-        def run(seed_key, throw):
+        def episode(seed_key, throw):
             return self.episode(ctrl, ctrl.init(jax.random.fold_in(seed_key, 1)), throw)
 
-        return ctrl, jax.jit(run)
+        jitted = jax.jit(episode)
 
-    def make_runner(self, method: str, num_samples: int | None):
-        _, fn = self.episode_fn(method, num_samples)
+        def run(seed: int) -> EpisodeRecord:
+            return jitted(jax.random.key(seed), self.throw(seed))
 
-        def run(seed: int) -> dict:
-            throw = self.throw(seed)
-            ep = fn(jax.random.key(seed), throw)
-            return self.metrics(np.asarray(ep.states), throw, int(np.asarray(ep.fallback).sum()))
+        return ctrl, run
 
-        return run
-
-    def metrics(self, states: np.ndarray, throw: Throw, fallbacks: int = 0) -> dict:
-        """The run's metrics from robot states [N + 1, 3] and the throw."""
-        states = np.asarray(states, np.float64)
+    def metrics(self, record: EpisodeRecord) -> dict:
+        """The run's metrics (module docstring) from its robot states [N + 1, 3], throw and fallbacks."""
+        states = np.asarray(record.states, np.float64)
+        throw = record.throw
+        fallbacks = int(np.asarray(record.fallback).sum())
         finite = bool(np.all(np.isfinite(states)))
         times, gaps = clearances(states, throw)
         to_goal = np.linalg.norm(states[:, :2] - GOAL, axis=1)

@@ -1,5 +1,5 @@
-"""What the vessel scenarios (the crossing and the canal) share: hull geometry for the metrics, the
-pose view of joint states, the non-finite cut, step timing, and the sampling presets.
+"""What the vessel scenarios (the crossing and the canal) share: Biased-IA-MPPI's ancillary controllers,
+hull geometry for the metrics, the pose view of joint states, the non-finite cut and step timing.
 
 Joint states are [N + 1, A*6] (``models.roboat``, vessel-major); poses are [N + 1, A, 3] (x, y, psi).
 Hulls are LENGTH x WIDTH rectangles centred on a vessel's position and aligned with its heading.
@@ -7,16 +7,38 @@ Hulls are LENGTH x WIDTH rectangles centred on a vessel's position and aligned w
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 
 import jax
 import numpy as np
 
+from biased_mppi.ancillary import vessels
+from biased_mppi.core import TwoStageController
 from biased_mppi.models import roboat
 
-__all__ = ["poses", "finite_prefix", "interpolate_poses", "hulls_overlap", "hull_corners", "vessel_hits",
-           "min_pair_distance", "path_length", "time_chunk"]
+__all__ = ["ancillary_recipe", "sampling_stages", "poses", "finite_prefix", "interpolate_poses", "hulls_overlap",
+           "hull_corners", "vessel_hits", "min_pair_distance", "path_length", "time_chunk"]
+
+
+def ancillary_recipe(stages: str, num_agents: int, learned: bool = False) -> tuple[Callable, ...]:
+    """Factories (no arguments) of Biased-IA-MPPI's ancillary controllers (``ancillary.vessels``): the
+    paper's four, Go-Slow, Go-Fast, Braking and Go-to-Goal, then with ``learned`` the learned one (the
+    predicted trajectory tracked by H-infinity). Per vessel (``agent_*``) for ``stages="two-stage"``,
+    joint ones (every vessel on one controller) for one joint stage. Their number is known without
+    building them (building designs the trackers)."""
+    if stages == "two-stage":
+        makers = (vessels.agent_go_slow, vessels.agent_go_fast, vessels.agent_braking, vessels.agent_go_to_goal)
+        return makers + ((vessels.agent_track_prediction,) if learned else ())
+    joint = (vessels.go_slow, vessels.go_fast, vessels.braking, vessels.go_to_goal)
+    joint += (vessels.track_prediction,) if learned else ()
+    return tuple(functools.partial(make, num_agents) for make in joint)
+
+
+def sampling_stages(controller) -> str:
+    """The sampling stages a vessel planner runs: "two-stage" (``core.TwoStageController``) or "joint"."""
+    return "two-stage" if isinstance(controller, TwoStageController) else "joint"
 
 
 def poses(states) -> np.ndarray:

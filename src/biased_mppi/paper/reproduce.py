@@ -1,4 +1,4 @@
-"""Reproduce the paper: every implemented experiment into ``DIR/<experiment>/``, then one report.
+"""Reproduce the paper: every registered experiment into ``DIR/<experiment>/``, then one report.
 
 ``reproduce(out, preset)`` runs each experiment of ``registry.EXPERIMENTS`` with the preset's grid
 into its own folder (the same ``results.jsonl``, resumption and figures as the single commands),
@@ -22,14 +22,16 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from biased_mppi.experiments.campaign import RunSpec, grid, resolve_scenario, run_campaign, same_options
+from biased_mppi._version import __version__
+from biased_mppi.experiments.campaign import open_results, run_campaign
+from biased_mppi.experiments.contract import RunSpec, check_grid, grid
 from biased_mppi.experiments.executors import Executor, LocalExecutor
 from biased_mppi.experiments.store import FORMAT, ResultsError, ResultsStore, run_key
+from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
 from biased_mppi.reports.html import markdown_to_html
-from biased_mppi.reports.registry import EXPERIMENTS, PAPER, PRESETS, Experiment, Preset, not_implemented
 
-__all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener", "ReproductionError",
-           "machine_info", "MANIFEST"]
+__all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener",
+           "ReproductionError", "machine_info", "MANIFEST"]
 
 MANIFEST = "reproduction.json"
 RESULTS = "results.jsonl"
@@ -48,6 +50,7 @@ class PlanItem:
     folder: Path
     specs: list[RunSpec]
     store: ResultsStore
+    scenario: object
 
     @property
     def name(self) -> str:
@@ -107,8 +110,6 @@ def _save_manifest(out: Path, manifest: dict) -> None:
 
 def machine_info() -> dict:
     """Versions and the machine, for the report."""
-    from biased_mppi import __version__
-
     def version(name):
         try:
             return importlib.metadata.version(name)
@@ -147,35 +148,34 @@ def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = Non
     return durations.estimate(pending, workers, scale=scale)
 
 
-def plan(out: Path, preset: str = "quick") -> list[PlanItem]:
-    """Every implemented experiment's grid and results store under ``out`` (created or resumed)."""
+def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None) -> list[PlanItem]:
+    """Every registered experiment's grid and results store under ``out`` (created or resumed). Raises
+    ReproductionError (one line) for a folder holding runs made with other settings, or a grid that
+    cannot run. names: only these experiments (default: every registered one)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {list(PRESETS)}")
+    unknown = sorted(set(names or ()) - set(EXPERIMENTS))
+    if unknown:
+        raise ReproductionError(f"unknown experiment(s) {unknown}; choose from {list(EXPERIMENTS)}")
     items = []
-    for paper in PAPER:
-        experiment = EXPERIMENTS.get(paper.name)
-        if experiment is None:
+    for experiment in EXPERIMENTS.values():
+        if names and experiment.name not in names:
             continue
         p = experiment.presets[preset]
         folder = Path(out) / experiment.name
-        path = folder / RESULTS
-        if path.is_file() and path.stat().st_size > 0:
-            options = _read_header(path).get("options", {})
-            if not same_options(experiment.name, options, p.options):  # an option at its default = left out
-                raise ReproductionError(
-                    f"{path} holds runs made with options {options}; the {preset} preset uses {p.options}: "
-                    "choose another --out")
         try:
-            store = ResultsStore(path, experiment.name, meta={"options": p.options})
-        except ResultsError as e:
-            raise ReproductionError(str(e)) from None
-        specs = grid(resolve_scenario(experiment.name, p.options), experiment.methods, p.samples, range(p.runs))
-        items.append(PlanItem(experiment, p, folder, specs, store))
+            scenario = experiment.build(p.options)
+            specs = grid(scenario, experiment.methods, p.samples, range(p.runs))
+            check_grid(scenario, specs)
+            store = open_results(folder / RESULTS, scenario, experiment.factory(), p.options, specs)
+        except (ResultsError, ValueError) as e:
+            raise ReproductionError(f"{experiment.name}: {e}" if not isinstance(e, ResultsError) else str(e)) from None
+        items.append(PlanItem(experiment, p, folder, specs, store, scenario))
     return items
 
 
 def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None = None,
-              listener: Listener | None = None) -> Path:
+              listener: Listener | None = None, names: Sequence[str] | None = None) -> Path:
     """Run, render and report every implemented experiment; returns the path of report.md.
 
     executor: default ``LocalExecutor(1)``; a local executor's jobs are capped per experiment
@@ -186,7 +186,7 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
     out.mkdir(parents=True, exist_ok=True)
     listener = listener or Listener()
     executor = executor or LocalExecutor(1)
-    items = plan(out, preset)
+    items = plan(out, preset, names)
     manifest = _load_manifest(out)
     manifest.update(preset=preset, executor=executor.describe(), machine=machine_info())
     session = {"started": datetime.datetime.now().isoformat(timespec="seconds"), "preset": preset,
@@ -206,7 +206,7 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
             ex = LocalExecutor(min(executor.jobs, item.experiment.local_jobs))
         t0 = time.perf_counter()
         try:
-            written = run_campaign(item.name, item.preset.options, item.specs, item.store, executor=ex,
+            written = run_campaign(item.experiment.factory(), item.preset.options, item.specs, item.store, executor=ex,
                                    on_row=lambda row, n, total, item=item: listener.row(item, row, n, total))
         finally:
             session["seconds"] = round(time.perf_counter() - t_start, 1)
@@ -215,8 +215,7 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
         entry["campaign_seconds"] = round(time.perf_counter() - t0, 1)
         listener.rendering(item)
         t0 = time.perf_counter()
-        files = item.experiment.render(item.folder, item.rows(), item.preset.options, replay=True,
-                                       **item.preset.render)
+        files = item.experiment.render(item.folder, item.rows(), item.scenario, replay=True, **item.preset.render)
         entry["render_seconds"] = round(time.perf_counter() - t0, 1)
         session["seconds"] = round(time.perf_counter() - t_start, 1)
         _save_manifest(out, manifest)
@@ -245,7 +244,7 @@ def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], 
         except ResultsError as e:
             raise ReproductionError(str(e)) from None
         sections.append((EXPERIMENTS[name], sub, rows))
-    order = [p.name for p in PAPER]
+    order = list(EXPERIMENTS)
     sections.sort(key=lambda s: order.index(s[0].name))
     return sections, unknown
 
@@ -265,7 +264,11 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None) -> t
             on_render(experiment.name)
         options = _read_header(sub / RESULTS).get("options", {})
         render_options = manifest.get("experiments", {}).get(experiment.name, {}).get("render", {})
-        written[experiment.name] = experiment.render(sub, rows, options, replay=replay, **render_options)
+        try:
+            scenario = experiment.build(options)
+        except (TypeError, ValueError) as e:
+            raise ReproductionError(f"{sub / RESULTS}: its options {json.dumps(options)} cannot be used: {e}") from None
+        written[experiment.name] = experiment.render(sub, rows, scenario, replay=replay, **render_options)
     return write_report(folder, sections, manifest, unknown=unknown), written
 
 
@@ -297,7 +300,7 @@ def _table_body(folder: Path) -> str:
 
 def _full_size(experiment: Experiment) -> int:
     p = experiment.presets["full"]
-    return len(grid(resolve_scenario(experiment.name, p.options), experiment.methods, p.samples, range(p.runs)))
+    return len(grid(experiment.build(p.options), experiment.methods, p.samples, range(p.runs)))
 
 
 def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict]]], manifest: dict | None = None,
@@ -332,18 +335,14 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
     if sessions:
         md.append(f"| time | {sum(s.get('seconds', 0) for s in sessions):.0f} s over {len(sessions)} invocation(s) "
                   f"(the last: {sessions[-1].get('seconds', 0):.0f} s, {sessions[-1].get('runs', 0)} runs) |")
-    missing = not_implemented()
-    if missing:
-        md += ["", "**Not implemented yet**: " + "; ".join(f"{p.name} ({p.where})" for p in missing)
-               + ". The paper's numbers are listed at the end; there is nothing of ours to compare."]
     if unknown:
         md += ["", "Results without a renderer (skipped): " + ", ".join(unknown) + "."]
     here = {e.name: (e, f, rows) for e, f, rows in sections}
     number = 0
-    for paper in PAPER:
-        if paper.name not in here:
+    for key in EXPERIMENTS:
+        if key not in here:
             continue
-        experiment, folder, rows = here[paper.name]
+        experiment, folder, rows = here[key]
         number += 1
         rel = "" if folder.resolve() == out.resolve() else os.path.relpath(folder, out) + "/"
         seeds = sorted({int(r["seed"]) for r in rows})
@@ -355,8 +354,8 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
         ks = sorted({r["K"] for r in rows if r["K"] is not None})
         methods = [m for m in experiment.methods if any(r["method"] == m for r in rows)]
         options = _read_header(folder / RESULTS).get("options", {})
-        md += ["", f"## {number}. {paper.title} (paper {paper.where})", "",
-               f"**Paper**: {paper.paper_numbers}", "", experiment.compare(rows) if rows else "No runs yet.", "",
+        md += ["", f"## {number}. {experiment.title} (paper {experiment.where})", "",
+               f"**Paper**: {experiment.paper_numbers}", "", experiment.compare(rows) if rows else "No runs yet.", "",
                "### Settings", "",
                f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
                "randomness, the same for every method and K)",
@@ -378,11 +377,6 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
             else:
                 why = experiment.missing_figures.get(name, "no saved replay data: run `biased-mppi report --replay`")
                 md += [f"*{name} was not rendered ({why}).*", ""]
-    if missing:
-        md += ["", "## Not implemented yet", ""]
-        for p in missing:
-            md += [f"### {p.title} (paper {p.where})", "", f"**Paper**: {p.paper_numbers}", "",
-                   "Not implemented in this package yet: no runs, no table.", ""]
     text = "\n".join(md).rstrip() + "\n"
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(markdown_to_html(text, base=out, title="Biased-MPPI reproduction"))

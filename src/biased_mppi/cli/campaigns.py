@@ -1,0 +1,191 @@
+"""One campaign command per registered experiment (``paper.registry``), generated from its entry.
+
+Every command takes the same grid options (--runs, --samples, --methods, --out, --jobs, --executor,
+--address, --frames, --estimate; defaults: the experiment's full preset, the paper's size) plus the
+experiment's own (``Option``), and does the same things in the same order: check every input and
+setting (one line and exit 2 on the first bad one, before anything runs), print the estimated
+duration, run the pending runs with a progress bar, render the table and figures.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+
+from biased_mppi.cli.output import console, default_jobs, duration, fail, parse_ints, parse_names, show_markdown
+from biased_mppi.paper.registry import EXPERIMENTS, Experiment
+
+__all__ = ["add_campaign_commands", "campaign_command", "make_executor"]
+
+EXECUTOR_HELP = "local (worker processes) or ray (needs biased-mppi[cluster])."
+ADDRESS_HELP = "Ray cluster address (auto, HOST:6379, ray://HOST:10001); without it a local Ray instance is started."
+
+
+def make_executor(kind: str, jobs: int | None, address: str | None, local_cap: int | None = None):
+    """The campaign executor asked for on the command line; one clear line if it cannot run."""
+    from biased_mppi.experiments.executors import ExecutorUnavailable, make_executor as make
+
+    if kind == "local":
+        jobs = jobs or default_jobs()
+        jobs = min(jobs, local_cap) if local_cap else jobs
+    try:
+        return make(kind, jobs=jobs, address=address)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+    except ExecutorUnavailable as e:
+        fail(str(e))
+
+
+def _print_estimate(experiment: Experiment, options: dict, specs, store, executor) -> None:
+    from biased_mppi.experiments import durations
+    from biased_mppi.experiments.executors import LocalExecutor
+    from biased_mppi.experiments.store import run_key
+
+    pending = [(s.method, s.K) for s in specs if not store.done(run_key(s._asdict()))]
+    if not pending:
+        return
+    jobs = executor.jobs if isinstance(executor, LocalExecutor) else default_jobs()
+    try:
+        with console.status("timing a few closed-loop steps to scale the measured run times to this machine..."):
+            guess = durations.estimate({experiment.name: pending}, {experiment.name: jobs})
+    except KeyError:  # a method never measured
+        guess = {experiment.name: float("nan")}
+    seconds = guess[experiment.name]
+    if seconds != seconds:
+        console.print(f"no run times measured for some of these {experiment.name} runs: no estimate")
+        return
+    settings = " at the default settings" if options else ""
+    console.print(f"estimated duration: about {duration(seconds)} on {executor.describe()} (runs measured{settings} on "
+                  f"the reference machine, scaled by this machine's probe: x{guess.scale:.2f}; the progress bar's "
+                  "remaining time is the better figure once runs finish)")
+
+
+def run_with_progress(experiment: Experiment, options: dict, specs, store, executor) -> list[dict]:
+    """Run the pending specs with a progress bar; returns every row of ``specs`` in the results file."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from biased_mppi.experiments.campaign import CampaignInterrupted, run_campaign
+    from biased_mppi.experiments.store import run_key
+
+    done = sum(store.done(run_key(s._asdict())) for s in specs)
+    console.print(f"{len(specs)} runs in the grid, {done} already in {store.path}, {len(specs) - done} to run on "
+                  f"{executor.describe()}")
+    if done < len(specs):
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   TextColumn("eta"), TimeRemainingColumn())
+        t0 = time.perf_counter()
+        with Progress(*columns, console=console) as progress:
+            task = progress.add_task(experiment.name, total=len(specs) - done)
+
+            def on_row(row, n, total):
+                k = f" K={row['K']}" if row["K"] is not None else ""
+                progress.update(task, completed=n, description=f"{experiment.name} {row['method']}{k}")
+
+            try:
+                written = run_campaign(experiment.factory(), options, specs, store, executor=executor, on_row=on_row)
+            except CampaignInterrupted as e:
+                progress.stop()
+                console.print(f"[yellow]{escape(str(e))}; the finished runs are saved: run the same command to "
+                              "resume[/yellow]")
+                raise typer.Exit(130) from None
+        peak = max((r.get("peak_rss_mb", 0) for r in written), default=0)
+        console.print(f"{len(written)} runs finished in {time.perf_counter() - t0:.0f} s; peak worker memory "
+                      f"{peak:.0f} MB")
+    wanted = {tuple(s) for s in specs}
+    return [r for r in store.rows if run_key(r) in wanted]
+
+
+def campaign_command(experiment: Experiment):
+    """The typer command function of ``experiment`` (its signature generated from the entry)."""
+    full = experiment.presets["full"]
+    jobs_help = "Local worker processes (default: all cores" + (
+        f", at most {experiment.local_jobs} for this experiment)." if experiment.local_jobs else ")." ) + \
+        " Ray: actors (default: the cluster's CPUs)."
+    common = [
+        ("runs", int, typer.Option(full.runs, min=1, help=f"Runs (seeds 0..runs-1) per method and K; the paper: "
+                                                           f"{full.runs}.")),
+        ("samples", str, typer.Option(",".join(map(str, full.samples)), help="Comma-separated K values (the "
+                                                                               "paper's).")),
+        ("methods", str, typer.Option(",".join(experiment.methods), help="Comma-separated methods: "
+                                                                          + experiment.methods_help)),
+        ("out", Path, typer.Option(Path("results") / experiment.name, help="Results folder (created; resumed if "
+                                                                            "it exists; refused if its runs were "
+                                                                            "made with other settings).")),
+        ("jobs", int | None, typer.Option(None, min=1, help=jobs_help)),
+        ("executor", str, typer.Option("local", help=EXECUTOR_HELP)),
+        ("address", str | None, typer.Option(None, help=ADDRESS_HELP)),
+        ("frames", int, typer.Option(experiment.frames, min=2, help="Frames per animation (GIF).")),
+        ("estimate", bool, typer.Option(True, help="Print the campaign's estimated duration first (run times "
+                                                  "measured on a reference machine, scaled to this one).")),
+    ]
+    own = [(o.name, o.type if o.default is not None else o.type | None, typer.Option(o.default, help=o.help))
+           for o in experiment.options]
+    params = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=annotation)
+              for name, annotation, default in common + own]
+
+    def command(**kw):
+        run_command(experiment, kw)
+
+    command.__signature__ = inspect.Signature(params)
+    command.__annotations__ = {p.name: p.annotation for p in params}
+    command.__doc__ = experiment.summary
+    command.__name__ = experiment.name.replace("-", "_")
+    return command
+
+
+def run_command(experiment: Experiment, kw: dict) -> None:
+    """Check everything, estimate, run, render (module docstring)."""
+    ks = parse_ints(kw["samples"], "--samples")
+    methods = parse_names(kw["methods"])
+    out: Path = kw["out"]
+    if out.exists() and not out.is_dir():
+        raise typer.BadParameter(f"--out {out} is a file; give a folder (it is created if missing)")
+    options: dict = {}
+    try:
+        for o in experiment.options:
+            options.update(o.options(kw[o.name]))
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+
+    from biased_mppi.experiments.campaign import open_results
+    from biased_mppi.experiments.contract import check_grid, grid
+    from biased_mppi.experiments.store import ResultsError
+
+    try:
+        scenario = experiment.build(options)
+        specs = grid(scenario, methods, ks, range(kw["runs"]))
+        check_grid(scenario, specs)
+    except (TypeError, ValueError) as e:
+        raise typer.BadParameter(str(e)) from None
+    try:
+        store = open_results(out / "results.jsonl", scenario, experiment.factory(), options, specs)
+    except ResultsError as e:
+        fail(str(e))
+    if store.torn_tail:
+        console.print("[yellow]the last line of results.jsonl was an unfinished write; it was cut and that run will "
+                      "be redone[/yellow]")
+    executor = make_executor(kw["executor"], kw["jobs"], kw["address"], experiment.local_jobs)
+    try:
+        if kw["estimate"]:
+            _print_estimate(experiment, options, specs, store, executor)
+        rows = run_with_progress(experiment, options, specs, store, executor)
+    finally:
+        executor.close()
+    with console.status("rendering the table and figures..."):
+        written = experiment.render(out, rows, scenario, replay=True, frames=kw["frames"])
+    show_markdown((out / "table.md").read_text())
+    for name, path in written.items():
+        console.print(f"{name}: [bold]{escape(str(path))}[/bold]")
+
+
+def add_campaign_commands(app: typer.Typer) -> None:
+    """One command per registered experiment, in registry order."""
+    for experiment in EXPERIMENTS.values():
+        app.command(experiment.name, help=experiment.summary,
+                    short_help=f"{experiment.title} (paper {experiment.where}).")(campaign_command(experiment))
+
+

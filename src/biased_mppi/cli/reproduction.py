@@ -1,0 +1,118 @@
+"""``reproduce`` (every registered experiment at a preset's size, then one report) and ``report``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+
+from biased_mppi.cli.campaigns import ADDRESS_HELP, EXECUTOR_HELP, make_executor
+from biased_mppi.cli.output import console, duration, fail, parse_names
+
+__all__ = ["reproduce", "report"]
+
+
+def reproduce(
+    quick: bool = typer.Option(False, "--quick", help="Fewer runs per cell and fewer K: about 10 minutes on 2 idle "
+                                                      "cores (the default)."),
+    full: bool = typer.Option(False, "--full", help="The paper's sizes (every experiment's full preset)."),
+    tiny: bool = typer.Option(False, "--tiny", help="1 run per cell at the smallest K, short episodes: checks "
+                                                    "the machinery in a minute or two (the numbers mean nothing)."),
+    out: Path = typer.Option(Path("results/reproduction"), help="Folder: one sub-folder per experiment, "
+                                                                "report.md, report.html (resumed if it exists)."),
+    executor: str = typer.Option("local", help=EXECUTOR_HELP),
+    address: str | None = typer.Option(None, help=ADDRESS_HELP),
+    jobs: int | None = typer.Option(None, min=1, help="Local: worker processes (default: all cores). Ray: actors "
+                                                      "(default: the cluster's CPUs)."),
+    estimate: bool = typer.Option(True, help="Print the estimated duration first (run times measured on a "
+                                             "reference machine, scaled by a short probe of this one)."),
+    only: str | None = typer.Option(None, help="Comma-separated experiments to run (default: every one)."),
+):
+    """Every registered experiment of the paper, then DIR/report.md and a self-contained DIR/report.html."""
+    if quick + full + tiny > 1:
+        raise typer.BadParameter("choose one of --quick, --full and --tiny")
+    preset = "full" if full else "tiny" if tiny else "quick"
+    if out.exists() and not out.is_dir():
+        raise typer.BadParameter(f"--out {out} is a file; give a folder (it is created if missing)")
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    from biased_mppi.experiments.campaign import CampaignInterrupted
+    from biased_mppi.paper.reproduce import Listener, ReproductionError, estimate_duration, plan
+    from biased_mppi.paper.reproduce import reproduce as run_reproduction
+
+    names = parse_names(only) if only else None
+    try:  # every experiment's settings and grid, checked before anything runs
+        plan(out, preset, names)
+    except ReproductionError as e:
+        fail(str(e))
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("left"), TimeRemainingColumn())
+    progress = Progress(*columns, console=console)
+
+    class Bars(Listener):
+        def planned(self, items):
+            total = sum(len(i.specs) for i in items)
+            pending = {i.name: i.pending for i in items}
+            self.n = len(items)
+            console.print(f"{preset} reproduction into {out}: {self.n} experiments, {total} runs, "
+                          f"{sum(pending.values())} to run on {ex.describe()}")
+            for i in items:
+                console.print(f"  {i.name}: {len(i.specs)} runs ({len(i.specs) - pending[i.name]} done), "
+                              f"{i.preset.runs} per method and K, K = {', '.join(map(str, i.preset.samples))}")
+            if estimate and preset != "tiny" and sum(pending.values()):  # tiny's short episodes were never measured
+                with console.status("timing a few closed-loop steps to estimate the duration..."):
+                    guess = estimate_duration(items, ex)
+                parts = ", ".join(f"{name} {duration(v)}" for name, v in guess.items() if v == v and v > 0)
+                console.print(f"estimated duration: about {duration(guess.total)} ({parts}; runs measured on the "
+                              f"reference machine, scaled by this machine's probe: x{guess.scale:.2f})")
+            self.all = progress.add_task("all runs", total=sum(pending.values()))
+            self.base = 0
+
+        def started(self, item, index):
+            self.task = progress.add_task(f"[{index + 1}/{self.n}] {item.name}", total=item.pending)
+
+        def row(self, item, row, done, total):
+            progress.update(self.task, completed=done)
+            progress.update(self.all, completed=self.base + done)
+
+        def rendering(self, item):
+            self.base += progress.tasks[self.task].total or 0
+            progress.update(self.task, description=f"{item.name}: rendering the table and figures")
+
+        def finished(self, item, written):
+            progress.update(self.task, description=f"{item.name}: done ({len(written)} files)")
+
+    ex = make_executor(executor, jobs, address)
+    try:
+        with progress:
+            report_md = run_reproduction(out, preset, executor=ex, listener=Bars(), names=names)
+    except CampaignInterrupted as e:
+        console.print(f"[yellow]{escape(str(e))}; the finished runs are saved: run the same command to "
+                      "resume[/yellow]")
+        raise typer.Exit(130) from None
+    except ReproductionError as e:
+        fail(str(e))
+    finally:
+        ex.close()
+    console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")
+
+
+def report(
+    folder: Path = typer.Argument(..., metavar="DIR", help="An experiment's results folder or a reproduction folder."),
+    replay: bool = typer.Option(False, "--replay", help="Re-run the few episodes a figure replays when their saved "
+                                                        "data are missing (otherwise nothing is simulated)."),
+):
+    """Re-render tables, figures and DIR/report.md + report.html from the results files alone."""
+    from biased_mppi.paper.reproduce import ReproductionError, render_folder
+
+    try:
+        with console.status("rendering...") as status:
+            report_md, written = render_folder(folder, replay=replay,
+                                               on_render=lambda name: status.update(f"rendering {name}..."))
+    except ReproductionError as e:
+        fail(str(e))
+    for name, files in written.items():
+        console.print(f"{name}: " + ", ".join(p.name for p in files.values()))
+    console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")

@@ -1,0 +1,65 @@
+"""One worker of a campaign: builds its scenario once, keeps one compiled (method, K) group, returns rows.
+
+A worker lives in the parent process (``jobs=1``), in a spawned process or in a Ray actor; the
+executors create it, the parent only ever receives its rows.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import time
+from collections.abc import Callable
+
+from biased_mppi._version import __version__
+from biased_mppi.experiments.contract import RunSpec, Scenario, make_runner
+
+__all__ = ["Worker", "single_thread_xla"]
+
+
+def single_thread_xla() -> None:
+    """One XLA thread per worker: the workers, not XLA, use the cores (set before JAX starts)."""
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
+class Worker:
+    """Runs specs of one scenario; ``factory(**options)`` builds the scenario (a class, picklable)."""
+
+    def __init__(self, factory: Callable[..., Scenario], options: dict):
+        self.scenario = factory(**options)
+        self._group: tuple | None = None
+        self._runner: Callable[[int], dict] | None = None
+
+    def run(self, spec: RunSpec) -> dict:
+        """The finished row of ``spec``: its key, its metrics, the settings it ran with, its cost."""
+        spec = RunSpec(*spec)
+        group = (spec.method, spec.K)
+        if group != self._group:  # one compiled group at a time keeps memory bounded
+            self._runner = None
+            self._runner = make_runner(self.scenario, spec.method, spec.K)
+            self._group = group
+        t0 = time.perf_counter()
+        metrics = self._runner(spec.seed)
+        return {
+            **spec._asdict(),
+            **metrics,
+            "config": self.scenario.describe(spec.method, spec.K),
+            "version": __version__,
+            "wall_s": round(time.perf_counter() - t0, 4),
+            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        }
+
+
+# The worker of this process when it is a pool process (set by ``_init_process``).
+_PROCESS_WORKER: Worker | None = None
+
+
+def _init_process(factory: Callable[..., Scenario], options: dict) -> None:
+    global _PROCESS_WORKER
+    single_thread_xla()
+    _PROCESS_WORKER = Worker(factory, options)
+
+
+def _run_in_process(spec: RunSpec) -> dict:
+    assert _PROCESS_WORKER is not None, "_init_process was not called in this process"
+    return _PROCESS_WORKER.run(spec)

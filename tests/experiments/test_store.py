@@ -1,0 +1,104 @@
+"""The results file's encoding: strict JSON lines, non-finite floats tagged, read back as the same values."""
+
+import json
+import math
+
+import pytest
+
+from biased_mppi.experiments import ResultsError, ResultsStore
+from biased_mppi.experiments.store import FORMAT, FORMAT_VERSION, dumps_line, loads_line
+
+NAN, INF = float("nan"), float("inf")
+
+
+def same(a, b) -> bool:
+    """Exact equality of JSON-like values, where NaN equals NaN (and not None or a string)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or a == b
+    if isinstance(a, dict) and isinstance(b, dict):
+        return list(a) == list(b) and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return type(a) is type(b) and a == b
+
+
+def strict_loads(line: str):
+    """RFC 8259 JSON: Python's parser with its NaN / Infinity extension refused."""
+    def refuse(token):
+        raise ValueError(f"{token} is not JSON")
+
+    return json.loads(line, parse_constant=refuse)
+
+
+ROWS = [
+    {"scenario": "toy", "method": "biased", "K": 16, "seed": 0, "total_cost": INF, "min_clearance": -INF,
+     "final_angle": NAN, "ok": True, "label": "nan", "other": "inf", "zero": 0.0, "count": 3,
+     "per_step": [1.5, NAN, INF, -INF, None],
+     "config": {"plan_filter": None, "bounds": {"lower": -INF, "upper": INF}, "eta": [2.0, NAN],
+                "nested": [{"x": NAN}, [INF, [-INF]]]},
+     "version": "0.1.0"},
+    {"scenario": "toy", "method": "switching", "K": None, "seed": 0, "total_cost": 12.5, "final_angle": NAN,
+     "config": {"plan_filter": None}, "version": "0.1.0"},
+]
+
+
+def test_non_finite_floats_and_none_round_trip_exactly(tmp_path):
+    path = tmp_path / "r.jsonl"
+    store = ResultsStore(path, "toy", meta={"options": {"margin": INF, "note": None}})
+    store.extend(ROWS)
+    reopened = ResultsStore(path, "toy")
+    assert same(reopened.rows, ROWS)
+    row = reopened.rows[0]
+    assert math.isnan(row["final_angle"]) and row["total_cost"] == INF and row["min_clearance"] == -INF
+    assert row["per_step"][-1] is None and row["config"]["plan_filter"] is None  # None stays None, not NaN
+    assert row["label"] == "nan" and row["other"] == "inf"  # strings stay strings
+    assert reopened.rows[1]["K"] is None and math.isnan(reopened.rows[1]["final_angle"])
+    assert same(reopened.header["options"], {"margin": INF, "note": None})
+    assert reopened.done(("toy", "switching", None, 0))
+
+
+def test_every_line_is_strict_json(tmp_path):
+    path = tmp_path / "r.jsonl"
+    ResultsStore(path, "toy", meta={"options": {"margin": -INF}}).extend(ROWS)
+    lines = path.read_text().splitlines()
+    assert len(lines) == 1 + len(ROWS)
+    parsed = [strict_loads(line) for line in lines]
+    assert parsed[0]["format"] == FORMAT and parsed[0]["options"] == {"margin": {"$float": "-inf"}}
+    assert parsed[1]["final_angle"] == {"$float": "nan"} and parsed[1]["total_cost"] == {"$float": "inf"}
+    assert parsed[1]["config"]["plan_filter"] is None and parsed[2]["K"] is None
+    assert "NaN" not in path.read_text() and "Infinity" not in path.read_text()
+
+
+def test_dumps_and_loads_line_are_inverse_and_tuples_become_lists():
+    value = {"a": (1.0, NAN), "b": [{"c": -INF}], "d": None}
+    line = dumps_line(value)
+    assert same(loads_line(line), {"a": [1.0, NAN], "b": [{"c": -INF}], "d": None})
+    assert same(strict_loads(line), {"a": [1.0, {"$float": "nan"}], "b": [{"c": {"$float": "-inf"}}], "d": None})
+
+
+def test_old_lines_with_bare_nan_and_infinity_still_load(tmp_path):
+    """Files written before the encoding (json.dumps(allow_nan=True)) keep their meaning."""
+    path = tmp_path / "r.jsonl"
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "experiment": "toy"}
+    old = {"scenario": "toy", "method": "classic", "K": None, "seed": 1, "total_cost": INF, "final_angle": NAN,
+           "min_clearance": -INF, "config": {"plan_filter": None, "eta": [NAN, 1.0]}}
+    text = json.dumps(header) + "\n" + json.dumps(old, allow_nan=True) + "\n"
+    assert "NaN" in text and "-Infinity" in text
+    path.write_text(text)
+    store = ResultsStore(path, "toy")
+    assert same(store.rows, [old])
+    store.append({**ROWS[1], "seed": 2})  # a new row after old ones: mixed files read back too
+    assert same(ResultsStore(path, "toy").rows, [old, {**ROWS[1], "seed": 2}])
+
+
+def test_reserved_key_is_refused_and_a_malformed_tag_is_corruption(tmp_path):
+    path = tmp_path / "r.jsonl"
+    store = ResultsStore(path, "toy")
+    before = path.read_text()
+    with pytest.raises(ResultsError, match="reserved key"):
+        store.append({"scenario": "toy", "method": "m", "K": 1, "seed": 0, "config": {"$float": "nan"}})
+    assert path.read_text() == before and not store.rows  # nothing written
+    with open(path, "a") as f:
+        f.write('{"scenario": "toy", "method": "m", "K": 1, "seed": 0, "x": {"$float": "big"}}\n')
+    with pytest.raises(ResultsError, match="line 2 is corrupt"):
+        ResultsStore(path, "toy")

@@ -1,0 +1,64 @@
+"""The experiment registry drives the CLI and `reproduce`: a toy experiment registered here gets its campaign
+command (with its own option) and is reproduced and reported like the paper's."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from biased_mppi.cli import make_app
+from biased_mppi.paper import registry
+from biased_mppi.paper.registry import Experiment, Option, Preset
+
+sys.path.insert(0, str(Path(__file__).parent / "experiments"))
+from toy_scenario import ToyScenario  # noqa: E402
+
+
+def render(out, rows, scenario, replay=True, frames=None):
+    lines = ["# Toy", "", "| method | K | seed | total_cost |", "|---|---|---|---|"]
+    lines += [f"| {r['method']} | {r['K']} | {r['seed']} | {r['total_cost']:.3f} |" for r in rows]
+    (Path(out) / "table.md").write_text("\n".join(lines) + "\n")
+    return {"table": Path(out) / "table.md"}
+
+
+@pytest.fixture
+def toy():
+    experiment = registry.register(Experiment(
+        name="toy", title="A toy experiment", where="nowhere", paper_numbers="none",
+        scenario=lambda: ToyScenario, methods=("good", "fixed"), summary="The toy campaign.",
+        methods_help="good, bad, fixed.",
+        options=(Option("delay", float, 0.0, "Seconds each run sleeps."),),
+        presets={"tiny": Preset(2, (10,)), "quick": Preset(2, (10,)), "full": Preset(3, (10, 20))},
+        render=render, compare=lambda rows: f"{len(rows)} toy runs.", figures=()))
+    yield experiment
+    registry.unregister("toy")
+
+
+def test_a_registered_experiment_gets_a_campaign_command(toy, tmp_path):
+    runner = CliRunner()
+    app = make_app()
+    res = runner.invoke(app, ["--help"])
+    assert "toy" in res.output
+    res = runner.invoke(app, ["toy", "--help"])
+    assert "--delay" in res.output and "[default: 3" in res.output  # its own option; runs from the full preset
+    out = tmp_path / "toy"
+    res = runner.invoke(app, ["toy", "--out", str(out), "--runs", "2", "--jobs", "1", "--no-estimate"])
+    assert res.exit_code == 0, res.output
+    lines = (out / "results.jsonl").read_text().splitlines()
+    assert json.loads(lines[0])["experiment"] == "toy" and len(lines) == 1 + 2 * 2 + 2  # good at K 10, 20; fixed
+    assert "| good | 10 | 0 |" in (out / "table.md").read_text()
+    # its own option reaches the scenario, and a folder made without it refuses it
+    res = runner.invoke(app, ["toy", "--out", str(out), "--runs", "2", "--delay", "0.01", "--no-estimate"])
+    assert res.exit_code == 2 and "choose another --out" in res.output
+
+
+def test_a_registered_experiment_is_reproduced_and_reported(toy, tmp_path):
+    res = CliRunner().invoke(make_app(), ["reproduce", "--tiny", "--only", "toy", "--jobs", "1",
+                                          "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    md = (tmp_path / "report.md").read_text()
+    assert "## 1. A toy experiment (paper nowhere)" in md and "4 toy runs." in md
+    res = CliRunner().invoke(make_app(), ["reproduce", "--tiny", "--only", "nope", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "unknown experiment" in res.output
