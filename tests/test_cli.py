@@ -20,6 +20,7 @@ def test_demo_writes_a_figure(tmp_path):
     assert res.exit_code == 0, res.output
     assert out.exists() and out.stat().st_size > 10_000
     assert "Biased-MPPI" in res.output and "information-theoretic" in res.output  # the demo's two methods, named
+    assert "gymnasium Pendulum-v1" in flat(res.output)  # the plant is gymnasium's own env
 
 
 def test_demo_checks_its_inputs_before_computing(tmp_path):

@@ -16,11 +16,12 @@ LAYERS = [
     ["ancillary"],
     ["predictors.trajectory", "predictors.features"],
     ["scenarios"],
+    ["envs"],  # closed loops against gymnasium environments
     ["predictors", "experiments", "benchmarking"],  # predictors.training builds data from the canal scenario
     ["plotting"],
     ["reports"],
     ["paper"],
-    ["cli", ""],  # "" is the package itself (biased_mppi/__init__.py re-exports the core)
+    ["cli", ""],  # "" is the package itself (biased_mppi/__init__.py re-exports the core), and only it
 ]
 
 
@@ -35,7 +36,7 @@ def layer_of(name: str) -> int:
     best, best_len = None, -1
     for i, entries in enumerate(LAYERS):
         for entry in entries:
-            if (name == entry or name.startswith(entry + ".") or entry == "") and len(entry) > best_len:
+            if (name == entry or (entry and name.startswith(entry + "."))) and len(entry) > best_len:
                 best, best_len = i, len(entry)
     assert best is not None, f"{name} is in no layer: add it to LAYERS"
     return best

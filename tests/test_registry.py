@@ -10,28 +10,14 @@ from typer.testing import CliRunner
 
 from biased_mppi.cli import make_app
 from biased_mppi.paper import registry
-from biased_mppi.paper.registry import Experiment, Option, Preset
 
 sys.path.insert(0, str(Path(__file__).parent / "experiments"))
-from toy_scenario import ToyScenario  # noqa: E402
-
-
-def render(out, rows, scenario, replay=True, frames=None):
-    lines = ["# Toy", "", "| method | K | seed | total_cost |", "|---|---|---|---|"]
-    lines += [f"| {r['method']} | {r['K']} | {r['seed']} | {r['total_cost']:.3f} |" for r in rows]
-    (Path(out) / "table.md").write_text("\n".join(lines) + "\n")
-    return {"table": Path(out) / "table.md"}
+from toy_scenario import toy_experiment  # noqa: E402
 
 
 @pytest.fixture
 def toy():
-    experiment = registry.register(Experiment(
-        name="toy", title="A toy experiment", where="nowhere", paper_numbers="none",
-        scenario=lambda: ToyScenario, methods=("good", "fixed"), summary="The toy campaign.",
-        methods_help="good, bad, fixed.",
-        options=(Option("delay", float, 0.0, "Seconds each run sleeps."),),
-        presets={"tiny": Preset(2, (10,)), "quick": Preset(2, (10,)), "full": Preset(3, (10, 20))},
-        render=render, compare=lambda rows: f"{len(rows)} toy runs.", figures=()))
+    experiment = registry.register(toy_experiment())
     yield experiment
     registry.unregister("toy")
 

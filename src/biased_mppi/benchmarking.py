@@ -156,6 +156,7 @@ def peer_json(rows: list[dict]) -> dict:
         "python": sys.version.split()[0],
         "machine": platform.machine(),
         "cpus": os.cpu_count(),
+        "device": str(jax.devices()[0]),
         "horizon": HORIZON,
         "rows": rows,
     }

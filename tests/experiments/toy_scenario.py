@@ -42,3 +42,25 @@ class ToyScenario:
 
     def metrics(self, record):
         return {"total_cost": record.total_cost, "ok": record.ok}
+
+
+def toy_render(out, rows, scenario, replay=True, frames=None):
+    """The toy experiment's report: one Markdown table of every row."""
+    from pathlib import Path
+
+    lines = ["# Toy", "", "| method | K | seed | total_cost |", "|---|---|---|---|"]
+    lines += [f"| {r['method']} | {r['K']} | {r['seed']} | {r['total_cost']:.3f} |" for r in rows]
+    (Path(out) / "table.md").write_text("\n".join(lines) + "\n")
+    return {"table": Path(out) / "table.md"}
+
+
+def toy_experiment(presets=None):
+    """A registry entry for the toy scenario (register it with ``paper.registry.register``)."""
+    from biased_mppi.paper.registry import Experiment, Option, Preset
+
+    return Experiment(
+        name="toy", title="A toy experiment", where="nowhere", paper_numbers="none",
+        scenario=lambda: ToyScenario, methods=("good", "fixed"), summary="The toy campaign.",
+        methods_help="good, bad, fixed.", options=(Option("delay", float, 0.0, "Seconds each run sleeps."),),
+        presets=presets or {"tiny": Preset(2, (10,)), "quick": Preset(2, (10,)), "full": Preset(3, (10, 20))},
+        render=toy_render, compare=lambda rows: f"{len(rows)} toy runs.", figures=())

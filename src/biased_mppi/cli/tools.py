@@ -41,14 +41,15 @@ def demo(
     steps: int = typer.Option(200, min=20, help="Steps per episode (200 = 10 s)."),
     fan_step: int = typer.Option(12, min=0, help="Step whose samples the fan shows."),
 ):
-    """Gym Pendulum-v1 swing-up: classic MPPI vs Biased-MPPI at a small K. Prints a table, writes a figure."""
+    """gymnasium's Pendulum-v1 swing-up: classic MPPI vs Biased-MPPI at a small K, planning with our JAX model
+    of it. Prints a table, writes a figure."""
     _writable_file(out, "demo.png")
     import time
 
     import jax
     import numpy as np
 
-    from biased_mppi.numerics import wrap_angle
+    from biased_mppi.envs import pendulum as gym_pendulum
     from biased_mppi.plotting.demo import demo_figure
     from biased_mppi.scenarios import gym_pendulum as scen
 
@@ -57,21 +58,22 @@ def demo(
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
     seeds = list(range(runs))
-    table = Table(title=f"Pendulum-v1 swing-up, K = {samples}, T = {horizon}, {runs} runs of {steps * 0.05:.0f} s")
+    table = Table(title=f"gymnasium {gym_pendulum.ENV_ID} swing-up from hanging down, K = {samples}, T = {horizon}, "
+                        f"{runs} runs of {steps * 0.05:g} s (total cost: gymnasium's)")
     for col in ("method", "swung up", "median total cost", "IQR total cost", "median final |angle|", "time"):
         table.add_column(col, justify="right")
     angles, swung, episodes = {}, {}, {}
     for method, ctrl in controllers.items():
         t0 = time.perf_counter()
-        with console.status(f"running {runs} {method} episodes (vmap over seeds, one lax.scan each)..."):
-            ep = scen.run_seeds(ctrl, seeds, steps)
-            jax.block_until_ready(ep.states)
-        m = scen.metrics(ep)
+        with console.status(f"running {runs} {method} episodes against gymnasium's {gym_pendulum.ENV_ID} "
+                            f"(one env per run, seeds 0..{runs - 1})..."):
+            ep = gym_pendulum.run_seeds(ctrl, seeds, steps)
+        m = scen.gym_metrics(ep.states, ep.rewards)
         q1, q3 = np.percentile(m.total_cost, [25, 75])
         table.add_row(DEMO_LABELS.get(method, method), f"{int(m.swung_up.sum())}/{runs}",
                       f"{np.median(m.total_cost):.1f}", f"{q1:.1f}-{q3:.1f}", f"{np.median(m.final_angle):.3f} rad",
                       f"{time.perf_counter() - t0:.1f} s")
-        angles[method] = np.asarray(wrap_angle(ep.states[:, :, 0]))
+        angles[method] = ep.states[:, :, 0]
         swung[method] = m.swung_up
         episodes[method] = (ctrl, ep)
     show_table(table)
@@ -88,7 +90,8 @@ def demo(
     share = dict(zip(ctrl.source_names, np.asarray(info.shares).round(3).tolist()))
     console.print(f"weight share per proposal at step {k}: {share}")
     demo_figure(out, 0.05, angles, swung, fan,
-                title=f"Pendulum-v1 swing-up from hanging down, K = {samples}, T = {horizon}")
+                title=f"gymnasium's {gym_pendulum.ENV_ID} swing-up from hanging down (our JAX model in the planner), "
+                      f"K = {samples}, T = {horizon}")
     console.print(f"figure written to [bold]{out}[/bold]")
 
 
@@ -145,7 +148,7 @@ def bench(
         sys.stdout.write(json.dumps(report) + "\n")
         return
     where = f"core {pinned}" if pinned is not None else "unpinned"
-    table = Table(title=f"controller step, T = 50, one thread on {where} (jax {report['jax']})")
+    table = Table(title=f"controller step, T = 50, one thread on {where} (jax {report['jax']}, {report['device']})")
     for col in ("mode", "K", "median ms", "CPU/wall", "p10-p90 ms", "closed-loop cost", "final |angle|"):
         table.add_column(col, justify="right")
     for r in rows:

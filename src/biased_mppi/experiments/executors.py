@@ -123,7 +123,7 @@ class RayExecutor:
             if self.address:
                 ray.init(address=self.address, **kwargs)
             else:
-                ray.init(num_cpus=self.jobs, include_dashboard=False, **kwargs)
+                ray.init(address="local", num_cpus=self.jobs, include_dashboard=False, **kwargs)  # never a running cluster
                 self._started = True
         return ray
 
@@ -136,28 +136,46 @@ class RayExecutor:
         return f"ray, {where}" + (f", {self.jobs} actor(s)" if self.jobs else "")
 
     def rows(self, factory: ScenarioFactory, options: dict, specs: Sequence[RunSpec]) -> Iterator[dict]:
+        """Rows as they finish. A run whose actor dies (its node lost, killed) is queued again and runs on
+        another actor; only when every actor is gone are new ones started (they wait for free CPUs)."""
         ray = self._connect()
         worker_cls = ray.remote(num_cpus=1)(_RayWorker)
-        actors = [worker_cls.remote(factory, options) for _ in range(min(self.workers(), len(specs)))]
         queue = deque(specs)
-        in_flight: dict[Any, Any] = {}  # object ref -> actor
+        actors: list[Any] = []
+        in_flight: dict[Any, tuple[Any, RunSpec]] = {}  # object ref -> (actor, spec)
+
+        def start_actors() -> None:
+            actors.extend(worker_cls.remote(factory, options) for _ in range(min(self.workers(), len(queue))))
 
         def submit(actor) -> None:
             spec = queue.popleft()
-            in_flight[actor.run.remote(tuple(spec))] = actor
+            in_flight[actor.run.remote(tuple(spec))] = (actor, spec)
 
-        try:
+        def fill() -> None:
             for _ in range(self.tasks_per_worker):
                 for actor in actors:
-                    if queue:
+                    if queue and sum(a is actor for a, _ in in_flight.values()) < self.tasks_per_worker:
                         submit(actor)
+
+        try:
+            start_actors()
+            fill()
             while in_flight:
                 ready, _ = ray.wait(list(in_flight), num_returns=1)
-                actor = in_flight.pop(ready[0])
+                actor, spec = in_flight.pop(ready[0])
                 try:
                     row = ray.get(ready[0])
                 except ray.exceptions.RayTaskError as e:  # re-raise the run's own exception
                     raise e.as_instanceof_cause() from None
+                except ray.exceptions.RayActorError:  # the actor died: its runs go back to the queue
+                    lost = [ref for ref, (a, _) in in_flight.items() if a is actor]
+                    queue.extendleft(reversed([spec] + [in_flight.pop(ref)[1] for ref in lost]))
+                    if actor in actors:
+                        actors.remove(actor)
+                    if not actors:
+                        start_actors()
+                    fill()
+                    continue
                 if queue:
                     submit(actor)
                 yield row

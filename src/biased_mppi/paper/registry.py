@@ -309,7 +309,7 @@ register(Experiment(
     scenario=_crossing, methods=("biased", "classic"),
     summary="The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure "
             "and one GIF per method.",
-    methods_help="biased (Biased-IA-MPPI), classic (IA-MPPI).",
+    methods_help="biased (Biased-IA-MPPI), classic (IA-MPPI: Gaussian samples only, the same weighting).",
     options=VESSEL_OPTIONS, frames=50,
     presets={
         "tiny": Preset(1, (16,), {"num_steps": 50}, {"frames": 4}),
@@ -330,8 +330,8 @@ register(Experiment(
     scenario=_canal, methods=("biased", "classic"),
     summary="Four vessels in an urban canal (Sec. V-B): campaign, Table II beside the paper's, the travel distance / "
             "time box plots, a map figure with one run's trajectories and one GIF per method.",
-    methods_help="biased (Biased-IA-MPPI), classic (IA-MPPI), biased-no-learned (the ablation: Biased-IA-MPPI "
-                 "without the learned ancillary).",
+    methods_help="biased (Biased-IA-MPPI), classic (IA-MPPI: Gaussian samples only, the same weighting), "
+                 "biased-no-learned (the ablation: Biased-IA-MPPI without the learned ancillary).",
     options=(Option("learned", bool, True, "Give Biased-IA-MPPI the learned ancillary (the trajectory predictor "
                                            "tracked by H-infinity); --no-learned: only the crossing's four.",
                     to_options=lambda v: {} if v else {"learned": False}),
@@ -359,7 +359,8 @@ register(Experiment(
     scenario=_thrown_box, methods=("biased", "classic"),
     summary="The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per "
             "method.",
-    methods_help="biased (Biased-MPPI with a braking ancillary), classic (MPPI with Gaussian samples only).",
+    methods_help="biased (Biased-MPPI with a braking ancillary), classic (MPPI with Gaussian samples only, the "
+                 "same weighting).",
     options=(Option("sampling", str, THROWN_BOX_SAMPLING,
                     "How both methods sample: white (white noise, no filter), halton-sg (the authors' Halton-spline "
                     "noise + Savitzky-Golay filter), halton (without the filter) or knots (a knot every 5 steps, "

@@ -359,7 +359,8 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
                "### Settings", "",
                f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
                "randomness, the same for every method and K)",
-               f"- methods: {', '.join(methods)}; K = {', '.join(map(str, ks)) or '-'}",
+               f"- methods: {', '.join(methods)}; K = {', '.join(map(str, ks)) or '-'}"
+               + (f" ({experiment.methods_help})" if experiment.methods_help else ""),
                f"- scenario options: `{json.dumps(options)}`; results: `{rel}{RESULTS}`"]
         configs = {m: next((r.get("config") or {} for r in rows if r["method"] == m), {}) for m in methods}
         common = {k: v for k, v in next(iter(configs.values()), {}).items()

@@ -1,7 +1,7 @@
 """The demo figure: angle over time for both methods, and one step's sample fan.
 
 The angle is drawn as |angle from upright| in [0, pi] (0 upright, pi hanging down): it has no jump
-where the wrapped angle passes +-pi, and the swing-up criterion (``scenarios.gym_pendulum.metrics``)
+where the wrapped angle passes +-pi, and the swing-up criterion (``scenarios.gym_pendulum.gym_metrics``)
 is a box at the end of the run that a swung-up run stays inside.
 """
 

@@ -1,6 +1,7 @@
 """What every experiment scenario shares (the contract is ``experiments.contract.Scenario``): the check
-of a (method, K) before anything is built, and the planner settings ``describe()`` records, read from
-the controller that runs.
+of a (method, K) before anything is built, the planner settings ``describe()`` records, read from
+the controller that runs (``planner_settings``), and the options of a single-agent scenario
+(``SingleAgentOptions``; the vessel scenarios' are ``vessel_base.VesselScenario``).
 
 A sampling method with J ancillary controllers needs an integer K >= J + 1: one sample per ancillary
 controller plus the previous plan (``core.Controller`` and ``core.TwoStageController`` refuse fewer).
@@ -8,11 +9,15 @@ controller plus the previous plan (``core.Controller`` and ``core.TwoStageContro
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["check_method", "check_samples", "noise_cov_of", "eta_band", "weighting_name", "ancillary_names"]
+from biased_mppi.core import EtaBand, MPPIConfig
+
+__all__ = ["check_method", "check_samples", "noise_cov_of", "eta_band", "weighting_name", "ancillary_names",
+           "planner_settings", "SingleAgentOptions"]
 
 
 def check_method(scenario: str, method: str, methods: Sequence[str]) -> None:
@@ -65,3 +70,36 @@ def weighting_name(config) -> str:
 def ancillary_names(controller) -> list[str]:
     """The names of the controller's ancillary samples, in sample order (its first J source names)."""
     return list(controller.source_names[: controller.num_ancillary])
+
+
+def planner_settings(controller, block: int | None = None, **settings) -> dict:
+    """The planner part of a scenario's ``describe()``, read from the controller that runs: horizon, K,
+    noise_cov (``noise_cov_of(config, block)``), temperature0, eta (``eta_band``) and weighting, then
+    ``settings`` (a scenario's own planner entries, e.g. its sampling stages), then ancillary
+    (``ancillary_names``). A scenario merges it into its record where its keys stand."""
+    cfg = controller.config
+    return {"horizon": cfg.horizon, "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg, block),
+            "temperature0": cfg.temperature, "eta": eta_band(cfg), "weighting": weighting_name(cfg),
+            **settings, "ancillary": ancillary_names(controller)}
+
+
+@dataclasses.dataclass(frozen=True)
+class SingleAgentOptions:
+    """The options (campaign options by field name) a single-agent scenario (the pendulum, the thrown box)
+    shares: the episode length, which each sets, and its MPPI planner's T, Sigma_s, eta band and
+    lambda_0. Defaults: T = 50, Sigma_s = 0.5, eta in [5, 10], lambda_0 = 0.1; a scenario overrides
+    what differs (the pendulum's band is [2, 5])."""
+
+    num_steps: int
+    horizon: int = 50
+    noise_cov: float = 0.5
+    eta_min: float = 5.0
+    eta_max: float = 10.0
+    temperature: float = 0.1
+
+    def mppi_config(self, num_samples: int, **settings) -> MPPIConfig:
+        """The planner's config with K = ``num_samples``, these options (the eta band as ``EtaBand``) and
+        ``settings`` (the scenario's dimensions and bounds, its sampler, overrides)."""
+        return MPPIConfig(horizon=self.horizon, num_samples=num_samples, noise_cov=self.noise_cov,
+                          temperature=self.temperature, temperature_rule=EtaBand(self.eta_min, self.eta_max),
+                          **settings)

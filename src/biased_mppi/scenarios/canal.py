@@ -71,7 +71,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -83,16 +83,13 @@ from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import CanalMap, load_canal, local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
-                                        weighting_name)
-from biased_mppi.scenarios.sampling import sampling_preset
-from biased_mppi.scenarios.vessel_base import (ancillary_recipe, finite_prefix, hull_corners, interpolate_poses,
-                                               min_pair_distance, path_length, poses, sampling_stages, time_chunk,
-                                               vessel_hits)
+from biased_mppi.scenarios.vessel_base import (CHUNK, LOOKAHEAD, VesselScenario, ancillary_recipe, finite_prefix,
+                                               hull_corners, interpolate_poses, min_pair_distance, path_length, poses,
+                                               time_chunk, vessel_hits)
 
 __all__ = ["CanalScenario", "ABLATION", "CanalLayout", "CanalRecord", "wall_hits",
            "give_way_violations", "NUM_AGENTS", "BRANCHES", "SLOTS", "ARRIVAL_RADIUS", "LOOKAHEAD",
-           "WALL_CLEARANCE", "METRICS", "RATE_METRICS", "TYPICAL_STEPS", "PATH_POINTS"]
+           "WALL_CLEARANCE", "METRICS", "RATE_METRICS", "TYPICAL_STEPS", "PATH_POINTS", "CHUNK"]
 
 NUM_AGENTS = 4
 BRANCHES = ("west", "east", "south")
@@ -103,12 +100,10 @@ MIN_SEPARATION = 5.0  # m
 GOAL_CLEARANCE = 3.0  # m
 MAX_GOALS_PER_BRANCH = 2
 ARRIVAL_RADIUS = 1.0  # m
-LOOKAHEAD = 20.0  # m
 WALL_CLEARANCE = 0.7  # m (the hull's half diagonal is 0.50 m)
 AHEAD = ia_mppi.RuleGeometry().give_way_ahead
 SUBSTEPS = 10
 NUM_STEPS = 1200  # 120 s
-CHUNK = 50
 PATH_SPACING = 0.5  # m
 PATH_POINTS = 320  # global paths are padded to this many points (160 m)
 TYPICAL_STEPS = 1000  # measured (two stages, knots every 10 steps): successes 75-100 s, time-outs 120 s
@@ -215,43 +210,22 @@ def give_way_violations(states: np.ndarray, priority: np.ndarray, ahead: float =
 
 # ---------------------------------------------------------------------- the scenario
 @dataclasses.dataclass(frozen=True)
-class CanalScenario:
-    """The canal experiment as a campaign scenario (``experiments.contract.Scenario``)."""
+class CanalScenario(VesselScenario):
+    """The canal experiment as a campaign scenario (``experiments.contract.Scenario``): a ``VesselScenario``
+    (the options, sampling, costs and planners every method shares) of four vessels on the map
+    ``map_name`` (``maps.load_canal``); ``learned``: Biased-IA-MPPI has the learned ancillary controller
+    (the ablation never has it)."""
 
+    num_agents: ClassVar[int] = NUM_AGENTS
     num_steps: int = NUM_STEPS
-    horizon: int = 100
-    eta_min: float = 5.0
-    eta_max: float = 10.0
-    temperature: float = 10.0
-    lookahead: float = LOOKAHEAD
     learned: bool = True
-    chunk: int = CHUNK
-    sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for both methods
-    costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), both methods
-    stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), both methods
     map_name: str = "herengracht_standin"
     name: str = "canal"
     methods: tuple[str, ...] = ("biased", "classic", ABLATION)
-    _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
-
-    def __post_init__(self):
-        # built once (an unknown preset, cost variant or stages fail here, before anything compiles); the
-        # controllers, the closed loop and describe() use these very objects
-        if self.stages not in ia_mppi.SAMPLING:
-            raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
-        object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
 
     @property
     def canal(self) -> CanalMap:
         return load_canal(self.map_name)
-
-    def sampler_and_filter(self):
-        """The (sampler, plan_filter or None) every method's controllers get (``sampling_preset``)."""
-        return self._setup[0]
-
-    def cost_settings(self) -> tuple[ia_mppi.CostWeights, ia_mppi.RuleGeometry]:
-        """The (weights, geometry) every method plans with (``ia_mppi.cost_variant(costs)``)."""
-        return self._setup[1]
 
     @property
     def model(self) -> roboat.RoboatParams:
@@ -308,29 +282,16 @@ class CanalScenario:
                            paths=paths.astype(np.float32), branches=list(zip(start_branches, goal_branches)))
 
     # ------------------------------------------------------------------ recipes
-    def uses_samples(self, method: str) -> bool:
-        return method in self.methods
-
     def uses_predictor(self, method: str) -> bool:
         return method == "biased" and self.learned
 
-    def check(self, method: str, num_samples: int | None) -> None:
-        """ValueError (one line) unless (method, K) can run; builds nothing."""
-        check_method(self.name, method, self.methods)
-        check_samples(self.name, method, num_samples, len(self._ancillary_recipe(method)))
-
     def _ancillary_recipe(self, method: str) -> tuple:
+        """Biased-IA-MPPI's ancillary controllers (none for IA-MPPI): the crossing's four, plus the
+        learned one (tracking the predictor's trajectory) unless ``learned=False`` or the ablation;
+        per-vessel for the two-stage sampler, joint for one joint stage (``vessel_base.ancillary_recipe``)."""
         if method not in ("biased", ABLATION):
             return ()
         return ancillary_recipe(self.stages, NUM_AGENTS, learned=self.uses_predictor(method))
-
-    @functools.cache
-    def ancillary(self, method: str) -> tuple:
-        """Biased-IA-MPPI's ancillary controllers (none for IA-MPPI), built once: the crossing's four,
-        plus the learned one (tracking the predictor's trajectory) unless ``learned=False`` or the
-        ablation; per-vessel for the two-stage sampler, joint for one joint stage
-        (``vessel_base.ancillary_recipe``)."""
-        return tuple(make() for make in self._ancillary_recipe(method))
 
     def free(self):
         """The goal step-back's test: p [2] -> True at least WALL_CLEARANCE m from land."""
@@ -351,36 +312,18 @@ class CanalScenario:
 
         return cost
 
-    def controller(self, method: str, num_samples: int, **overrides) -> Controller:
-        """A fresh planner of ``method`` (``overrides``: more ``MPPIConfig`` settings)."""
-        check_method(self.name, method, self.methods)
-        sampler, plan_filter = self.sampler_and_filter()
-        overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
-        weights, geometry = self.cost_settings()
-        return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
-                                       eta=(self.eta_min, self.eta_max), temperature=self.temperature,
-                                       weights=weights, geometry=geometry, obstacle=self.obstacle(),
-                                       model=self.model, sampling=self.stages, **overrides)
-
-    @functools.lru_cache(maxsize=8)
-    def _controller(self, method: str, num_samples: int) -> Controller:
-        """The planner that runs (and that ``describe`` reads), built once per (method, K)."""
-        self.check(method, num_samples)
-        return self.controller(method, num_samples)
+    def _obstacle(self):
+        """The static-obstacle term the planners get (``obstacle``)."""
+        return self.obstacle()
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         """The settings (method, K) runs with, read from its planner and the scenario's objects."""
         ctrl = self._controller(method, num_samples)
-        cfg = ctrl.config
-        weights, geometry = self.cost_settings()
         return {
-            "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, "horizon": cfg.horizon,
-            "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg, roboat.INPUT_DIM), "temperature0": cfg.temperature,
-            "eta": eta_band(cfg), "weighting": weighting_name(cfg), "sampling": sampling_stages(ctrl),
-            "noise": {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)},
-            "ancillary": ancillary_names(ctrl), "lookahead": self.lookahead,
+            "map": self.canal.name, "num_steps": self.num_steps, "dt": roboat.DT, **self.describe_planner(ctrl),
+            "lookahead": self.lookahead,
             "slots": SLOTS, "lateral": LATERAL, "wall_clearance": WALL_CLEARANCE, "arrival_radius": ARRIVAL_RADIUS,
-            "costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict(),
+            **self.describe_costs(),
             "goal_step_back": "to the first free point", "coriolis": self.model.coriolis,
             "hull": [roboat.LENGTH, roboat.WIDTH],
             **({"predictor": _predictor_digest()} if self.uses_predictor(method) else {}),

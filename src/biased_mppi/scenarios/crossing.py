@@ -60,7 +60,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -71,15 +71,12 @@ from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import local_goal
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
-                                        weighting_name)
-from biased_mppi.scenarios.sampling import sampling_preset
-from biased_mppi.scenarios.vessel_base import (ancillary_recipe, finite_prefix, hulls_overlap, interpolate_poses,
-                                               path_length, poses, sampling_stages, time_chunk)
+from biased_mppi.scenarios.vessel_base import (CHUNK, LOOKAHEAD, VesselScenario, ancillary_recipe, finite_prefix,
+                                               hulls_overlap, interpolate_poses, path_length, poses, time_chunk)
 
 __all__ = ["CrossingScenario", "CrossingRecord", "crossing_events",
            "GOALS", "NOMINAL_STARTS", "GIVE_WAY", "STAND_ON", "ARRIVAL_RADIUS", "AHEAD", "SUBSTEPS",
-           "METRICS", "RATE_METRICS", "NUM_AGENTS", "TYPICAL_STEPS"]
+           "METRICS", "RATE_METRICS", "NUM_AGENTS", "TYPICAL_STEPS", "CHUNK", "LOOKAHEAD"]
 
 NUM_AGENTS = 2
 D = 8.5  # m, start and goal distance from the intersection
@@ -90,13 +87,11 @@ START_ALONG = (-1.0, 1.0)  # m
 START_LATERAL = (-0.2, 0.2)  # m
 START_HEADING = (-0.05, 0.05)  # rad
 ARRIVAL_RADIUS = 0.5  # m
-LOOKAHEAD = 20.0  # m, as the canal's
 PATH_SPACING = 0.5  # m between global-path points
 PATH_POINTS = 64  # global paths are padded to this many points (32 m)
 AHEAD = ia_mppi.RuleGeometry().give_way_ahead  # m, 6
 SUBSTEPS = 10
 NUM_STEPS = 300
-CHUNK = 50
 TYPICAL_STEPS = 180  # the mean episode length of the committed Table I campaign (for duration estimates)
 
 METRICS = ("time_to_arrival", "distance_travelled", "min_distance")
@@ -160,93 +155,35 @@ def crossing_events(positions: np.ndarray, crosser: int, owner: int, track_start
 
 # ---------------------------------------------------------------------- the scenario
 @dataclasses.dataclass(frozen=True)
-class CrossingScenario:
-    """The crossing experiment as a campaign scenario (``experiments.contract.Scenario``)."""
+class CrossingScenario(VesselScenario):
+    """The crossing experiment as a campaign scenario (``experiments.contract.Scenario``): a
+    ``VesselScenario`` (the options, sampling, costs and planners both methods share) of two vessels;
+    ``coriolis``: the planners' model and the plant keep the Coriolis terms (``models.roboat``)."""
 
+    num_agents: ClassVar[int] = NUM_AGENTS
     num_steps: int = NUM_STEPS
-    horizon: int = 100
-    eta_min: float = 5.0
-    eta_max: float = 10.0
-    temperature: float = 10.0
     coriolis: bool = False
-    chunk: int = CHUNK
-    lookahead: float = LOOKAHEAD
-    sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for both methods
-    costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), both methods
-    stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), both methods
     name: str = "crossing"
     methods: tuple[str, ...] = ("biased", "classic")
-    _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
-
-    def __post_init__(self):
-        # built once (an unknown preset, cost variant or stages fail here, before anything compiles); the
-        # controllers, the closed loop and describe() use these very objects
-        if self.stages not in ia_mppi.SAMPLING:
-            raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
-        object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
 
     @property
     def model(self) -> roboat.RoboatParams:
         """The vessel model of the planners and of the simulated plant."""
         return roboat.NOMINAL if self.coriolis else roboat.WITHOUT_CORIOLIS
 
-    def sampler_and_filter(self):
-        """The (sampler, plan_filter or None) both methods' controllers get (``sampling_preset``)."""
-        return self._setup[0]
-
-    def cost_settings(self) -> tuple[ia_mppi.CostWeights, ia_mppi.RuleGeometry]:
-        """The (weights, geometry) both methods plan with (``ia_mppi.cost_variant(costs)``)."""
-        return self._setup[1]
-
     # ------------------------------------------------------------------ recipes
-    def uses_samples(self, method: str) -> bool:
-        return method in self.methods
-
-    def check(self, method: str, num_samples: int | None) -> None:
-        """ValueError (one line) unless (method, K) can run; builds nothing."""
-        check_method(self.name, method, self.methods)
-        check_samples(self.name, method, num_samples, len(self._ancillary_recipe(method)))
-
     def _ancillary_recipe(self, method: str) -> tuple:
+        """The four of ``vessel_base.ancillary_recipe`` for biased (per vessel for the two-stage sampler,
+        joint for one joint stage), none for classic."""
         return ancillary_recipe(self.stages, NUM_AGENTS) if method == "biased" else ()
-
-    @functools.cache
-    def ancillary(self, method: str) -> tuple:
-        """The method's ancillary controllers, built once: the four of ``vessel_base.ancillary_recipe``
-        for biased (per vessel for the two-stage sampler, joint for one joint stage), none for classic."""
-        return tuple(make() for make in self._ancillary_recipe(method))
-
-    def controller(self, method: str, num_samples: int, **overrides) -> Controller:
-        """A fresh planner of ``method`` (``overrides``: more ``MPPIConfig`` settings)."""
-        check_method(self.name, method, self.methods)
-        sampler, plan_filter = self.sampler_and_filter()
-        overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
-        weights, geometry = self.cost_settings()
-        return ia_mppi.make_controller(NUM_AGENTS, num_samples, self.ancillary(method), horizon=self.horizon,
-                                       eta=(self.eta_min, self.eta_max), temperature=self.temperature,
-                                       weights=weights, geometry=geometry, model=self.model,
-                                       sampling=self.stages, **overrides)
-
-    @functools.lru_cache(maxsize=8)
-    def _controller(self, method: str, num_samples: int) -> Controller:
-        """The planner that runs (and that ``describe`` reads), built once per (method, K)."""
-        self.check(method, num_samples)
-        return self.controller(method, num_samples)
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         """The settings (method, K) runs with, read from its planner and the scenario's cost objects."""
         ctrl = self._controller(method, num_samples)
-        cfg = ctrl.config
-        weights, geometry = self.cost_settings()
         return {
             "num_steps": self.num_steps, "dt": roboat.DT, "starts": NOMINAL_STARTS.tolist(), "goals": GOALS.tolist(),
             "jitter": {"along": START_ALONG, "lateral": START_LATERAL, "heading": START_HEADING},
-            "horizon": cfg.horizon, "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg, roboat.INPUT_DIM),
-            "temperature0": cfg.temperature, "eta": eta_band(cfg), "weighting": weighting_name(cfg),
-            "sampling": sampling_stages(ctrl),
-            "noise": {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)},
-            "ancillary": ancillary_names(ctrl),
-            "costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict(),
+            **self.describe_planner(ctrl), **self.describe_costs(),
             "coriolis": self.model.coriolis, "arrival_radius": ARRIVAL_RADIUS, "hull": [roboat.LENGTH, roboat.WIDTH],
             "global_paths": "straight, start to goal", "lookahead": self.lookahead,
         }

@@ -7,7 +7,10 @@ Methods (same horizon, samples, covariance and bounds):
            discrete LQR at the top (``control.dlqr`` on the ``jax.jacfwd`` linearisation), and the
            paper's eta band [2, 5] for lambda.
 
-Metric: an episode *swings up* when |wrap(theta)| < 0.1 rad during its whole last second.
+Metric: an episode *swings up* when |wrap(theta)| < 0.1 rad during its whole last second. ``metrics``
+reads episodes of our own closed loop (``loop.Episode``, the model as the plant); ``gym_metrics``
+reads the arrays of episodes recorded against gymnasium's Pendulum-v1 (``envs.pendulum``), whose
+total cost is gymnasium's own (minus the sum of its rewards).
 """
 
 from __future__ import annotations
@@ -23,10 +26,9 @@ from biased_mppi.ancillary import dlqr_gain, linearize, lqr_policy, pendulum_ene
 from biased_mppi.core import Controller, EtaBand, FixedTemperature, MPPIConfig
 from biased_mppi.loop import Episode, run_episode
 from biased_mppi.models import gym_pendulum as model
-from biased_mppi.numerics import wrap_angle
 
 __all__ = ["X0", "METHODS", "make_controller", "pendulum_lqr", "run_seeds", "SwingUpMetrics", "metrics",
-           "UPRIGHT_TOLERANCE"]
+           "gym_metrics", "UPRIGHT_TOLERANCE", "UPRIGHT_WINDOW"]
 
 X0 = np.array([np.pi, 0.0])
 METHODS = ("classic", "biased")
@@ -70,12 +72,26 @@ class SwingUpMetrics(NamedTuple):
     swung_up: np.ndarray  # [S] bool
 
 
-def metrics(episodes: Episode) -> SwingUpMetrics:
-    """Per-episode metrics of a batch of episodes (leading [S] axis)."""
-    per_step = jax.vmap(jax.vmap(model.running_cost))(episodes.states[:, 1:], episodes.controls)
-    angle = np.abs(np.asarray(wrap_angle(episodes.states[:, :, 0])))
+def _swing_up_metrics(theta, total_cost) -> SwingUpMetrics:
+    """theta [S, N + 1] angles (not wrapped), total_cost [S]."""
+    theta = np.asarray(theta)
+    angle = np.abs(theta - 2.0 * np.pi * np.round(theta / (2.0 * np.pi)))  # |wrap(theta)|, in theta's dtype
     return SwingUpMetrics(
-        total_cost=np.asarray(per_step).sum(axis=1),
+        total_cost=np.asarray(total_cost),
         final_angle=angle[:, -1],
         swung_up=(angle[:, -UPRIGHT_WINDOW:] < UPRIGHT_TOLERANCE).all(axis=1),
     )
+
+
+def metrics(episodes: Episode) -> SwingUpMetrics:
+    """Per-episode metrics of a batch of episodes (leading [S] axis); total cost: our model's running
+    cost, charged on the state each input leads to."""
+    per_step = jax.vmap(jax.vmap(model.running_cost))(episodes.states[:, 1:], episodes.controls)
+    return _swing_up_metrics(episodes.states[:, :, 0], np.asarray(per_step).sum(axis=1))
+
+
+def gym_metrics(states, rewards) -> SwingUpMetrics:
+    """Per-episode metrics of Pendulum-v1 episodes: states [S, N + 1, 2] the env's true states, rewards
+    [S, N] its rewards. Total cost = -sum of the rewards: gymnasium charges each step on the state *before*
+    it, so this differs from ``metrics``' total by the first state's cost minus the last's."""
+    return _swing_up_metrics(np.asarray(states)[:, :, 0], -np.asarray(rewards, np.float64).sum(axis=1))

@@ -39,12 +39,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.ancillary import qube as qube_ctrl
-from biased_mppi.core import Controller, EtaBand, MPPIConfig
+from biased_mppi.core import Controller
 from biased_mppi.loop import Episode, run_episode
 from biased_mppi.models import qube
 from biased_mppi.numerics import wrap_angle
-from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
-                                        weighting_name)
+from biased_mppi.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
 
 __all__ = ["QubeScenario", "X0", "THETA_REF", "METRICS", "RATE_METRICS", "ANCILLARY", "SWITCHING"]
 
@@ -66,15 +65,13 @@ def _cost(x, u, t, params):
 
 
 @dataclasses.dataclass(frozen=True)
-class QubeScenario:
-    """The pendulum experiment as a campaign scenario (``experiments.contract.Scenario``)."""
+class QubeScenario(SingleAgentOptions):
+    """The pendulum experiment as a campaign scenario (``experiments.contract.Scenario``); its planner
+    options (T = 50, Sigma_s = 0.5, lambda_0 = 0.1) are ``SingleAgentOptions``', with eta in [2, 5]."""
 
     num_steps: int = 250
-    horizon: int = 50
-    noise_cov: float = 0.5
     eta_min: float = 2.0
     eta_max: float = 5.0
-    temperature: float = 0.1
     name: str = "pendulum"
     methods: tuple[str, ...] = ("biased", "classic", "switching")
 
@@ -97,11 +94,8 @@ class QubeScenario:
         """A fresh controller of a sampling method (``overrides``: more ``MPPIConfig`` settings)."""
         if not self.uses_samples(method):
             raise ValueError(f"{method!r} is not a sampling method of {self.name}")
-        cfg = MPPIConfig(
-            horizon=self.horizon, num_samples=num_samples, state_dim=4, control_dim=1,
-            noise_cov=self.noise_cov, lower=-qube.V_MAX, upper=qube.V_MAX, temperature=self.temperature,
-            temperature_rule=EtaBand(self.eta_min, self.eta_max), **overrides,
-        )
+        cfg = self.mppi_config(num_samples, state_dim=4, control_dim=1, lower=-qube.V_MAX, upper=qube.V_MAX,
+                               **overrides)
         return Controller(cfg, _nominal_dynamics, _cost, ancillary=self.ancillary(method))
 
     @functools.lru_cache(maxsize=8)
@@ -115,11 +109,7 @@ class QubeScenario:
         d = {"num_steps": self.num_steps, "dt": qube.DT, "theta_ref": THETA_REF, "param_std": PARAM_STD,
              "x0": X0.tolist(), "v_max": qube.V_MAX}
         if self.uses_samples(method):
-            ctrl = self._controller(method, num_samples)
-            cfg = ctrl.config
-            d.update(horizon=cfg.horizon, K=cfg.num_samples, noise_cov=noise_cov_of(cfg),
-                     temperature0=cfg.temperature, eta=eta_band(cfg), weighting=weighting_name(cfg),
-                     ancillary=ancillary_names(ctrl))
+            d.update(planner_settings(self._controller(method, num_samples)))
         else:
             self.check(method, num_samples)
             d.update(controller="switching EBC->LQR->LQI", **SWITCHING)

@@ -53,11 +53,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biased_mppi.core import Controller, EtaBand, MPPIConfig, constant
+from biased_mppi.core import Controller, constant
 from biased_mppi.core.controller import ControllerState
 from biased_mppi.models import unicycle
-from biased_mppi.scenarios.base import (ancillary_names, check_method, check_samples, eta_band, noise_cov_of,
-                                        weighting_name)
+from biased_mppi.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
 from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
@@ -192,15 +191,11 @@ class EpisodeRecord(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
-class ThrownBoxScenario:
-    """The thrown-box experiment as a campaign scenario (``experiments.contract.Scenario``)."""
+class ThrownBoxScenario(SingleAgentOptions):
+    """The thrown-box experiment as a campaign scenario (``experiments.contract.Scenario``); its planner
+    options (T = 50, Sigma_s = 0.5, eta in [5, 10], lambda_0 = 0.1) are ``SingleAgentOptions``'."""
 
     num_steps: int = 100
-    horizon: int = 50
-    noise_cov: float = 0.5
-    eta_min: float = 5.0
-    eta_max: float = 10.0
-    temperature: float = 0.1
     sampling: str = "white"  # a preset of SAMPLING, shared by both methods
     name: str = "thrown-box"
     methods: tuple[str, ...] = ("biased", "classic")
@@ -234,11 +229,8 @@ class ThrownBoxScenario:
         check_method(self.name, method, self.methods)
         sampler, plan_filter = self.sampler_and_filter()
         settings = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
-        cfg = MPPIConfig(
-            horizon=self.horizon, num_samples=num_samples, state_dim=3, control_dim=2,
-            noise_cov=self.noise_cov, lower=unicycle.LOWER, upper=unicycle.UPPER, temperature=self.temperature,
-            temperature_rule=EtaBand(self.eta_min, self.eta_max), **settings,
-        )
+        cfg = self.mppi_config(num_samples, state_dim=3, control_dim=2, lower=unicycle.LOWER, upper=unicycle.UPPER,
+                               **settings)
         return Controller(cfg, unicycle.dynamics, running_cost, ancillary=self.ancillary(method))
 
     @functools.lru_cache(maxsize=8)
@@ -257,9 +249,7 @@ class ThrownBoxScenario:
             "robot_radius": ROBOT_RADIUS, "cost_radius": BOX_RADIUS + COST_MARGIN, "collision_cost": COLLISION_COST,
             "throw": {"landing_x": LANDING_X, "start_dx": START_DX, "start_y": START_Y, "speed": THROW_SPEED,
                       "landing_time": LANDING_TIME},
-            "horizon": cfg.horizon, "K": cfg.num_samples, "noise_cov": noise_cov_of(cfg),
-            "temperature0": cfg.temperature, "eta": eta_band(cfg), "weighting": weighting_name(cfg),
-            "ancillary": ancillary_names(ctrl),
+            **planner_settings(ctrl),
             "sampling": self.sampling, "sampler": repr(cfg.sampler),
             "plan_filter": None if cfg.plan_filter is None else repr(cfg.plan_filter),
         }

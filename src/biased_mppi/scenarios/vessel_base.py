@@ -1,5 +1,6 @@
-"""What the vessel scenarios (the crossing and the canal) share: Biased-IA-MPPI's ancillary controllers,
-hull geometry for the metrics, the pose view of joint states, the non-finite cut and step timing.
+"""What the vessel scenarios (the crossing and the canal) share: their options, sampling and cost objects
+and IA-MPPI planners (``VesselScenario``), Biased-IA-MPPI's ancillary controllers, hull geometry for the
+metrics, the pose view of joint states, the non-finite cut and step timing.
 
 Joint states are [N + 1, A*6] (``models.roboat``, vessel-major); poses are [N + 1, A, 3] (x, y, psi).
 Hulls are LENGTH x WIDTH rectangles centred on a vessel's position and aligned with its heading.
@@ -7,19 +8,119 @@ Hulls are LENGTH x WIDTH rectangles centred on a vessel's position and aligned w
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Callable
+from typing import ClassVar
 
 import jax
 import numpy as np
 
 from biased_mppi.ancillary import vessels
-from biased_mppi.core import TwoStageController
+from biased_mppi.core import Controller, TwoStageController
 from biased_mppi.models import roboat
+from biased_mppi.scenarios import ia_mppi
+from biased_mppi.scenarios.base import check_method, check_samples, planner_settings
+from biased_mppi.scenarios.sampling import sampling_preset
 
-__all__ = ["ancillary_recipe", "sampling_stages", "poses", "finite_prefix", "interpolate_poses", "hulls_overlap",
-           "hull_corners", "vessel_hits", "min_pair_distance", "path_length", "time_chunk"]
+__all__ = ["VesselScenario", "CHUNK", "LOOKAHEAD", "ancillary_recipe", "sampling_stages", "poses", "finite_prefix",
+           "interpolate_poses", "hulls_overlap", "hull_corners", "vessel_hits", "min_pair_distance", "path_length",
+           "time_chunk"]
+
+CHUNK = 50  # steps simulated per chunk (an episode stops after the chunk in which it ends)
+LOOKAHEAD = 20.0  # m, how far along its global path a vessel's local goal lies
+
+
+@dataclasses.dataclass(frozen=True)
+class VesselScenario:
+    """What a vessel scenario (``crossing.CrossingScenario``, ``canal.CanalScenario``) shares: the options
+    (campaign options by field name) of its planners and episodes, the sampling and cost objects built
+    once from them, and the IA-MPPI planner of every method.
+
+    A subclass sets ``num_agents``, the fields ``num_steps``, ``name`` and ``methods``, the property
+    ``model`` and ``_ancillary_recipe``; with static obstacles, ``_obstacle`` (``ia_mppi.make_controller``'s
+    ``obstacle``)."""
+
+    num_agents: ClassVar[int]
+    num_steps: int
+    horizon: int = 100
+    eta_min: float = 5.0
+    eta_max: float = 10.0
+    temperature: float = 10.0
+    chunk: int = CHUNK
+    lookahead: float = LOOKAHEAD
+    sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for every method
+    costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), every method
+    stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), every method
+    _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # built once (an unknown preset, cost variant or stages fail here, before anything compiles); the
+        # controllers, the closed loop and describe() use these very objects
+        if self.stages not in ia_mppi.SAMPLING:
+            raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
+        object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
+
+    def sampler_and_filter(self):
+        """The (sampler, plan_filter or None) every method's controllers get (``sampling_preset``)."""
+        return self._setup[0]
+
+    def cost_settings(self) -> tuple[ia_mppi.CostWeights, ia_mppi.RuleGeometry]:
+        """The (weights, geometry) every method plans with (``ia_mppi.cost_variant(costs)``)."""
+        return self._setup[1]
+
+    # ------------------------------------------------------------------ recipes
+    def uses_samples(self, method: str) -> bool:
+        return method in self.methods
+
+    def check(self, method: str, num_samples: int | None) -> None:
+        """ValueError (one line) unless (method, K) can run; builds nothing."""
+        check_method(self.name, method, self.methods)
+        check_samples(self.name, method, num_samples, len(self._ancillary_recipe(method)))
+
+    def _ancillary_recipe(self, method: str) -> tuple[Callable, ...]:
+        """Factories of the method's ancillary controllers (``ancillary_recipe``; () for none)."""
+        raise NotImplementedError
+
+    def _obstacle(self) -> Callable | None:
+        """The planners' static-obstacle term (p [2] -> cost), None without static obstacles."""
+        return None
+
+    @functools.cache
+    def ancillary(self, method: str) -> tuple:
+        """The method's ancillary controllers (``_ancillary_recipe``), built once."""
+        return tuple(make() for make in self._ancillary_recipe(method))
+
+    def controller(self, method: str, num_samples: int, **overrides) -> Controller | TwoStageController:
+        """A fresh planner of ``method`` (``overrides``: more ``MPPIConfig`` settings)."""
+        check_method(self.name, method, self.methods)
+        sampler, plan_filter = self.sampler_and_filter()
+        overrides = {"sampler": sampler, "plan_filter": plan_filter, **overrides}
+        weights, geometry = self.cost_settings()
+        return ia_mppi.make_controller(self.num_agents, num_samples, self.ancillary(method), horizon=self.horizon,
+                                       eta=(self.eta_min, self.eta_max), temperature=self.temperature,
+                                       weights=weights, geometry=geometry, obstacle=self._obstacle(),
+                                       model=self.model, sampling=self.stages, **overrides)
+
+    @functools.lru_cache(maxsize=16)  # shared by every vessel scenario (8 per scenario)
+    def _controller(self, method: str, num_samples: int) -> Controller | TwoStageController:
+        """The planner that runs (and that ``describe`` reads), built once per (method, K)."""
+        self.check(method, num_samples)
+        return self.controller(method, num_samples)
+
+    # ------------------------------------------------------------------ describe()
+    def describe_planner(self, ctrl) -> dict:
+        """The planner part of ``describe()``, read from the planner ``ctrl``: ``base.planner_settings``
+        (Sigma_s per vessel) with the sampling stages and the noise (preset, sampler, plan filter)."""
+        cfg = ctrl.config
+        noise = {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)}
+        return planner_settings(ctrl, roboat.INPUT_DIM, sampling=sampling_stages(ctrl), noise=noise)
+
+    def describe_costs(self) -> dict:
+        """The cost part of ``describe()``: the variant's name, its weights and its geometry."""
+        weights, geometry = self.cost_settings()
+        return {"costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict()}
 
 
 def ancillary_recipe(stages: str, num_agents: int, learned: bool = False) -> tuple[Callable, ...]:
