@@ -1,15 +1,16 @@
 """Fast, vectorisable elementary functions for models and costs on the CPU.
 
-XLA's CPU backend evaluates ``sin``/``cos`` one element at a time (measured here: ~3-8 ns per
-float32 element, against ~0.6 ns for ``exp``), and ``jnp.remainder`` is similarly slow. Sampling-based
-MPC evaluates the model K x T times per step, so these dominate a rollout. The float32 versions here
-are polynomial (Cody-Waite reduction to a quarter period, then minimax polynomials with the classic
-single-precision coefficients), fully vectorised, with a maximum absolute error below 2e-7 on
-|x| <= 1e3 (tested against NumPy in float64). For other dtypes they defer to ``jnp``.
+The float32 versions are polynomial (Cody-Waite reduction to a quarter period, then minimax
+polynomials with the classic single-precision coefficients), fully vectorised, with a maximum
+absolute error below 2e-7 on |x| <= 1e3 (``tests/core/test_numerics_noise.py``, against NumPy in
+float64). For other dtypes they defer to ``jnp``.
 
 Functions:
   sin, cos:    drop-in for ``jnp.sin`` / ``jnp.cos``.
-  wrap_angle:  maps an angle to [-pi, pi) without ``%`` (``x - 2 pi round(x / 2 pi)``).
+  wrap_angle:  maps an angle to [-pi, pi] without ``%`` (``x - 2 pi round(x / 2 pi)``; +-pi both
+               possible at the boundary).
+
+Rationale and measurements: docs/core.md.
 """
 
 from __future__ import annotations

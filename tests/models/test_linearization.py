@@ -1,19 +1,12 @@
-"""models.linearization: the Jacobians of a model, shared by models and ancillary controllers; models
-import nothing above them."""
-
-import ast
-import pathlib
+"""models.linearization: the Jacobians of a model, shared by models and ancillary controllers (the layering
+itself is checked by tests/test_layers.py)."""
 
 import jax.numpy as jnp
 import numpy as np
 
-import biased_mppi
 from biased_mppi.ancillary import linear
 from biased_mppi.models import qube
 from biased_mppi.models.linearization import linearize
-
-ABOVE_MODELS = ("ancillary", "predictors", "scenarios", "experiments", "reports", "paper", "plotting", "cli",
-                "loop", "benchmarking")
 
 
 def test_linearize_gives_the_jacobians_of_a_known_model():
@@ -32,15 +25,3 @@ def test_ancillary_linear_re_exports_the_model_layer_linearize():
     np.testing.assert_array_equal(a, linearize(qube.dynamics, np.zeros(4), np.zeros(1), qube._as_arrays(None))[0])
     assert a.shape == (4, 4) and b.shape == (4, 1)
 
-
-def test_models_import_nothing_above_them():
-    package = pathlib.Path(biased_mppi.__file__).parent
-    bad = {}
-    for path in (package / "models").glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module, *(f"{node.module}.{a.name}" for a in node.names)] \
-                if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 else []
-            bad.update({f"{path.name}: {n}": True for n in names
-                        if n.startswith("biased_mppi.") and n.split(".")[1] in ABOVE_MODELS})
-    assert sorted(bad) == []

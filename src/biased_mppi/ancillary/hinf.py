@@ -1,34 +1,34 @@
 """An H-infinity velocity-tracking controller for the Roboat, synthesised with python-control + slycot.
 
-The paper converts the Braking and Go-to-Goal velocity references to thrusts with a linear
-H-infinity controller designed with Matlab's ``musyn``; its weights are not published. Here:
+It turns a body-velocity reference nu_ref = [u, v, r] into thrusts [4]: the Braking and Go-to-Goal
+ancillary controllers (and the learned one) of ``ancillary.vessels`` track their references with it,
+and so do the dataset's vessels of ``predictors.training``.
 
-Plant (the design model): the Roboat's velocity dynamics linearised at rest (the Coriolis term is
-second order in the velocities and vanishes there):
+Plant (the design model, ``velocity_plant``): the Roboat's velocity dynamics linearised at rest (the
+Coriolis term is second order in the velocities and vanishes there):
   G(s):  nu_dot = -M^-1 D nu + M^-1 B f,   y = nu = [u, v, r],   3 outputs, 4 thrust inputs.
 
-Mixed-sensitivity problem (``control.mixsyn``, i.e. ``augw`` + ``hinfsyn``), error e = nu_ref - nu:
+Mixed-sensitivity problem (``control.mixsyn``, i.e. ``augw`` + ``hinfsyn``; ``weights``), error
+e = nu_ref - nu:
   minimise  || [W1 S ; W2 K S] ||_inf,   S = (I + G K)^-1,
-  W1(s) = (s / MS + WB) / (s + WB * AS) * I3  with MS = 2 (peak |S| <= 2 gamma: robustness),
-          WB = 1 rad/s (closed-loop bandwidth), AS = 0.05 (|S(0)| <= 0.05 gamma: a leaky
-          integrator; a pure one, AS -> 0, makes "braking" sail back to where it began, since the
-          integral of the velocity error is the displacement);
-  W2 = 0.1 * I4  (1 / W2 = 10 N, about the thrust range: keeps |K S| and so the thrusts moderate).
-Achieved: gamma = 1.36 (``HinfTracker.gamma``; ~1.4 for AS -> 0, as measured when choosing the
-dependencies), controller order 6.
+  W1(s) = (s / MS + WB) / (s + WB * AS) * I3  with MS = 2 (peak |S| <= MS gamma),
+          WB = 1 rad/s (closed-loop bandwidth), AS = 0.05 (|S(0)| <= AS gamma: a leaky integrator);
+  W2 = 0.1 * I4  [1/N] (1 / W2 = 10 N: keeps |K S| and so the thrusts moderate).
+The achieved norm is ``HinfTracker.gamma`` (1.36 with these weights); the synthesised controller has
+order 6 (``HinfTracker.full_order``).
 
-Reduction and discretisation: the synthesised controller has one mode at ~-2e7 rad/s (an
-artefact of the bi-proper problem); it is residualised (``residualize``: DC gain kept, frequency
-response unchanged to ~1e-4 below 10 rad/s), leaving order 5, then discretised with ``control.c2d``
-(Tustin) at the 10 Hz control rate. The discrete loop with the ZOH plant is stable (largest
-closed-loop pole modulus 0.97). Measured on the nonlinear model with thrust saturation: a 1 m/s surge
-step reaches 90 % in 2.5 s and settles 6 % short (the leak); a 0.5 rad/s yaw-rate step reaches
-90 % in 1.5 s.
+Reduction and discretisation (``synthesize``): the modes faster than 1e3 rad/s (one, an artefact of
+the bi-proper problem) are residualised (``residualize``: singular perturbation, DC gain kept),
+leaving order 5 (``HinfTracker.order``), then the controller is discretised with ``control.c2d``
+(Tustin) at the 10 Hz control rate: Ad, Bd, Cd, Dd. The synthesis runs once per process and setting
+(``functools.cache``).
 
-In the rollout the controller is a stateful ``FeedbackPolicy``: its state xc [A, 5] (one copy per
-vessel) starts at zero at every plan and advances with its own rollout:
+In the rollout the controller is a stateful ``FeedbackPolicy`` (``velocity_tracking_policy``): its
+state xc [A, 5] (one copy per vessel) starts at zero at every plan and advances with its own rollout
+(``tracker_update``):
   f_k = Cd xc_k + Dd e_k,   xc_{k+1} = Ad xc_k + Bd e_k.
-The synthesis runs once per process (``functools.cache``).
+
+Rationale and measurements: docs/vessels.md.
 """
 
 from __future__ import annotations

@@ -1,37 +1,43 @@
-"""The four ancillary controllers of the vessel experiments (paper Sec. V-A), for A vessels at once.
+"""The ancillary controllers of the vessel experiments (paper Sec. V), for A vessels at once.
 
-The paper does not say how ancillary sequences are assigned across agents in a joint sample; here
-every ancillary controller contributes one joint sample in which **every vessel** follows that
-controller (paper-notes Sec. 3.3 [S]). Joint state x [A*6] and input [A*4] as in ``models.roboat``.
+Every ancillary controller contributes one joint sample in which **every vessel** follows that
+controller. Joint state x [A*6] and input [A*4] as in ``models.roboat``; ``vessel_ancillaries`` gives
+the paper's four (go_slow, go_fast, braking, go_to_goal).
 
-  go_slow:     constant f1 = f2 = GO_SLOW_THRUST = 1.5 N on the port/starboard thrusters (the
-               paper: "a small amount of thrust to the vessel's side thrusters"; we read the side
-               (port/starboard) thrusters), steady 0.5 m/s straight ahead.
+  go_slow:     constant f1 = f2 = GO_SLOW_THRUST = 1.5 N on the port/starboard surge thrusters,
+               steady 0.5 m/s straight ahead.
   go_fast:     constant f1 = f2 = GO_FAST_THRUST = 6 N (full ahead), steady 2 m/s.
   braking:     zero velocity reference, tracked by the H-infinity controller (``ancillary.hinf``).
   go_to_goal:  at every horizon step, a velocity reference towards each vessel's goal in
-               ``params`` (the ego vessel's true local goal, the others' estimated ones):
-                 v_world = V_GOAL (g - p) / max(||g - p||, SLOW_RADIUS)  (slows down inside 3 m,
-                            like the speed cost's reference; the vessel needs ~3 m to stop),
+               ``params`` (the ego vessel's true local goal, the others' estimated ones;
+               ``goal_reference``):
+                 v_world = V_GOAL (g - p) / max(||g - p||, SLOW_RADIUS)   (V_GOAL = 1.8 m/s; slows
+                            down inside SLOW_RADIUS = 3 m, like the speed cost's reference),
                  [u_ref, v_ref] = R(psi)^T v_world,
-                 r_ref = clip(K_HEADING * wrap(bearing(g - p) - psi), +-R_MAX)   (0 within 1 m),
+                 r_ref = clip(K_HEADING * wrap(bearing(g - p) - psi), +-R_MAX)   (0 within 1 m;
+                         K_HEADING = 1 /s, R_MAX = 0.5 rad/s),
                tracked by the H-infinity controller.
   track_prediction (the canal experiment's learned ancillary, paper Sec. V-B): follow the
                trajectory that a learned model predicted for each vessel at the plan's start
                (``PlannerParams.predicted`` [A, T + 1, 2], at the control rate, from
-               ``predictors.trajectory``). At horizon step t, with q_t the predicted position:
+               ``predictors.trajectory``; ``prediction_reference``). At horizon step t, with q_t the
+               predicted position:
                  v_world = (q_{t+1} - q_t) / DT + K_POSITION (q_{t+1} - p)   (feed-forward plus
-                            position feedback), at most V_MAX_TRACK,
+                            position feedback, K_POSITION = 0.5 /s), at most V_MAX_TRACK = 2 m/s,
                  [u_ref, v_ref] = R(psi)^T v_world,
                  r_ref = clip(K_HEADING * wrap(bearing(q_{t+LEAD} - p) - psi), +-R_MAX)
-                         (0 when q_{t+LEAD} is within 0.5 m: the prediction has stopped),
+                         (LEAD = 10 steps, 1 s; 0 when q_{t+LEAD} is within 0.5 m: the prediction
+                         has stopped),
                tracked by the H-infinity controller.
 
 Per-vessel versions for the two-stage planner (``core.multiagent``): ``agent_go_slow``,
 ``agent_go_fast``, ``agent_braking``, ``agent_go_to_goal``, ``agent_track_prediction`` (and
-``agent_ancillaries``, the paper's four) are the same controllers for one vessel: they act on that
-vessel's state s [6] alone, output its thrusts [4], and read their vessel's row of the params
-(``params.goals[agent]``, ``params.predicted[agent]``); a tracker keeps one H-infinity state [5].
+``agent_ancillaries``, the paper's four; ``agent_velocity_tracking``, any reference) are the same
+controllers for one vessel: they act on that vessel's state s [6] alone, output its thrusts [4], and
+read their vessel's row of the params (``params.goals[agent]``, ``params.predicted[agent]``); a
+tracker keeps one H-infinity state [5] (``HinfTracker.order``).
+
+Rationale (how the paper's descriptions were read): docs/vessels.md.
 """
 
 from __future__ import annotations

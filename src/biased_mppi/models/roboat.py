@@ -3,40 +3,36 @@
 Notation (SI units, one vessel):
   s = [x, y, psi, u, v, r]   pose in the world frame (psi = 0 points along +x, not wrapped) and body
                              velocities: surge u, sway v [m/s], yaw rate r [rad/s].
-  f = [f1, f2, f3, f4]       thrusts [N], |f_i| <= F_MAX: f1, f2 port / starboard surge thrusters,
-                             f3, f4 bow / stern sway thrusters.
+  f = [f1, f2, f3, f4]       thrusts [N], |f_i| <= F_MAX = 6 N: f1, f2 port / starboard surge
+                             thrusters, f3, f4 bow / stern sway thrusters.
+  LENGTH x WIDTH             the hull, 0.90 m x 0.45 m (used by the scenarios' collision checks).
 
-Continuous dynamics (identified parameters, paper-notes Sec. 3.1):
+Continuous dynamics (``derivative``; identified parameters, the defaults of ``RoboatParams``):
   M nu_dot + C(nu) nu + D nu = B f,        eta_dot = R(psi) nu,
   M = diag(m11, m22, m33) = diag(12, 24, 1.5),   D = diag(d11, d22, d33) = diag(6, 8, 1.35),
   C(nu) = [[0, 0, -m22 v], [0, 0, m11 u], [m22 v, -m11 u, 0]]   (skew-symmetric: no work done),
-  B = [[1, 1, 0, 0], [0, 0, 1, 1], [a/2, -a/2, b/2, -b/2]],  a = 0.45 m, b = 0.90 m.
-The Coriolis/centripetal term C is **kept** in the model (``NOMINAL``; the authors' PyTorch
-re-implementation keeps it) and can be dropped (``WITHOUT_CORIOLIS``, as the IA-MPPI paper does).
-Steady straight motion: u = (f1 + f2) / d11, so full forward thrust gives 2 m/s, the vessel's top
-surge speed.
+  B = [[1, 1, 0, 0], [0, 0, 1, 1], [a/2, -a/2, b/2, -b/2]],  a = 0.45 m, b = 0.90 m
+  (``thrust_matrix``; ``coriolis_force`` = C(nu) nu, ``kinetic_energy`` = 1/2 nu' M nu).
+``NOMINAL`` keeps the Coriolis/centripetal term C; ``WITHOUT_CORIOLIS`` drops it.
+Steady straight motion (``steady_surge_speed``): u = (f1 + f2) / d11, so full forward thrust gives
+2 m/s, the vessel's top surge speed.
 
-Directional instability (a property of these parameters with C, worth knowing before planning with
-them): linearised about straight motion at surge speed u0, sway and yaw obey
+Directional instability (with C): linearised about straight motion at surge speed u0, sway and yaw
+obey
   [v, r]_dot = [[-d22/m22, -m11 u0/m22], [-(m22 - m11) u0/m33, -d33/m33]] [v, r]
 (``sway_yaw_matrix``), whose determinant is negative above
   u* = sqrt(d22 d33 / (m11 (m22 - m11))) = 0.27 m/s   (``critical_surge_speed``):
-the Munk moment of the sway added mass (m22 > m11) is not balanced by any cross damping in the
-identified diagonal D, so above 0.27 m/s the heading diverges unless it is actively controlled (at
-1.5 m/s the unstable mode grows at 2.4 /s, doubling every 0.3 s). Real hulls have stabilising cross
-terms (Y_r, N_v) the identified model lacks. The crossing scenario therefore plans and simulates
-``WITHOUT_CORIOLIS`` by default (see ``scenarios.crossing``).
+above it the heading diverges unless it is actively controlled (at 1.5 m/s the unstable mode grows
+at 2.4 /s, doubling every 0.3 s).
 
-Discretisation: 10 Hz (DT = 0.1 s), zero-order hold on f, one classic RK4 step per period. The
-fastest time constant is m33 / d33 = 1.1 s, so DT is well inside RK4's stability region, and RK4
-keeps the heading-dependent kinematics accurate at the yaw rates the thrusters can produce (up to
-~6 rad/s with opposite full thrusts, 0.6 rad per period, where explicit Euler drifts visibly). The
-planner and the simulated plant use the same model. Measured here (2 vessels, K = 2000, T = 100, one
-thread): a whole planner step takes ~24 ms with RK4 against ~16 ms with explicit Euler, a price
-worth the accuracy.
+Discretisation (``step``): 10 Hz (DT = 0.1 s), zero-order hold on f, one classic RK4 step per period.
+The planner and the simulated plant use the same model.
 
-Several vessels: the joint state is the flat vessel-major vector [A * 6] (vessel a owns
-s[6a : 6a + 6]) and the joint input [A * 4] (f[4a : 4a + 4]); vessels do not interact physically.
+Several vessels (``joint_dynamics``, ``joint_bounds``): the joint state is the flat vessel-major
+vector [A * 6] (vessel a owns s[6a : 6a + 6]) and the joint input [A * 4] (f[4a : 4a + 4]); vessels
+do not interact physically.
+
+Rationale and measurements: docs/vessels.md.
 """
 
 from __future__ import annotations

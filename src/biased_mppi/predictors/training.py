@@ -2,14 +2,16 @@
 
 One command reproduces the shipped weights: ``biased-mppi train-predictor`` (``train``), which
 regenerates the dataset from the seed, trains and evaluates, and writes
-``data/vessel_predictor.npz`` (weights + normalisation) and ``data/vessel_predictor.json`` (recipe,
-seed, counts, times, losses, validation errors, versions).
+``biased_mppi/predictors/data/vessel_predictor.npz`` (weights + normalisation, ``default_output``)
+and ``vessel_predictor.json`` beside it (recipe, seed, counts, times, losses, validation errors,
+versions).
 
-The dataset has two parts: tracker-driven single vessels (``DatasetConfig``) and our planners'
-canal episodes (``PlannerConfig``), every trajectory with its route (the centre-line global path).
+The dataset has two parts: tracker-driven single vessels (``DatasetConfig``; ``train``'s default
+4000 trajectories) and our planners' canal episodes (``PlannerConfig``), every trajectory with its
+route (the centre-line global path).
 
-Tracker recipe (``DatasetConfig``; single vessels, no interaction, our Roboat ``WITHOUT_CORIOLIS``
-in our canal stand-in ``maps.canal``, 10 Hz):
+Tracker recipe (``DatasetConfig``, ``generate_trajectories``; single vessels, no interaction, our
+Roboat ``WITHOUT_CORIOLIS`` in our canal stand-in ``maps.canal``, 10 Hz):
   route:     a start on the centre line of a random branch (west, east, south; between 2 m from its
              open end and 8 m from the junction) and a goal in another branch (probability 0.8) or
              in the same branch at least 15 m further on, either direction (0.2); the route is
@@ -18,8 +20,9 @@ in our canal stand-in ``maps.canal``, 10 Hz):
              offset U(0.5, 2.5) m per trajectory, clamped wherever the channel narrows so that the
              lane keeps CLEARANCE = 1.5 m from the walls (the offset is capped by the half-width of
              the channel minus 1.5 m, taken as a minimum over +-8 m along the route and then smoothed
-             over +-3 m; checked with shapely: ``lane_path``). Normals come from the route's
-             direction over +-3 m, which rounds the junction's corners.
+             over +-3 m; the walls' distance is ``CanalMap.signed_distance``, exact with shapely:
+             ``lane_path``). Normals come from the route's direction over +-3 m, which rounds the
+             junction's corners.
   behaviour: cruise speed U(0.8, 1.8) m/s, look-ahead U(3.5, 8) m, and stop-and-go: 0-2
              slow-downs per trajectory, each to U(0, 0.4) of the cruise speed for U(2, 8) s at a
              uniformly random time of the expected trip. At every step the local goal is
@@ -30,78 +33,52 @@ in our canal stand-in ``maps.canal``, 10 Hz):
   start:     on the lane's first point, heading along the lane +- U(0.4) rad, surge U(0, cruise) m/s,
              no sway or yaw rate.
   length:    DURATION_STEPS = 1200 steps (120 s) per trajectory, all vessels simulated at once
-             (vmap over vessels, lax.scan over time).
+             (``simulate``: vmap over vessels, lax.scan over time).
   filter:    a trajectory is dropped if its hull centre ever comes closer than 0.5 m to land (the
-             distance field); the count is reported (``dropped``). Measured: the drops (0.2 %) are
-             fast vessels (>= 1.65 m/s) whose goal lies under or just past a bridge: they overshoot
-             the 3 m slow-down of ``goal_reference`` and touch a pier.
-  split:     trajectories (not windows) shuffled and split 85 / 15 into training / validation.
+             distance field); the count is reported (``dropped``).
+  split:     trajectories (not windows) shuffled and split 85 / 15 into training / validation
+             (``split_trajectories``).
   windows:   every WINDOW_STRIDE = 5 steps (0.5 s): the HISTORY = 11 states up to the current one,
-             and the positions at the next N_OUT = 20 half-seconds (10 s). Windows whose horizon runs
-             past the simulated 120 s are dropped (no padding); the simulation goes on after the
-             vessel arrives (it holds position at the goal), and windows whose current state is more
-             than 2 s after the arrival (first within 1 m of the goal) are dropped, so that resting
-             at the goal does not flood the data.
+             and the positions at the next N_OUT = 20 half-seconds (10 s) (``make_windows``).
+             Windows whose horizon runs past the simulated 120 s are dropped (no padding); the
+             simulation goes on after the vessel arrives (it holds position at the goal), and windows
+             whose current state is more than 2 s after the arrival (first within 1 m of the goal)
+             are dropped.
   feature:   the route given to the model is the centre-line global path (what a planner knows),
              not the lane.
 
-Planner episodes (``PlannerConfig``; goal-directed, interacting traffic): ``episodes`` = 36 canal
-episodes ``scenarios.canal.CanalScenario(learned=False).episode_fn(method, K = 50)`` (so that the
-data never depends on a predictor), alternating IA-MPPI ("classic") and Biased-IA-MPPI ("biased"),
-seeds 100000 + 10000 seed + i (disjoint from the evaluation seeds 0..999). Each episode gives four
-vessel trajectories (``CanalRecord.states``) with their routes (``CanalRecord.layout.paths``), goals and
-arrivals; a vessel's trajectory is cut before its centre first comes within 0.3 m of land (or the
-state turns non-finite). Windows every 0.2 s (``window_stride`` = 2), inside the record only (an
-episode stops when every vessel has arrived, at a collision or at 120 s: no window runs past it), at
-most 2 s after the vessel's arrival. Split by episode, 85 / 15.
+Planner episodes (``PlannerConfig``, ``generate_planner_trajectories``; goal-directed, interacting
+traffic): ``episodes`` = 36 canal episodes
+``scenarios.canal.CanalScenario(learned=False).episode_fn(method, K = 50)``, alternating IA-MPPI
+("classic") and Biased-IA-MPPI ("biased"), seeds 100000 + 10000 seed + i (disjoint from the
+evaluation seeds 0..999). Each episode gives four vessel trajectories (``CanalRecord.states``) with
+their routes (``CanalRecord.layout.paths``), goals and arrivals; a vessel's trajectory is cut before
+its centre first comes within 0.3 m of land (or the state turns non-finite). Windows every 0.2 s
+(``window_stride`` = 2), inside the record only (an episode stops when every vessel has arrived, at a
+collision or at 120 s: no window runs past it), at most 2 s after the vessel's arrival. Split by
+episode, 85 / 15.
 
 Training (``TrainConfig``): the route is given on ``route_share`` = half of the training windows
 (drawn at random once) and masked (zeros, flag 0) on the rest, so that one model serves both cases;
 every mini-batch draws ``planner_share`` = 30 % of its windows from the planner windows and the rest
 from the tracker windows (uniformly with replacement within each); inputs and outputs normalised
-with the training windows' mean and standard deviation; loss: mean squared error of the normalised
-body-frame correction to constant velocity; optax adam with gradient clipping (global norm 1) and a
-cosine-decayed learning rate (3e-3 -> 3e-5), mini-batches of 1024 windows, fixed seed: the same
-seed gives the same dataset and the same weights on the same machine.
+with the training windows' mean and standard deviation (floored at 1e-3); loss: mean squared error
+of the normalised body-frame correction to constant velocity; optax adam with gradient clipping
+(global norm 1) and a cosine-decayed learning rate (3e-3 -> 3e-5), 25000 steps of mini-batches of
+1024 windows. Seeds: the integer ``seed`` gives ``jax.random.PRNGKey(seed)``, split by name into the
+dataset, split, initialisation, training and route-mask keys; the same seed gives the same dataset
+and the same weights on the same machine.
 
 Evaluation (``evaluate``) on the held-out trajectories (tracker) and episodes (planner), separately,
 with every route known and with every route unknown: ADE (mean over windows and the 20 predicted
 points of the position error) and FDE (mean error at 10 s), in metres, for the model and for the
-constant-velocity baseline (world velocity held), plus the mean error at 1, 2 and 5 s, and the mean
-speed over the 10 s (path length / 10 s, and net: displacement at 10 s / 10 s) predicted vs true. The .json's ``validation`` (read by
-``reports.canal``) is the tracker data with the route unknown; ``evaluation`` holds everything.
+constant-velocity baseline (world velocity held), plus the mean error at 1, 2 and 5 s (``errors``),
+and the mean speed over the 10 s (``mean_speed``: path length / 10 s, and ``net_speed``:
+displacement at 10 s / 10 s) predicted vs true. The .json's ``evaluation`` holds all of it (read by
+``reports.canal.predictor_table``); ``validation`` repeats the tracker data with the route unknown
+(``model``), known (``model_route_known``) and constant velocity.
 
-Measured for the shipped weights (``biased-mppi train-predictor`` with its defaults: seed 0, 4000
-tracker trajectories, 36 planner episodes, 25000 steps of batch 1024; 2 CPU cores shared with a
-running campaign (~1.6 cores busy), jax 0.10.2, optax 0.2.9; the whole command took 10 min 19 s;
-also in the .json):
-  dataset:     tracker: 3993 trajectories kept, 7 dropped (came within 0.5 m of land);
-               3394 training / 599 validation trajectories, 375816 / 69299 windows,
-               generated (with the features) in 62 s. planner: 36 episodes (144 vessel trajectories,
-               0 cut near land), 31 training / 5 validation episodes, 55435 / 9159 windows,
-               generated in 425 s (one core; ~12 s per episode).
-  training:    102 s; normalised loss 1.00 -> 0.191 (training), 1.02 -> 0.222 (validation).
-  held out:                           ADE     FDE (10 s)   at 1 s   at 2 s   at 5 s     [m]
-    tracker (69299 windows):
-               learned, route known    0.414   0.97         0.012    0.057    0.352
-               learned, route unknown  0.766   2.06         0.013    0.069    0.552
-               constant velocity       1.050   2.63         0.040    0.153    0.825
-    planner (9159 windows):
-               learned, route known    1.191   2.43         0.057    0.251    1.171
-               learned, route unknown  1.275   2.67         0.056    0.253    1.229
-               constant velocity       2.580   5.28         0.236    0.774    2.428
-  speed over the 10 s [m/s], path length / 10 s (net displacement / 10 s in brackets):
-    tracker: true 0.94 (0.92), route known 0.94 (0.92), route unknown 0.91 (0.91),
-             constant velocity 1.02 (1.02).
-    planner: true 0.93 (0.66), route known 0.76 (0.68), route unknown 0.73 (0.65),
-             constant velocity 0.94 (0.94).
-The route halves the tracker FDE (the branch taken at the junction is then known); on the planner
-episodes it helps less: there the error is presumably dominated by what the planners do (sampled,
-wobbly paths, reactions to the other vessels, IA-MPPI's slow wandering). The predicted path is
-shorter than the true one on the planner data (0.76 vs 0.93 m/s) but its net displacement matches
-(0.68 vs 0.66 m/s): the true paths wiggle, the predicted mean does not. Without the route the model
-is a little worse on the tracker data than the previous, route-less one (FDE 2.06 vs 1.80 m; it now
-also fits the planner data); only 5 planner episodes are held out, so those numbers are noisy.
+Rationale and measurements (the shipped weights' counts, losses and errors): docs/predictor.md.
 """
 
 from __future__ import annotations

@@ -1,10 +1,8 @@
-"""A learned trajectory predictor for urban vessels (our stand-in for the paper's, Sec. V-B).
+"""A learned trajectory predictor for urban vessels: the learned ancillary's model (paper Sec. V-B).
 
-The paper tracks the trajectory predicted by a learned model of urban-vessel motion as one more
-ancillary controller; that model and its data are not public. This one is our own: a small MLP
-trained (``predictors.training``) on single-vessel trajectories of our Roboat model in our canal
-stand-in map, so "urban vessel" here means "our vessel following the canal the way the dataset
-recipe makes it" (keep to starboard, varied speeds and look-ahead, stop-and-go).
+A small MLP, trained by ``predictors.training`` on trajectories of our Roboat model in our canal
+stand-in map (tracker-driven single vessels and our planners' canal episodes), that predicts a
+vessel's next 10 s of positions from its last second, the map and, optionally, its route.
 
 Notation (SI units, one row per vessel, A vessels):
   history [H, A, 6]   past Roboat states s = [x, y, psi, u, v, r] (``models.roboat``), oldest first,
@@ -14,41 +12,40 @@ Notation (SI units, one row per vessel, A vessels):
   t_k = k OUT_DT      prediction times, k = 1..N_OUT, OUT_DT = 0.5 s, N_OUT = 20 (HORIZON_S = 10 s).
   field               the map's ``DistanceField``: p [..., 2] -> signed distance to land [m].
 
-Features (``features``, [A, FEATURE_DIM = 70], all in the current body frame, so that they do not
-depend on where in the world or in which direction the vessel is):
+Features (``features``, [A, FEATURE_DIM = 70], all in the current body frame):
   R(psi0)^T (p_j - p0)          the H - 1 = 10 past positions relative to the current one   (20)
   wrap(psi_j - psi0)            the 10 past headings relative to the current one             (10)
   nu0 = [u, v, r]               the current body velocities                                  (3)
   field(p0 + R(psi0) q)         map context: the signed distance at the vessel itself and at a
                                 fan of body-frame points q, FAN_RANGES = (3, 6, 12) m times
                                 FAN_BEARINGS = (-90, -45, 0, 45, 90) deg (0 = ahead, + = port),
-                                clipped to [-2, 10] m                                        (16)
-  known * R(psi0)^T (g_m - p0)  the route (optional): the vessel's global path (a polyline [P, 2],
-                                padded with its last point, e.g. ``CanalLayout.paths``) at arc
-                                lengths ROUTE_AHEAD = (2, 4, ..., 20) m beyond the path point
-                                nearest p0 (interpolated, clamped at the path's end, like
-                                ``maps.local_goal``), zeros when the route is unknown        (20)
+                                clipped to FIELD_CLIP = [-2, 10] m                           (16)
+  known * R(psi0)^T (g_m - p0)  the route (optional, ``route_features``): the vessel's global
+                                path (a polyline [P, 2], padded with its last point, e.g.
+                                ``CanalLayout.paths``) at arc lengths ROUTE_AHEAD = (2, 4, ..., 20) m
+                                beyond the path point nearest p0 (interpolated, clamped at the
+                                path's end, like ``maps.local_goal``), zeros when the route is
+                                unknown                                                      (20)
   known                         1.0 if the route is known, else 0.0                          (1)
-The map features make the model aware of walls, bends, bridges and the junction; they also make
-it only approximately rotation/translation equivariant (the map is not). The route features tell
-it where the vessel is going (which branch at the junction); one model serves both cases (it is
-trained with the route masked on part of the windows): a planner knows its own vessel's route, not
-the others'.
+One model serves both cases (route known or not, per vessel: ``known`` [A]).
 
 Output: the future positions in the current body frame, as a correction to the constant-velocity
-extrapolation (world velocity held: body position t_k [u, v]):
+extrapolation (world velocity held: body position t_k [u, v], ``constant_velocity_body``):
   body_k = t_k [u0, v0] + y_std * MLP((features - x_mean) / x_std) + y_mean,
   world_k = p0 + R(psi0) body_k                         -> [A, N_OUT, 2] (``TrajectoryPredictor.predict``).
-So an untrained (zero) correction is exactly the constant-velocity baseline.
+So an untrained (zero) correction is exactly the constant-velocity baseline (``constant_velocity``).
 
-Architecture: MLP 70 -> 128 -> 128 -> 40 (N_OUT x 2), GELU, 30760 weights (float32, ~120 KB),
-weights and normalisation statistics in ``data/vessel_predictor.npz``, training recipe, counts and
-measured errors in ``data/vessel_predictor.json`` (``load_metadata``; its ``format_version`` must be
-FORMAT_VERSION and the first layer's input size FEATURE_DIM, else ``load_predictor`` refuses the
-files). The numbers measured on the validation split are in ``predictors.training``'s docstring.
+Architecture: MLP 70 -> 128 -> 128 -> 40 (N_OUT x 2; HIDDEN = (128, 128)), GELU, 30760 weights
+(float32, ~120 KB), weights and normalisation statistics in the package data
+``biased_mppi/predictors/data/vessel_predictor.npz`` (``save_predictor``, ``load_predictor``), training
+recipe, counts and measured errors in ``vessel_predictor.json`` beside it (``load_metadata``; its
+``format_version`` must be FORMAT_VERSION = 2 and the first layer's input size FEATURE_DIM, else
+``load_predictor`` refuses the files). ``weights_digest`` names the weights that ran.
 
 At the control rate: ``predict_at_control_rate`` interpolates a prediction linearly, with the current
 position at t = 0, onto t = 0, dt, ..., steps dt (held at the last point beyond HORIZON_S).
+
+Rationale and measurements: docs/predictor.md.
 """
 
 from __future__ import annotations
