@@ -20,7 +20,24 @@ demo: $(STAMP)
 	$(BIN)/biased-mppi demo --out demo.png
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 -m "not docs"
+
+# docs: the documentation site into site/ (strict: a broken link or reference fails; runs the tutorials)
+DOCS_STAMP := $(VENV)/.installed-docs
+
+$(DOCS_STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[docs]"
+	touch $(DOCS_STAMP)
+
+.PHONY: docs docs-check
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+# docs-check: build the site once, then the docs tests on it (tutorials' figures, API reference, the index
+# page in headless Chromium)
+docs-check: docs $(STAMP)
+	DOCS_SITE=site $(BIN)/python -m pytest -q -m docs tests/test_docs.py
 
 bench: $(STAMP)
 	$(BIN)/biased-mppi bench
@@ -29,4 +46,4 @@ bench-peers: $(STAMP)
 	bash benchmarks/peers.sh
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis build src/*.egg-info
+	rm -rf $(VENV) .pytest_cache .hypothesis build site src/*.egg-info

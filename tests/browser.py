@@ -49,7 +49,7 @@ NO_CHROMIUM = ("no chromium binary on PATH (tried " + ", ".join(CANDIDATES) + ")
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
          "--no-default-browser-check", "--disable-background-networking", "--disable-extensions",
          "--disable-component-update", "--disable-sync", "--hide-scrollbars", "--mute-audio",
-         "--host-resolver-rules=MAP * ~NOTFOUND", "--remote-debugging-pipe")
+         "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1", "--remote-debugging-pipe")
 SETTLE_MS = 1000  # the page's timers after `load`, in virtual time
 CONSOLE_TYPES = ("error", "warning", "assert")  # of Runtime.consoleAPICalled: console.error, .warn, .assert
 
@@ -243,13 +243,14 @@ def _argument(arg: dict) -> str:
 
 def check_page(path: str | Path, allow: Sequence[str] = (), screenshot: str | Path | None = None,
                width: int = 1280, height: int = 4000, timeout: float = 60.0) -> PageVerdict:
-    """Open ``path`` in headless Chromium and report what a reader would meet (see the module docstring).
+    """Open ``path`` (a file, or an http:// URL such as a site served on the loopback) in headless Chromium and
+    report what a reader would meet (see the module docstring).
 
     allow: URL prefixes the page may request besides data: URIs and itself, e.g. ``[inside(site)]``.
     screenshot: where to write a PNG of the ``width`` x ``height`` viewport once the page has settled.
     timeout: seconds for the whole check, browser start included.
     """
-    url = Path(path).resolve().as_uri()
+    url = path if isinstance(path, str) and path.startswith(("http://", "https://")) else Path(path).resolve().as_uri()
     with _Chromium(time.monotonic() + timeout) as browser:
         try:
             target = browser.send("Target.createTarget", url="about:blank")["targetId"]

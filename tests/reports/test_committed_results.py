@@ -28,7 +28,7 @@ def _rerender(experiment: str, scenario_class, tmp_path, monkeypatch) -> tuple[P
         figure.unlink()
     (folder / "table.md").unlink()
     monkeypatch.setattr(scenario_class, "episode_fn", _no_simulation)
-    res = CliRunner().invoke(app, ["report", str(folder)])
+    res = CliRunner().invoke(app, ["report", str(folder), "--frames", "2"])  # the GIFs are not what is checked
     assert res.exit_code == 0, res.output
     table = (folder / "table.md").read_text()
     assert table == (source / "table.md").read_text()  # the same rows give the same table as the committed one

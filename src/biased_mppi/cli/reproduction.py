@@ -43,9 +43,11 @@ def reproduce(
     from biased_mppi.paper.reproduce import reproduce as run_reproduction
 
     names = parse_names(only) if only else None
+    ex = make_executor(executor, jobs, address)  # an executor that cannot run fails first, in one line
     try:  # every experiment's settings and grid, checked before anything runs
         plan(out, preset, names)
     except ReproductionError as e:
+        ex.close()
         fail(str(e))
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("left"), TimeRemainingColumn())
@@ -84,7 +86,6 @@ def reproduce(
         def finished(self, item, written):
             progress.update(self.task, description=f"{item.name}: done ({len(written)} files)")
 
-    ex = make_executor(executor, jobs, address)
     try:
         with progress:
             report_md = run_reproduction(out, preset, executor=ex, listener=Bars(), names=names)
@@ -103,13 +104,15 @@ def report(
     folder: Path = typer.Argument(..., metavar="DIR", help="An experiment's results folder or a reproduction folder."),
     replay: bool = typer.Option(False, "--replay", help="Re-run the few episodes a figure replays when their saved "
                                                         "data are missing (otherwise nothing is simulated)."),
+    frames: int | None = typer.Option(None, min=2, help="Frames per animation (default: the reproduction's, else "
+                                                        "each experiment's)."),
 ):
     """Re-render tables, figures and DIR/report.md + report.html from the results files alone."""
     from biased_mppi.paper.reproduce import ReproductionError, render_folder
 
     try:
         with console.status("rendering...") as status:
-            report_md, written = render_folder(folder, replay=replay,
+            report_md, written = render_folder(folder, replay=replay, frames=frames,
                                                on_render=lambda name: status.update(f"rendering {name}..."))
     except ReproductionError as e:
         fail(str(e))

@@ -3,7 +3,8 @@
 ``reproduce(out, preset)`` runs each experiment of ``registry.EXPERIMENTS`` with the preset's grid
 into its own folder (the same ``results.jsonl``, resumption and figures as the single commands),
 renders its table and figures, and writes ``DIR/report.md`` and the self-contained
-``DIR/report.html``. Re-running continues where it stopped. ``DIR/reproduction.json`` records the
+``DIR/report.html``. Re-running continues where it stopped, and draws again only the experiments that
+got new runs (or lack a table or figure). ``DIR/reproduction.json`` records the
 preset, the executor and the time each invocation took.
 
 ``render_folder(dir)`` re-renders tables, figures and the report from the results files (and the
@@ -213,10 +214,19 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
             _save_manifest(out, manifest)
         session["runs"] += len(written)
         entry["campaign_seconds"] = round(time.perf_counter() - t0, 1)
-        listener.rendering(item)
-        t0 = time.perf_counter()
-        files = item.experiment.render(item.folder, item.rows(), item.scenario, replay=True, **item.preset.render)
-        entry["render_seconds"] = round(time.perf_counter() - t0, 1)
+        rows = item.rows()
+        rendered = {"runs": len(rows), "render": item.preset.render}
+        present = (item.folder / "table.md").is_file() and all(
+            (item.folder / name).is_file() for name, _ in item.experiment.figures
+            if name not in item.experiment.missing_figures)
+        if not written and entry.get("rendered") == rendered and present:
+            files = {}  # nothing new since its table and figures were drawn: not drawn again
+        else:
+            listener.rendering(item)
+            t0 = time.perf_counter()
+            files = item.experiment.render(item.folder, rows, item.scenario, replay=True, **item.preset.render)
+            entry["render_seconds"] = round(time.perf_counter() - t0, 1)
+            entry["rendered"] = rendered
         session["seconds"] = round(time.perf_counter() - t_start, 1)
         _save_manifest(out, manifest)
         listener.finished(item, files)
@@ -249,11 +259,13 @@ def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], 
     return sections, unknown
 
 
-def render_folder(folder: str | Path, replay: bool = False, on_render=None) -> tuple[Path, dict[str, dict]]:
+def render_folder(folder: str | Path, replay: bool = False, on_render=None,
+                  frames: int | None = None) -> tuple[Path, dict[str, dict]]:
     """Re-render every experiment's table and figures at or under ``folder`` and write the report.
 
     replay: re-run the few episodes a figure replays when their saved data are missing (otherwise
-    that figure is left as it is). Returns (report.md, {experiment: {name: path written}}).
+    that figure is left as it is); frames: frames per animation instead of the saved render options. Returns
+    (report.md, {experiment: {name: path written}}).
     """
     folder = Path(folder)
     sections, unknown = _sections(folder)
@@ -263,7 +275,9 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None) -> t
         if on_render:
             on_render(experiment.name)
         options = _read_header(sub / RESULTS).get("options", {})
-        render_options = manifest.get("experiments", {}).get(experiment.name, {}).get("render", {})
+        render_options = dict(manifest.get("experiments", {}).get(experiment.name, {}).get("render", {}))
+        if frames is not None:
+            render_options["frames"] = frames
         try:
             scenario = experiment.build(options)
         except (TypeError, ValueError) as e:
