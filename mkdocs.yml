@@ -84,10 +84,12 @@ nav:
   - Reproduction: reproduction.md
   - Deviations from the paper: deviations.md
   - Architecture: architecture.md
+  - Campaigns on a Ray cluster: cluster.md
   - API reference:
       - Overview: api/index.md
       - biased_mppi.core: api/core.md
       - biased_mppi.loop: api/loop.md
+      - biased_mppi.envs: api/envs.md
       - biased_mppi.models: api/models.md
       - biased_mppi.ancillary: api/ancillary.md
       - biased_mppi.scenarios: api/scenarios.md

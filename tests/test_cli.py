@@ -132,7 +132,8 @@ def test_canal_rejects_unknown_stages_and_refuses_a_folder_made_with_other_setti
     assert res.exit_code != 0 and "unknown --stages" in flat(res.output)
     out = tmp_path / "joint"
     out.mkdir()
-    header = {"format": "biased-mppi-results", "format_version": 1, "experiment": "canal", "options": {"stages": "joint"}}
+    header = {"format": "biased-mppi-results", "format_version": 1, "experiment": "canal",
+              "options": {"stages": "joint"}}
     (out / "results.jsonl").write_text(json.dumps(header) + "\n")
     res = runner.invoke(app, ["canal", "--out", str(out), "--no-estimate", "--runs", "1"])  # default: two stages
     assert res.exit_code != 0 and "choose another --out" in flat(res.output)

@@ -107,7 +107,7 @@ def test_the_api_reference_is_generated_from_the_docstrings(site):
     assert 'id="biased_mppi.loop.run_episode"' in loop
 
 
-def test_the_index_page_renders_in_chromium_with_no_error(site, tmp_path):
+def test_the_pages_render_in_chromium_with_no_error(site, tmp_path):
     """Served over the loopback as a reader's browser gets it: every image decodes, no console error, nothing
     fetched from outside the site (the search index is the site's own)."""
     import functools
@@ -124,8 +124,12 @@ def test_the_index_page_renders_in_chromium_with_no_error(site, tmp_path):
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         root = f"http://127.0.0.1:{server.server_address[1]}/"
-        for page in ("", "tutorials/cartpole/"):
-            verdict = check_page(root + page, allow=[root], screenshot=tmp_path / f"page{len(page)}.png")
+        pages = ["", "getting-started/", "concepts/", "tuning/", "reproduction/", "architecture/", "cluster/",
+                 "api/core/", *(f"tutorials/{name}/" for name in TUTORIALS if name not in ("quickstart",
+                                                                                           "tuning_sweeps"))]
+        for page in pages:
+            shot = tmp_path / (page.strip("/").replace("/", "-") or "index")
+            verdict = check_page(root + page, allow=[root], screenshot=shot.with_suffix(".png"))
             assert verdict.ok, (page, verdict.problems)
     finally:
         server.shutdown()

@@ -48,7 +48,7 @@ def imports(path: Path) -> set[str]:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             found |= {a.name for a in node.names if a.name.startswith("biased_mppi")}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and node.module.startswith("biased_mppi"):
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("biased_mppi"):
             # from PACKAGE import name: the submodule PACKAGE.name if there is one, else PACKAGE itself
             folder = ROOT.joinpath(*node.module.split(".")[1:])
             for a in node.names:

@@ -66,7 +66,8 @@ def _print_estimate(experiment: Experiment, options: dict, specs, store, executo
 
 def run_with_progress(experiment: Experiment, options: dict, specs, store, executor) -> list[dict]:
     """Run the pending specs with a progress bar; returns every row of ``specs`` in the results file."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
 
     from biased_mppi.experiments.campaign import CampaignInterrupted, run_campaign
     from biased_mppi.experiments.store import run_key

@@ -31,8 +31,10 @@ class SettingsMismatch(ResultsError):
 
 def _differences(held: dict, now: dict, limit: int = 3) -> str:
     keys = [k for k in dict.fromkeys([*held, *now]) if held.get(k, "<absent>") != now.get(k, "<absent>")]
-    text = "; ".join(f"{k}: {json.dumps(held.get(k, '<absent>'))[:40]} there, {json.dumps(now.get(k, '<absent>'))[:40]} now"
-                     for k in keys[:limit])
+    def shown(d, k):
+        return json.dumps(d.get(k, "<absent>"))[:40]
+
+    text = "; ".join(f"{k}: {shown(held, k)} there, {shown(now, k)} now" for k in keys[:limit])
     return text + (f"; and {len(keys) - limit} more" if len(keys) > limit else "")
 
 
@@ -46,7 +48,8 @@ def settings_conflict(store: ResultsStore, scenario: Scenario, specs: Sequence[R
         now = settings(scenario.describe(method, k))
         for row in store.rows:
             if row["method"] == method and settings(row.get("config")) != now:
-                return (f"its {method} runs were made with other settings ({_differences(settings(row.get('config')), now)})")
+                held = settings(row.get("config"))
+                return f"its {method} runs were made with other settings ({_differences(held, now)})"
     return None
 
 

@@ -123,7 +123,8 @@ class RayExecutor:
             if self.address:
                 ray.init(address=self.address, **kwargs)
             else:
-                ray.init(address="local", num_cpus=self.jobs, include_dashboard=False, **kwargs)  # never a running cluster
+                # address="local": a new instance, never a cluster already running on this machine
+                ray.init(address="local", num_cpus=self.jobs, include_dashboard=False, **kwargs)
                 self._started = True
         return ray
 

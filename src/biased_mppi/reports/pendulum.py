@@ -8,7 +8,6 @@ the figure (influence.npz) so that re-rendering needs no simulation.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,6 @@ def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> d
     """Run one Biased-MPPI episode and replay three instants with all samples recorded."""
     import jax
 
-    from biased_mppi.core import Controller
 
     ctrl, run = scenario.episode_fn("biased", num_samples)
     ep = run(seed)

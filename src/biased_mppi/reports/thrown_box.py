@@ -17,7 +17,6 @@ its data are saved next to the figures (replay_<method>.npz) so that re-renderin
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -96,7 +95,6 @@ def replay_run(scenario: ThrownBoxScenario, method: str, num_samples: int, seed:
     """Re-run one episode and record every sample at the step the box lands."""
     import jax
 
-    from biased_mppi.core import Controller
 
     ctrl, run = scenario.episode_fn(method, num_samples)
     ep = run(seed)
