@@ -65,7 +65,8 @@ def _print_estimate(experiment: Experiment, options: dict, specs, store, executo
 
 
 def run_with_progress(experiment: Experiment, options: dict, specs, store, executor) -> list[dict]:
-    """Run the pending specs with a progress bar; returns every row of ``specs`` in the results file."""
+    """Run the pending specs with a progress bar; returns every row in the results file (the table and figures
+    cover the whole folder, as ``report`` does, not only this invocation's grid)."""
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
@@ -96,8 +97,7 @@ def run_with_progress(experiment: Experiment, options: dict, specs, store, execu
         peak = max((r.get("peak_rss_mb", 0) for r in written), default=0)
         console.print(f"{len(written)} runs finished in {time.perf_counter() - t0:.0f} s; peak worker memory "
                       f"{peak:.0f} MB")
-    wanted = {tuple(s) for s in specs}
-    return [r for r in store.rows if run_key(r) in wanted]
+    return list(store.rows)  # the whole folder (one settings, checked): its table is the same as `report` draws
 
 
 def campaign_command(experiment: Experiment):
