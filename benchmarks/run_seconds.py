@@ -8,8 +8,9 @@ median ``wall_s`` of the runs of every (method, K) cell, and the compilation a c
 cells of its first run's wall seconds minus the cell's median). ``--render``: time rendering each
 folder from a copy without its replay.npz (so the replayed runs are simulated again, as in a fresh
 reproduction); ``--renders-of DIR`` takes them from a reproduction's manifest (render seconds and
-its largest K); ``--render-seconds EXPERIMENT=S`` sets them by hand. ``--probe``: measure ``durations.probe()`` (run it on an idle machine). Entries of
-experiments not named are kept from the existing table.
+its largest K); ``--render-seconds EXPERIMENT=S`` sets them by hand. ``--probe``: measure
+``durations.probe()`` (run it on an idle machine). Entries of experiments not named are kept from the
+existing table.
 """
 
 from __future__ import annotations
@@ -23,14 +24,15 @@ import time
 from pathlib import Path
 
 from biased_mppi.experiments import durations
-from biased_mppi.reports.registry import EXPERIMENTS
+from biased_mppi.experiments.store import loads_line
+from biased_mppi.paper.registry import EXPERIMENTS
 
 TABLE = Path(__file__).resolve().parents[1] / "src" / "biased_mppi" / "experiments" / "data" / durations.TABLE
 
 
 def _rows(folder: Path) -> tuple[dict, list[dict]]:
     lines = (folder / "results.jsonl").read_text().splitlines()
-    return json.loads(lines[0]), [json.loads(line) for line in lines[1:] if line.strip()]
+    return json.loads(lines[0]), [loads_line(line) for line in lines[1:] if line.strip()]
 
 
 def measure(name: str, folder: Path, render: bool) -> dict:
@@ -53,8 +55,9 @@ def measure(name: str, folder: Path, render: bool) -> dict:
             copy = Path(tmp) / name
             shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("replay.npz", "*.gif", "*.png"))
             t0 = time.perf_counter()
-            EXPERIMENTS[name].render(copy, rows, header.get("options", {}), replay=True,
-                                     **EXPERIMENTS[name].presets["full"].render)
+            experiment = EXPERIMENTS[name]
+            experiment.render(copy, rows, experiment.build(header.get("options", {})), replay=True,
+                              **experiment.presets["full"].render)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["render_k"] = max((r["K"] or 0) for r in rows)
     return entry

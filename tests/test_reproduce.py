@@ -26,6 +26,11 @@ SAVES_REPLAY_DATA = ("pendulum", "thrown-box", "canal")  # their figures re-rend
 RENDERED = [(name, f) for name, files in TABLES_AND_FIGURES.items() for f in files]
 
 
+def sub(name: str, preset: str = "tiny") -> str:
+    """The experiment's folder in a reproduction (the thrown box: one per sampling, thrown-box/white)."""
+    return EXPERIMENTS[name].folder_name(EXPERIMENTS[name].presets[preset].options)
+
+
 def flat(output: str) -> str:
     return " ".join(output.replace("│", " ").split())
 
@@ -76,7 +81,7 @@ def assert_rows_unchanged(out):
     golden = json.loads(GOLDEN.read_text())["experiments"]
     assert set(golden) == set(TABLES_AND_FIGURES)
     for name, want in golden.items():
-        path = out / name / "results.jsonl"
+        path = out / sub(name) / "results.jsonl"
         header = json.loads(path.read_text().splitlines()[0])
         assert header["options"] == want["header"]["options"], name
         got = sorted(({k: v for k, v in r.items() if k not in VOLATILE} for r in rows_of(path)),
@@ -91,9 +96,9 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     assert res.exit_code == 0, res.output
     assert set(TABLES_AND_FIGURES) <= set(EXPERIMENTS)  # every implemented experiment is checked here
     for name, f in RENDERED:
-        assert (out / name / f).is_file() and (out / name / f).stat().st_size > 500, (name, f)
+        assert (out / sub(name) / f).is_file() and (out / sub(name) / f).stat().st_size > 500, (name, f)
     md = (out / "report.md").read_text()
-    total = sum(len(rows_of(out / name / "results.jsonl")) for name in TABLES_AND_FIGURES)
+    total = sum(len(rows_of(out / sub(name) / "results.jsonl")) for name in TABLES_AND_FIGURES)
     assert "Tiny run" in md and f"{total} runs" in md
     assert "6/10" in md and "0/10" in md  # the paper's numbers beside ours
     assert "Table II" in md and "Herengracht" in md and "40/46/49/50/49" in md  # the canal, the paper's numbers
@@ -101,7 +106,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     assert "jax " in md and "CPUs" in md and "seeds 0" in md
     for name, f in RENDERED:
         if not f.endswith(".md"):
-            assert f"]({name}/{f})" in md
+            assert f"]({sub(name)}/{f})" in md
     html = (out / "report.html").read_text()
     for ext in ("png", "gif"):
         assert html.count(f"data:image/{ext};base64,") == sum(f.endswith(ext) for _, f in RENDERED)
@@ -109,7 +114,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     assert_rows_unchanged(out)
 
     # Interrupted: the thrown-box file lost its last run mid-write (a kill); re-running redoes only that one.
-    results = out / "thrown-box" / "results.jsonl"
+    results = out / sub("thrown-box") / "results.jsonl"
     lines = results.read_text().splitlines(keepends=True)
     kept = lines[1]
     results.write_text("".join(lines[:2]) + lines[2][: len(lines[2]) // 2])
@@ -129,7 +134,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
 
     # Re-render from the saved results only: delete every table, figure and the report; nothing may run.
     for name, f in RENDERED:
-        (out / name / f).unlink()
+        (out / sub(name) / f).unlink()
     (out / "report.md").unlink()
     (out / "report.html").unlink()
     forbid_simulation(monkeypatch)
@@ -138,9 +143,9 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     md = (out / "report.md").read_text()
     for name, f in RENDERED:
         if f == "table.md" or name in SAVES_REPLAY_DATA:
-            assert (out / name / f).is_file(), (name, f)
+            assert (out / sub(name) / f).is_file(), (name, f)
         else:  # no saved replay data: left alone, and the report says how to get it back
-            assert (out / name / f).is_file() or f"{f} was not rendered" in md, (name, f)
+            assert (out / sub(name) / f).is_file() or f"{f} was not rendered" in md, (name, f)
     assert "Tiny run" in md and (out / "report.html").is_file()
     # One experiment's folder works too.
     res = runner.invoke(app, ["report", str(out / "pendulum")])
@@ -191,3 +196,32 @@ def test_the_quick_and_full_presets_get_a_finite_estimate_that_grows_with_the_gr
     # twice the machine time where the probe runs twice as slow
     assert estimate_duration(plan(tmp_path / "q", "quick"), LocalExecutor(2), scale=2.0).total == pytest.approx(
         2 * quick.total)
+
+
+def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an_experiment(tmp_path):
+    from biased_mppi.paper.reproduce import _sections, write_report
+
+    def folder(rel, experiment, options):
+        path = tmp_path / rel
+        path.mkdir(parents=True)
+        header = {"format": "biased-mppi-results", "format_version": 1, "experiment": experiment, "options": options}
+        (path / "results.jsonl").write_text(json.dumps(header) + "\n")
+
+    folder("thrown-box/white", "thrown-box", {"sampling": "white"})
+    folder("thrown-box/knots", "thrown-box", {"sampling": "knots"})
+    folder("crossing-authors-costs", "crossing", {"costs": "authors"})
+    folder("crossing", "crossing", {})
+    folder("elsewhere/mystery", "not-an-experiment", {})
+    sections, unknown = _sections(tmp_path)
+    labels = [(e.name, p.relative_to(tmp_path).as_posix()) for e, p, _ in sections]
+    order = list(EXPERIMENTS)
+    assert labels == sorted(labels, key=lambda x: (order.index(x[0]), x[1]))  # registry order, then path
+    assert labels[:2] == [("crossing", "crossing"), ("crossing", "crossing-authors-costs")]
+    assert ("thrown-box", "thrown-box/knots") in labels and ("thrown-box", "thrown-box/white") in labels
+    assert unknown == ["elsewhere/mystery (not-an-experiment)"]
+    md = write_report(tmp_path, sections, unknown=unknown).read_text()
+    assert len(re.findall(r"^## ", md, re.M)) == 4 and "Table I): `crossing-authors-costs`" in md
+    assert "Fig. 8): `thrown-box/white`" in md
+    assert "results: `thrown-box/white/results.jsonl`" in md and "elsewhere/mystery (not-an-experiment)" in md
+    assert EXPERIMENTS["thrown-box"].folder_name({"sampling": "halton"}) == "thrown-box/halton"
+    assert EXPERIMENTS["canal"].folder_name({"learned": False}) == "canal"

@@ -43,9 +43,8 @@ def make_executor(kind: str, jobs: int | None, address: str | None, local_cap: i
 def _print_estimate(experiment: Experiment, options: dict, specs, store, executor) -> None:
     from biased_mppi.experiments import durations
     from biased_mppi.experiments.executors import LocalExecutor
-    from biased_mppi.experiments.store import run_key
 
-    pending = [(s.method, s.K) for s in specs if not store.done(run_key(s._asdict()))]
+    pending = durations.pending_runs(specs, store)
     if not pending:
         return
     jobs = executor.jobs if isinstance(executor, LocalExecutor) else default_jobs()
@@ -103,6 +102,8 @@ def run_with_progress(experiment: Experiment, options: dict, specs, store, execu
 def campaign_command(experiment: Experiment):
     """The typer command function of ``experiment`` (its signature generated from the entry)."""
     full = experiment.presets["full"]
+    out_default = experiment.folder_name(full.options) + (
+        " at the default options, one folder per variant" if experiment.subfolder else "")
     jobs_help = "Local worker processes (default: all cores" + (
         f", at most {experiment.local_jobs} for this experiment)." if experiment.local_jobs else ")." ) + \
         " Ray: actors (default: the cluster's CPUs)."
@@ -113,9 +114,9 @@ def campaign_command(experiment: Experiment):
                                                                                "paper's).")),
         ("methods", str, typer.Option(",".join(experiment.methods), help="Comma-separated methods: "
                                                                           + experiment.methods_help)),
-        ("out", Path, typer.Option(Path("results") / experiment.name, help="Results folder (created; resumed if "
-                                                                            "it exists; refused if its runs were "
-                                                                            "made with other settings).")),
+        ("out", Path | None, typer.Option(None, help="Results folder (created; resumed if it exists; refused if "
+                                                      "its runs were made with other settings); default: "
+                                                      f"results/{out_default}.")),
         ("jobs", int | None, typer.Option(None, min=1, help=jobs_help)),
         ("executor", str, typer.Option("local", help=EXECUTOR_HELP)),
         ("address", str | None, typer.Option(None, help=ADDRESS_HELP)),
@@ -142,15 +143,15 @@ def run_command(experiment: Experiment, kw: dict) -> None:
     """Check everything, estimate, run, render (module docstring)."""
     ks = parse_ints(kw["samples"], "--samples")
     methods = parse_names(kw["methods"])
-    out: Path = kw["out"]
-    if out.exists() and not out.is_dir():
-        raise typer.BadParameter(f"--out {out} is a file; give a folder (it is created if missing)")
     options: dict = {}
     try:
         for o in experiment.options:
             options.update(o.options(kw[o.name]))
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
+    out: Path = kw["out"] or Path("results") / experiment.folder_name(options)
+    if out.exists() and not out.is_dir():
+        raise typer.BadParameter(f"--out {out} is a file; give a folder (it is created if missing)")
 
     from biased_mppi.experiments.campaign import open_results
     from biased_mppi.experiments.contract import check_grid, grid

@@ -22,7 +22,7 @@ import os
 from collections.abc import Iterable
 from importlib import resources
 
-__all__ = ["Estimate", "load_table", "probe", "run_seconds", "render_seconds", "estimate"]
+__all__ = ["Estimate", "load_table", "probe", "run_seconds", "render_seconds", "estimate", "pending_runs"]
 
 TABLE = "run_seconds.json"
 
@@ -67,6 +67,14 @@ def render_seconds(table: dict, experiment: str, runs: list[tuple[str, int | Non
     figures = max(0.0, entry.get("render_seconds", 0.0) - replayed)
     top = max((k or 0) for _, k in runs) if runs else None
     return figures + sum(run_seconds(table, experiment, m, top) for m in methods)
+
+
+def pending_runs(specs, store) -> list[tuple[str, int | None]]:
+    """(method, K) of every run of ``specs`` (``contract.RunSpec``) that ``store`` (a ``ResultsStore``) does
+    not hold yet: what ``estimate`` is asked about, by a campaign command and by ``reproduce`` alike."""
+    from biased_mppi.experiments.store import run_key
+
+    return [(s.method, s.K) for s in specs if not store.done(run_key(s._asdict()))]
 
 
 class Estimate(dict):

@@ -83,6 +83,12 @@ class Experiment:
     missing_figures: dict[str, str] = dataclasses.field(default_factory=dict)  # why a figure can be absent
     local_jobs: int | None = None  # cap on local worker processes (None: all asked for)
     frames: int = 60  # frames per animation by default
+    subfolder: Callable[[dict], str] | None = None  # options -> its folder under results/ (default: the name)
+
+    def folder_name(self, options: dict | None = None) -> str:
+        """The folder (relative, under a results or reproduction folder) of a campaign with these scenario
+        options: the name, or ``subfolder(options)`` for an experiment whose variants live side by side."""
+        return self.subfolder(dict(options or {})) if self.subfolder else self.name
 
     def factory(self) -> Callable[..., Any]:
         """The scenario factory (a class: picklable, so workers rebuild the scenario from it)."""
@@ -371,6 +377,7 @@ register(Experiment(
         "full": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 60}),
     },
     render=_render_thrown_box, compare=_compare_thrown_box, local_jobs=1,
+    subfolder=lambda options: f"thrown-box/{options.get('sampling', THROWN_BOX_SAMPLING)}",
     figures=(("fig8.png", "The lowest-cost sampled trajectories (at most 50) when the box lands, per method (the "
                           "paper's Fig. 8)."),
              ("run_biased.gif", "Biased-MPPI, the replayed run."),

@@ -141,7 +141,7 @@ def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = Non
     jobs = jobs or 1
     pending, workers = {}, {}
     for item in items:
-        pending[item.name] = [(s.method, s.K) for s in item.specs if not item.store.done(run_key(s._asdict()))]
+        pending[item.name] = durations.pending_runs(item.specs, item.store)
         cap = item.experiment.local_jobs if isinstance(executor, LocalExecutor) else None
         workers[item.name] = min(jobs, cap) if cap else jobs
     if scale is None and not any(pending.values()):
@@ -163,7 +163,7 @@ def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None) -
         if names and experiment.name not in names:
             continue
         p = experiment.presets[preset]
-        folder = Path(out) / experiment.name
+        folder = Path(out) / experiment.folder_name(p.options)
         try:
             scenario = experiment.build(p.options)
             specs = grid(scenario, experiment.methods, p.samples, range(p.runs))
@@ -238,16 +238,20 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
 
 # ---------------------------------------------------------------------- re-rendering
 def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], list[str]]:
-    """(experiment, folder, rows) of every results folder at or under ``folder``; unknown names."""
-    candidates = [folder] if (folder / RESULTS).is_file() else sorted(
-        p for p in folder.iterdir() if p.is_dir() and (p / RESULTS).is_file()) if folder.is_dir() else []
+    """(experiment, folder, rows) of every results folder at or under ``folder`` (at any depth, e.g.
+    ``thrown-box/white``; an experiment may have several, e.g. the crossing with other cost weights), in
+    registry order, then by path; and the folders of unknown experiments."""
+    if (folder / RESULTS).is_file():
+        candidates = [folder]
+    else:
+        candidates = sorted(p.parent for p in folder.rglob(RESULTS) if p.is_file()) if folder.is_dir() else []
     if not candidates:
         raise ReproductionError(f"{folder}: no {RESULTS} there or in its sub-folders")
     sections, unknown = [], []
     for sub in candidates:
         name = _read_header(sub / RESULTS).get("experiment")
         if name not in EXPERIMENTS:
-            unknown.append(f"{sub.name} ({name})")
+            unknown.append(f"{_label(folder, sub)} ({name})")
             continue
         try:
             rows = ResultsStore(sub / RESULTS, name).rows
@@ -255,8 +259,13 @@ def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], 
             raise ReproductionError(str(e)) from None
         sections.append((EXPERIMENTS[name], sub, rows))
     order = list(EXPERIMENTS)
-    sections.sort(key=lambda s: order.index(s[0].name))
+    sections.sort(key=lambda s: (order.index(s[0].name), _label(folder, s[1])))
     return sections, unknown
+
+
+def _label(root: Path, sub: Path) -> str:
+    """``sub`` relative to ``root`` ('.' for the root itself), with forward slashes."""
+    return Path(os.path.relpath(sub, root)).as_posix()
 
 
 def render_folder(folder: str | Path, replay: bool = False, on_render=None,
@@ -265,15 +274,16 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None,
 
     replay: re-run the few episodes a figure replays when their saved data are missing (otherwise
     that figure is left as it is); frames: frames per animation instead of the saved render options. Returns
-    (report.md, {experiment: {name: path written}}).
+    (report.md, {experiment name, or the folder relative to ``folder``: {name: path written}}).
     """
     folder = Path(folder)
     sections, unknown = _sections(folder)
     manifest = _load_manifest(folder)
     written = {}
     for experiment, sub, rows in sections:
+        label = experiment.name if sub == folder else _label(folder, sub)
         if on_render:
-            on_render(experiment.name)
+            on_render(label)
         options = _read_header(sub / RESULTS).get("options", {})
         render_options = dict(manifest.get("experiments", {}).get(experiment.name, {}).get("render", {}))
         if frames is not None:
@@ -282,7 +292,7 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None,
             scenario = experiment.build(options)
         except (TypeError, ValueError) as e:
             raise ReproductionError(f"{sub / RESULTS}: its options {json.dumps(options)} cannot be used: {e}") from None
-        written[experiment.name] = experiment.render(sub, rows, scenario, replay=replay, **render_options)
+        written[label] = experiment.render(sub, rows, scenario, replay=replay, **render_options)
     return write_report(folder, sections, manifest, unknown=unknown), written
 
 
@@ -351,14 +361,11 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
                   f"(the last: {sessions[-1].get('seconds', 0):.0f} s, {sessions[-1].get('runs', 0)} runs) |")
     if unknown:
         md += ["", "Results without a renderer (skipped): " + ", ".join(unknown) + "."]
-    here = {e.name: (e, f, rows) for e, f, rows in sections}
-    number = 0
-    for key in EXPERIMENTS:
-        if key not in here:
-            continue
-        experiment, folder, rows = here[key]
-        number += 1
-        rel = "" if folder.resolve() == out.resolve() else os.path.relpath(folder, out) + "/"
+    order = list(EXPERIMENTS)
+    sections = sorted(sections, key=lambda s: (order.index(s[0].name), _label(out, s[1])))
+    repeated = {e.name for e, _, _ in sections if sum(x.name == e.name for x, _, _ in sections) > 1}
+    for number, (experiment, folder, rows) in enumerate(sections, 1):
+        rel = "" if folder.resolve() == out.resolve() else _label(out, folder) + "/"
         seeds = sorted({int(r["seed"]) for r in rows})
         per_cell: dict[tuple, int] = {}
         for r in rows:
@@ -368,7 +375,8 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
         ks = sorted({r["K"] for r in rows if r["K"] is not None})
         methods = [m for m in experiment.methods if any(r["method"] == m for r in rows)]
         options = _read_header(folder / RESULTS).get("options", {})
-        md += ["", f"## {number}. {experiment.title} (paper {experiment.where})", "",
+        variant = f": `{rel.rstrip('/')}`" if experiment.name in repeated else ""
+        md += ["", f"## {number}. {experiment.title} (paper {experiment.where}){variant}", "",
                f"**Paper**: {experiment.paper_numbers}", "", experiment.compare(rows) if rows else "No runs yet.", "",
                "### Settings", "",
                f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
