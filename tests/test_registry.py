@@ -48,3 +48,23 @@ def test_a_registered_experiment_is_reproduced_and_reported(toy, tmp_path):
     assert "## 1. A toy experiment (paper nowhere)" in md and "4 toy runs." in md
     res = CliRunner().invoke(make_app(), ["reproduce", "--tiny", "--only", "nope", "--out", str(tmp_path)])
     assert res.exit_code == 2 and "unknown experiment" in res.output
+
+
+def test_merge_gathers_a_registered_experiments_campaigns_and_report_draws_the_merged_folder(toy, tmp_path):
+    runner, app = CliRunner(), make_app()
+    for seeds, folder in ((1, "a"), (2, "b")):  # seed 0 in both
+        res = runner.invoke(app, ["toy", "--out", str(tmp_path / folder), "--runs", str(seeds), "--jobs", "1",
+                                  "--no-estimate"])
+        assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["merge", str(tmp_path / "a"), str(tmp_path / "b" / "results.jsonl"),
+                              "--into", str(tmp_path / "all")])
+    assert res.exit_code == 0, res.output
+    flat = " ".join(res.output.split())
+    assert "6 runs added" in flat and "3 already there" in flat and "biased-mppi report" in flat
+    res = runner.invoke(app, ["report", str(tmp_path / "all")])
+    assert res.exit_code == 0, res.output
+    assert "| good | 20 | 1 |" in (tmp_path / "all" / "table.md").read_text()
+    res = runner.invoke(app, ["toy", "--out", str(tmp_path / "slow"), "--runs", "1", "--delay", "0.001",
+                              "--no-estimate"])
+    res = runner.invoke(app, ["merge", str(tmp_path / "slow"), "--into", str(tmp_path / "all")])
+    assert res.exit_code == 2 and "cannot be merged" in " ".join(res.output.split()) and "Traceback" not in res.output

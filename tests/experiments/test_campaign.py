@@ -144,3 +144,65 @@ def test_markdown_table_and_mann_whitney(tmp_path):
     assert mann_whitney_less([0, 1, 2, 3, 4, 5], [10, 11, 12, 13, 14, 15]) < 0.01
     assert mann_whitney_less([10, 11, 12, 13], [0, 1, 2, 3]) > 0.9
     assert "p = " in table.split("Mann-Whitney")[1]
+
+
+class _Entry:
+    """The part of a registry entry ``merge_results`` reads."""
+
+    @staticmethod
+    def factory():
+        return TOY
+
+
+def test_merge_gathers_campaigns_run_apart_into_what_one_campaign_writes(tmp_path):
+    from biased_mppi.experiments.campaign import merge_results, open_results
+
+    specs = specs_for(runs=4)
+    reference = run_campaign(TOY, {}, specs, open_results(tmp_path / "ref.jsonl", TOY(), TOY, {}), jobs=1)
+    # two machines, two halves of the grid (seeds 0-1 and 1-3: seed 1 on both)
+    a = [s for s in specs if s.seed <= 1]
+    b = [s for s in specs if s.seed >= 1]
+    run_campaign(TOY, {}, a, open_results(tmp_path / "a" / "results.jsonl", TOY(), TOY, {}, a), jobs=1)
+    run_campaign(TOY, {}, b, open_results(tmp_path / "b" / "results.jsonl", TOY(), TOY, {}, b), jobs=1)
+    dest = tmp_path / "all" / "results.jsonl"
+    added, skipped = merge_results(dest, [tmp_path / "a" / "results.jsonl", tmp_path / "b" / "results.jsonl"],
+                                   {"toy": _Entry})
+    assert (added, skipped) == (len(specs), len([s for s in specs if s.seed == 1]))
+    merged = ResultsStore(dest, "toy")
+    assert strip(merged.rows) == strip(reference) and merged.header["options"] == {}
+    assert merge_results(dest, [tmp_path / "a" / "results.jsonl"], {"toy": _Entry}) == (0, len(a))  # idempotent
+    # the merged folder resumes like any other: nothing left to run
+    assert run_campaign(TOY, {}, specs, open_results(dest, TOY(), TOY, {}, specs), jobs=1) == []
+
+
+def test_merge_refuses_other_options_other_settings_and_other_experiments_writing_nothing(tmp_path):
+    from biased_mppi.experiments.campaign import SettingsMismatch, merge_results, open_results
+
+    specs = specs_for(runs=1)
+    here = tmp_path / "here.jsonl"
+    run_campaign(TOY, {}, specs, open_results(here, TOY(), TOY, {}, specs), jobs=1)
+    slow = tmp_path / "slow.jsonl"
+    run_campaign(TOY, {"delay": 0.001}, specs[:2], open_results(slow, TOY(delay=0.001), TOY, {"delay": 0.001}),
+                 jobs=1)
+    dest = tmp_path / "dest.jsonl"
+    with pytest.raises(SettingsMismatch, match=r'options \{"delay": 0.001\}.*cannot be merged'):
+        merge_results(dest, [here, slow], {"toy": _Entry})
+    assert not dest.exists()  # nothing written, not even a header
+    # same header options, but a row made with other settings (its config says delay 0.5)
+    tampered = tmp_path / "tampered.jsonl"
+    lines = here.read_text().splitlines()
+    row = json.loads(lines[1])
+    row["config"]["delay"] = 0.5
+    row["seed"] = 99
+    tampered.write_text("\n".join([lines[0], json.dumps(row)]) + "\n")
+    with pytest.raises(SettingsMismatch, match="other settings.*cannot be merged"):
+        merge_results(dest, [here, tampered], {"toy": _Entry})
+    assert not dest.exists()
+    foreign = tmp_path / "foreign.jsonl"
+    foreign.write_text(lines[0].replace('"toy"', '"pendulum"') + "\n")
+    with pytest.raises(ResultsError, match="different experiments"):
+        merge_results(dest, [here, foreign], {"toy": _Entry})
+    with pytest.raises(ResultsError, match="no such results file"):
+        merge_results(dest, [tmp_path / "missing.jsonl"], {"toy": _Entry})
+    with pytest.raises(ResultsError, match="the destination itself"):
+        merge_results(here, [here], {"toy": _Entry})

@@ -24,6 +24,7 @@ def make_app() -> typer.Typer:
     app.command("train-predictor")(tools.train_predictor)
     app.command()(reproduction.reproduce)
     app.command()(reproduction.report)
+    app.command()(reproduction.merge)
     return app
 
 

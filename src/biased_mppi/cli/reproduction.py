@@ -1,4 +1,5 @@
-"""``reproduce`` (every registered experiment at a preset's size, then one report) and ``report``."""
+"""``reproduce`` (every registered experiment at a preset's size, then one report), ``report`` and ``merge``
+(campaigns of one grid made in several places, gathered into one results folder)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from rich.markup import escape
 from biased_mppi.cli.campaigns import ADDRESS_HELP, EXECUTOR_HELP, make_executor
 from biased_mppi.cli.output import console, duration, fail, parse_names
 
-__all__ = ["reproduce", "report"]
+__all__ = ["reproduce", "report", "merge"]
 
 
 def reproduce(
@@ -119,3 +120,26 @@ def report(
     for name, files in written.items():
         console.print(f"{name}: " + ", ".join(p.name for p in files.values()))
     console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")
+
+
+def merge(
+    sources: list[Path] = typer.Argument(..., metavar="SOURCE...", help="Results folders (or their results.jsonl) "
+                                                                        "to gather."),
+    into: Path = typer.Option(..., "--into", metavar="DIR", help="The results folder that receives their runs "
+                                                                 "(created if missing)."),
+):
+    """Gather the runs of one experiment's campaigns made elsewhere (other machines, other processes) into one
+    results folder, refusing any made with other settings; then `biased-mppi report DIR` draws its table."""
+    from biased_mppi.experiments.campaign import merge_results
+    from biased_mppi.experiments.store import ResultsError
+    from biased_mppi.paper.registry import EXPERIMENTS
+
+    def results_file(path: Path) -> Path:
+        return path / "results.jsonl" if path.is_dir() or not path.suffix else path
+
+    try:
+        added, skipped = merge_results(results_file(into), [results_file(s) for s in sources], EXPERIMENTS)
+    except ResultsError as e:
+        fail(str(e))
+    console.print(f"{added} runs added to {results_file(into)}" + (f", {skipped} already there" if skipped else "")
+                  + f"; draw its table and figures with: biased-mppi report {into}")

@@ -18,7 +18,8 @@ from biased_mppi.experiments.contract import RunSpec, Scenario, ScenarioFactory,
 from biased_mppi.experiments.executors import Executor, LocalExecutor
 from biased_mppi.experiments.store import ResultsError, ResultsStore, run_key
 
-__all__ = ["run_campaign", "open_results", "settings_conflict", "CampaignInterrupted", "SettingsMismatch"]
+__all__ = ["run_campaign", "open_results", "settings_conflict", "merge_results", "CampaignInterrupted",
+           "SettingsMismatch"]
 
 
 class CampaignInterrupted(RuntimeError):
@@ -44,12 +45,15 @@ def settings_conflict(store: ResultsStore, scenario: Scenario, specs: Sequence[R
     def settings(config):
         return {k: v for k, v in json.loads(json.dumps(config or {})).items() if k != "K"}
 
+    held: dict[str, dict[str, dict]] = {}  # method -> {canonical settings: settings}, each distinct one once
+    for row in store.rows:
+        config = settings(row.get("config"))
+        held.setdefault(row["method"], {}).setdefault(json.dumps(config, sort_keys=True), config)
     for method, k in dict.fromkeys((s.method, s.K) for s in specs):
         now = settings(scenario.describe(method, k))
-        for row in store.rows:
-            if row["method"] == method and settings(row.get("config")) != now:
-                held = settings(row.get("config"))
-                return f"its {method} runs were made with other settings ({_differences(held, now)})"
+        for config in held.get(method, {}).values():
+            if config != now:
+                return f"its {method} runs were made with other settings ({_differences(config, now)})"
     return None
 
 
@@ -106,3 +110,76 @@ def run_campaign(
     return written
 
 
+def _specs_of(rows: Sequence[dict]) -> list[RunSpec]:
+    return [RunSpec(r["scenario"], r["method"], r["K"], r["seed"]) for r in rows]
+
+
+def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: dict) -> tuple[int, int]:
+    """Append to the results file ``dest`` every run of the results files ``sources`` that it does not hold
+    (campaigns of one grid run on several machines or in several processes, then gathered); returns (runs
+    added, runs already there). ``experiments``: {name: ``paper.registry.Experiment``-like, with ``factory``}.
+
+    Nothing is written unless every source can be merged: each must hold the same experiment with the same
+    options as ``dest`` (``dest`` is created with a source's header when missing), and every row of every
+    file must have been made with the settings the scenario would run now (``open_results``'s check), so the
+    merged file is what one campaign would have written. A run in ``dest`` and in a source is kept once (the
+    one in ``dest``). Raises ``ResultsError`` / ``SettingsMismatch`` (one line) otherwise."""
+    dest = Path(dest)
+    opened = []
+    for src in map(Path, sources):
+        if not src.is_file():
+            raise ResultsError(f"{src}: no such results file")
+        if src.resolve() == dest.resolve():
+            raise ResultsError(f"{src} is the destination itself")
+        opened.append((src, ResultsStore(src, _experiment_of(src))))  # a torn last line is cut, as on resuming
+    names = {st.header["experiment"] for _, st in opened}
+    if dest.is_file():
+        names.add(_experiment_of(dest))
+    if len(names) != 1:
+        raise ResultsError(f"these files hold results of different experiments ({sorted(names)}); merge one at a time")
+    name = names.pop()
+    if name not in experiments:
+        raise ResultsError(f"unknown experiment {name!r}; choose from {sorted(experiments)}")
+    factory = experiments[name].factory()
+    held = ResultsStore(dest, name) if dest.is_file() else None
+    options = held.header.get("options", {}) if held else opened[0][1].header.get("options", {})
+    scenario = factory(**options)
+    stores, specs = [], []
+    for src, store in opened:
+        theirs = store.header.get("options", {})
+        if not same_options(factory, theirs, options):
+            raise SettingsMismatch(f"{src} holds runs made with options {json.dumps(theirs)}, {dest} with "
+                                   f"{json.dumps(options)}: they cannot be merged")
+        why = settings_conflict(store, scenario, _specs_of(store.rows))
+        if why:
+            raise SettingsMismatch(f"{src}: {why}; it cannot be merged")
+        stores.append(store)
+        specs += _specs_of(store.rows)
+    if held is not None:
+        why = settings_conflict(held, scenario, specs + _specs_of(held.rows))
+        if why:
+            raise SettingsMismatch(f"{dest}: {why}; nothing was merged")
+    target = held or ResultsStore(dest, name, meta={"options": options})
+    added = skipped = 0
+    for store in stores:
+        for row in store.rows:
+            if target.done(run_key(row)):
+                skipped += 1
+                continue
+            target.append(row)
+            added += 1
+    return added, skipped
+
+
+def _experiment_of(path: Path) -> str:
+    """The experiment named in the header of the results file at ``path`` (ResultsError if none)."""
+    from biased_mppi.experiments.store import loads_line
+
+    try:
+        with open(path) as f:
+            header = loads_line(f.readline())
+    except (OSError, ValueError):
+        raise ResultsError(f"{path}: not a results file (no JSON header line)") from None
+    if not isinstance(header, dict) or "experiment" not in header:
+        raise ResultsError(f"{path}: not a results file (its header names no experiment)")
+    return str(header["experiment"])
