@@ -20,8 +20,9 @@ def _rerender(experiment: str, scenario_class, tmp_path, monkeypatch) -> tuple[P
     """Copy results/<experiment>, delete its table and figures, re-render with ``report`` while any
     simulation fails the test; returns (the copy, its new table.md)."""
     source = RESULTS / experiment
-    assert (source / "results.jsonl").is_file() and (source / "replay.npz").is_file(), \
-        f"{source} must hold the committed campaign (results.jsonl) and its replayed runs (replay.npz)"
+    replay = "influence.npz" if experiment == "pendulum" else "replay.npz"
+    assert (source / "results.jsonl").is_file() and (source / replay).is_file(), \
+        f"{source} must hold the committed campaign (results.jsonl) and its replayed runs ({replay})"
     folder = tmp_path / experiment
     shutil.copytree(source, folder)
     for figure in folder.glob("*.png"):
@@ -48,3 +49,11 @@ def test_committed_canal_results_rerender_without_simulating(tmp_path, monkeypat
     folder, table = _rerender("canal", CanalScenario, tmp_path, monkeypatch)
     assert "Biased-IA-MPPI" in table and "ablation" in table
     assert (folder / "canal.png").stat().st_size > 20_000
+
+
+def test_committed_pendulum_results_rerender_without_simulating(tmp_path, monkeypatch):
+    from biased_mppi.scenarios.qube import QubeScenario
+
+    folder, table = _rerender("pendulum", QubeScenario, tmp_path, monkeypatch)
+    assert "| 1000 | 50 |" in table and "Mann-Whitney" in table  # every K of the paper, 50 runs each
+    assert (folder / "boxplots.png").stat().st_size > 20_000 and (folder / "influence.png").stat().st_size > 20_000
