@@ -32,3 +32,22 @@ def test_committed_results_agree_with_what_would_run_now(folder, tmp_path):
     specs = grid(scenario, methods, ks, range(1))
     store = open_results(copy, scenario, experiment.factory(), options, specs)  # raises SettingsMismatch
     assert len(store.rows) == len(rows)
+
+
+def test_the_committed_results_are_the_reproduction_folder_reproduce_full_resumes(tmp_path):
+    """`biased-mppi reproduce --full --out results` finds every experiment's committed folder (none is
+    created anew) and has nothing left to run but the canal's K = 2000, which is being filled in."""
+    from biased_mppi.paper.reproduce import plan
+
+    for path in RESULTS.rglob("results.jsonl"):  # a copy: planning creates the files of missing folders
+        target = tmp_path / path.relative_to(RESULTS)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, target)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("results.jsonl"))
+    items = plan(tmp_path, "full")
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("results.jsonl")) == before
+    assert {item.name for item in items} == set(EXPERIMENTS)
+    pending = {item.name: [s for s in item.specs if not item.store.done((s.scenario, s.method, s.K, s.seed))]
+               for item in items}
+    assert all(not specs for name, specs in pending.items() if name != "canal"), pending
+    assert all(s.K == 2000 for s in pending["canal"])
