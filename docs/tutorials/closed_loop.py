@@ -47,15 +47,9 @@ print({name: round(float(share), 3) for name, share in zip(controller.source_nam
 #
 # The controller plans with the nominal pendulum; the plant it drives is 30 % heavier. Any
 # `plant(x, u, plant_params) -> x_next` will do; `plant_params` is traced, so it can be vmapped
-# (next tutorial).
+# (next tutorial). Here: the model's equations with the rod's mass as the plant's parameter.
 
-
-def heavier_pendulum(x, u, mass):
-    torque = jnp.clip(u[0], -pendulum.MAX_TORQUE, pendulum.MAX_TORQUE)
-    accel = (3.0 * pendulum.G / (2.0 * pendulum.LENGTH) * jnp.sin(x[0])
-             + 3.0 / (mass * pendulum.LENGTH**2) * torque)
-    theta_dot = jnp.clip(x[1] + accel * pendulum.DT, -pendulum.MAX_SPEED, pendulum.MAX_SPEED)
-    return jnp.stack([x[0] + theta_dot * pendulum.DT, theta_dot])
+heavier_pendulum = pendulum.dynamics_with_mass
 
 
 # %%

@@ -89,12 +89,7 @@ masses = jnp.linspace(0.5, 2.0, 7)
 long_steps = 160
 
 
-def plant(x, u, mass):
-    torque = jnp.clip(u[0], -pendulum.MAX_TORQUE, pendulum.MAX_TORQUE)
-    accel = (3.0 * pendulum.G / (2.0 * pendulum.LENGTH) * jnp.sin(x[0])
-             + 3.0 / (mass * pendulum.LENGTH**2) * torque)
-    theta_dot = jnp.clip(x[1] + accel * pendulum.DT, -pendulum.MAX_SPEED, pendulum.MAX_SPEED)
-    return jnp.stack([x[0] + theta_dot * pendulum.DT, theta_dot])
+plant = pendulum.dynamics_with_mass  # the model's equations, the rod's mass as the plant's parameter
 
 
 def with_mass(mass, key):

@@ -13,8 +13,8 @@ import jax.numpy as jnp
 
 from biased_mppi import numerics
 
-__all__ = ["G", "MASS", "LENGTH", "DT", "MAX_SPEED", "MAX_TORQUE", "dynamics", "running_cost",
-           "energy", "upright_energy"]
+__all__ = ["G", "MASS", "LENGTH", "DT", "MAX_SPEED", "MAX_TORQUE", "dynamics", "dynamics_with_mass",
+           "running_cost", "energy", "upright_energy"]
 
 G, MASS, LENGTH, DT = 10.0, 1.0, 1.0, 0.05
 MAX_SPEED, MAX_TORQUE = 8.0, 2.0
@@ -23,9 +23,15 @@ MAX_SPEED, MAX_TORQUE = 8.0, 2.0
 def dynamics(x, u, params=None):
     """x [2], u [1] -> x_next [2] (the input is clipped to +-2 as gym does)."""
     del params
+    return dynamics_with_mass(x, u, MASS)
+
+
+def dynamics_with_mass(x, u, mass):
+    """``dynamics`` of a rod of ``mass`` kg instead of MASS: a plant that is not the model (``mass`` may be
+    traced, e.g. vmapped over a sweep of plants)."""
     theta, theta_dot = x[0], x[1]
     torque = jnp.clip(u[0], -MAX_TORQUE, MAX_TORQUE)
-    accel = 3.0 * G / (2.0 * LENGTH) * numerics.sin(theta) + 3.0 / (MASS * LENGTH**2) * torque
+    accel = 3.0 * G / (2.0 * LENGTH) * numerics.sin(theta) + 3.0 / (mass * LENGTH**2) * torque
     theta_dot = jnp.clip(theta_dot + accel * DT, -MAX_SPEED, MAX_SPEED)
     return jnp.stack([theta + theta_dot * DT, theta_dot])
 
