@@ -16,7 +16,7 @@ from pathlib import Path
 
 from biased_mppi.experiments.contract import RunSpec, Scenario, ScenarioFactory, same_options
 from biased_mppi.experiments.executors import Executor, LocalExecutor
-from biased_mppi.experiments.store import ResultsError, ResultsStore, run_key
+from biased_mppi.experiments.store import ResultsError, ResultsStore, read_header, run_key
 
 __all__ = ["run_campaign", "open_results", "settings_conflict", "merge_results", "CampaignInterrupted",
            "SettingsMismatch"]
@@ -131,10 +131,11 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
             raise ResultsError(f"{src}: no such results file")
         if src.resolve() == dest.resolve():
             raise ResultsError(f"{src} is the destination itself")
-        opened.append((src, ResultsStore(src, _experiment_of(src))))  # a torn last line is cut, as on resuming
+        # a torn last line is cut, as on resuming
+        opened.append((src, ResultsStore(src, read_header(src).get("experiment"))))
     names = {st.header["experiment"] for _, st in opened}
     if dest.is_file():
-        names.add(_experiment_of(dest))
+        names.add(read_header(dest).get("experiment"))
     if len(names) != 1:
         raise ResultsError(f"these files hold results of different experiments ({sorted(names)}); merge one at a time")
     name = names.pop()
@@ -170,16 +171,3 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
             added += 1
     return added, skipped
 
-
-def _experiment_of(path: Path) -> str:
-    """The experiment named in the header of the results file at ``path`` (ResultsError if none)."""
-    from biased_mppi.experiments.store import loads_line
-
-    try:
-        with open(path) as f:
-            header = loads_line(f.readline())
-    except (OSError, ValueError):
-        raise ResultsError(f"{path}: not a results file (no JSON header line)") from None
-    if not isinstance(header, dict) or "experiment" not in header:
-        raise ResultsError(f"{path}: not a results file (its header names no experiment)")
-    return str(header["experiment"])

@@ -33,7 +33,7 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["ResultsStore", "ResultsError", "FORMAT", "run_key", "dumps_line", "loads_line"]
+__all__ = ["ResultsStore", "ResultsError", "FORMAT", "run_key", "dumps_line", "loads_line", "read_header"]
 
 FORMAT = "biased-mppi-results"
 FORMAT_VERSION = 1
@@ -80,6 +80,19 @@ def dumps_line(value: dict) -> str:
 def loads_line(line: str):
     """The value of one line written by ``dumps_line`` (or an older line with bare NaN / Infinity)."""
     return json.loads(line, object_hook=_decode_object)
+
+
+def read_header(path: str | os.PathLike) -> dict:
+    """The header (line 1) of the results file at ``path``, read alone (no row is parsed, nothing is cut):
+    which experiment and options a folder holds. ResultsError if it is not a results file of this format."""
+    try:
+        with open(path, "rb") as f:
+            header = loads_line(f.readline().decode("utf-8", errors="replace"))
+    except (OSError, ValueError):  # unreadable, or line 1 is not JSON (or a malformed tag object)
+        header = None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise ResultsError(f"{path}: not a {FORMAT} file")
+    return header
 
 
 class ResultsStore:

@@ -27,7 +27,7 @@ from biased_mppi._version import __version__
 from biased_mppi.experiments.campaign import open_results, run_campaign
 from biased_mppi.experiments.contract import RunSpec, check_grid, grid
 from biased_mppi.experiments.executors import Executor, LocalExecutor
-from biased_mppi.experiments.store import FORMAT, ResultsError, ResultsStore, run_key
+from biased_mppi.experiments.store import ResultsError, ResultsStore, read_header, run_key
 from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
 from biased_mppi.reports.html import markdown_to_html
 
@@ -82,15 +82,10 @@ class Listener:
 
 # ---------------------------------------------------------------------- files
 def _read_header(path: Path) -> dict:
-    with open(path, "rb") as f:
-        first = f.readline().decode("utf-8", errors="replace")
     try:
-        header = json.loads(first)
-    except json.JSONDecodeError:
-        header = None
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise ReproductionError(f"{path}: not a {FORMAT} file")
-    return header
+        return read_header(path)
+    except ResultsError as e:
+        raise ReproductionError(str(e)) from None
 
 
 def _load_manifest(out: Path) -> dict:
