@@ -213,7 +213,8 @@ def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an
     folder("crossing", "crossing", {})
     folder("elsewhere/mystery", "not-an-experiment", {})
     sections, unknown = _sections(tmp_path)
-    labels = [(e.name, p.relative_to(tmp_path).as_posix()) for e, p, _ in sections]
+    labels = [(s.experiment.name, s.folder.relative_to(tmp_path).as_posix()) for s in sections]
+    assert {s.folder.name: s.options for s in sections}["knots"] == {"sampling": "knots"}
     order = list(EXPERIMENTS)
     assert labels == sorted(labels, key=lambda x: (order.index(x[0]), x[1]))  # registry order, then path
     assert labels[:2] == [("crossing", "crossing"), ("crossing", "crossing-authors-costs")]

@@ -22,6 +22,7 @@ import platform
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 from biased_mppi._version import __version__
 from biased_mppi.experiments.campaign import open_results, run_campaign
@@ -225,15 +226,25 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
         session["seconds"] = round(time.perf_counter() - t_start, 1)
         _save_manifest(out, manifest)
         listener.finished(item, files)
-    report = write_report(out, [(item.experiment, item.folder, item.rows()) for item in items], manifest)
+    report = write_report(out, [Section(item.experiment, item.folder, item.rows(), item.store.header.get("options", {}))
+                                for item in items], manifest)
     session["seconds"] = round(time.perf_counter() - t_start, 1)
     _save_manifest(out, manifest)
     return report
 
 
 # ---------------------------------------------------------------------- re-rendering
-def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], list[str]]:
-    """(experiment, folder, rows) of every results folder at or under ``folder`` (at any depth, e.g.
+class Section(NamedTuple):
+    """One results folder of a report: its experiment, where it is, its runs and its header's options."""
+
+    experiment: Experiment
+    folder: Path
+    rows: list[dict]
+    options: dict
+
+
+def _sections(folder: Path) -> tuple[list[Section], list[str]]:
+    """The ``Section`` of every results folder at or under ``folder`` (at any depth, e.g.
     ``thrown-box/white``; an experiment may have several, e.g. the crossing with other cost weights), in
     registry order, then by path; and the folders of unknown experiments."""
     if (folder / RESULTS).is_file():
@@ -244,7 +255,8 @@ def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], 
         raise ReproductionError(f"{folder}: no {RESULTS} there or in its sub-folders")
     sections, unknown = [], []
     for sub in candidates:
-        name = _read_header(sub / RESULTS).get("experiment")
+        header = _read_header(sub / RESULTS)
+        name = header.get("experiment")
         if name not in EXPERIMENTS:
             unknown.append(f"{_label(folder, sub)} ({name})")
             continue
@@ -252,9 +264,9 @@ def _sections(folder: Path) -> tuple[list[tuple[Experiment, Path, list[dict]]], 
             rows = ResultsStore(sub / RESULTS, name).rows
         except ResultsError as e:
             raise ReproductionError(str(e)) from None
-        sections.append((EXPERIMENTS[name], sub, rows))
+        sections.append(Section(EXPERIMENTS[name], sub, rows, header.get("options", {})))
     order = list(EXPERIMENTS)
-    sections.sort(key=lambda s: (order.index(s[0].name), _label(folder, s[1])))
+    sections.sort(key=lambda s: (order.index(s.experiment.name), _label(folder, s.folder)))
     return sections, unknown
 
 
@@ -275,11 +287,10 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None,
     sections, unknown = _sections(folder)
     manifest = _load_manifest(folder)
     written = {}
-    for experiment, sub, rows in sections:
+    for experiment, sub, rows, options in sections:
         label = experiment.name if sub == folder else _label(folder, sub)
         if on_render:
             on_render(label)
-        options = _read_header(sub / RESULTS).get("options", {})
         render_options = dict(manifest.get("experiments", {}).get(experiment.name, {}).get("render", {}))
         if frames is not None:
             render_options["frames"] = frames
@@ -322,16 +333,16 @@ def _full_size(experiment: Experiment) -> int:
     return len(grid(experiment.build(p.options), experiment.methods, p.samples, range(p.runs)))
 
 
-def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict]]], manifest: dict | None = None,
+def write_report(out: Path, sections: Sequence[Section], manifest: dict | None = None,
                  unknown: Sequence[str] = ()) -> Path:
     """DIR/report.md and DIR/report.html from the rendered folders; returns report.md."""
     out = Path(out)
     manifest = manifest or {}
     info = machine_info()
     preset = manifest.get("preset")
-    total = sum(len(rows) for _, _, rows in sections)
-    full = sum(_full_size(e) for e, _, _ in sections)
-    versions = sorted({str(r.get("version")) for _, _, rows in sections for r in rows})
+    total = sum(len(s.rows) for s in sections)
+    full = sum(_full_size(s.experiment) for s in sections)
+    versions = sorted({str(r.get("version")) for s in sections for r in s.rows})
     md = ["# Biased-MPPI: reproduction of the paper's experiments", ""]
     if preset == "quick":
         md += [f"**Quick run**: {total} runs, fewer runs per cell and fewer K than the paper (the paper-size "
@@ -357,9 +368,10 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
     if unknown:
         md += ["", "Results without a renderer (skipped): " + ", ".join(unknown) + "."]
     order = list(EXPERIMENTS)
-    sections = sorted(sections, key=lambda s: (order.index(s[0].name), _label(out, s[1])))
-    repeated = {e.name for e, _, _ in sections if sum(x.name == e.name for x, _, _ in sections) > 1}
-    for number, (experiment, folder, rows) in enumerate(sections, 1):
+    sections = sorted(sections, key=lambda s: (order.index(s.experiment.name), _label(out, s.folder)))
+    names = [s.experiment.name for s in sections]
+    repeated = {n for n in names if names.count(n) > 1}
+    for number, (experiment, folder, rows, options) in enumerate(sections, 1):
         rel = "" if folder.resolve() == out.resolve() else _label(out, folder) + "/"
         seeds = sorted({int(r["seed"]) for r in rows})
         per_cell: dict[tuple, int] = {}
@@ -369,7 +381,6 @@ def write_report(out: Path, sections: Sequence[tuple[Experiment, Path, list[dict
         cells = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
         ks = sorted({r["K"] for r in rows if r["K"] is not None})
         methods = [m for m in experiment.methods if any(r["method"] == m for r in rows)]
-        options = _read_header(folder / RESULTS).get("options", {})
         variant = f": `{rel.rstrip('/')}`" if experiment.name in repeated else ""
         md += ["", f"## {number}. {experiment.title} (paper {experiment.where}){variant}", "",
                f"**Paper**: {experiment.paper_numbers}", "", experiment.compare(rows) if rows else "No runs yet.", "",
