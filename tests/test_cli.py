@@ -84,6 +84,24 @@ def test_pendulum_campaign_end_to_end_and_resume(tmp_path):
     res = runner.invoke(app, args)
     assert res.exit_code == 0 and "3 already in" in flat(res.output)
     assert len((out / "results.jsonl").read_text().splitlines()) == 4
+    before = {q: q.stat().st_mtime_ns for q in out.iterdir()}
+    res = runner.invoke(app, [*args[:-2], "--runs", "2", "--out", str(out), "--dry-run"])
+    assert res.exit_code == 0, res.output
+    assert "6 runs in the grid, 3 already in" in flat(res.output) and "3 to run" in flat(res.output)
+    assert "dry run: nothing was run or written" in flat(res.output)
+    assert {q: q.stat().st_mtime_ns for q in out.iterdir()} == before  # not a file touched
+
+
+def test_dry_runs_write_nothing(tmp_path):
+    res = runner.invoke(app, ["crossing", "--runs", "2", "--samples", "500", "--out", str(tmp_path / "c"), "--dry-run"])
+    assert res.exit_code == 0, res.output
+    assert "4 runs in the grid, 0 already in" in flat(res.output) and "estimated duration: about" in flat(res.output)
+    res = runner.invoke(app, ["reproduce", "--tiny", "--out", str(tmp_path / "r"), "--dry-run"])
+    assert res.exit_code == 0, res.output
+    assert "tiny reproduction into" in flat(res.output) and "dry run: nothing was run or written" in flat(res.output)
+    assert list(tmp_path.iterdir()) == []
+    res = runner.invoke(app, ["crossing", "--sampling", "white", "--out", str(tmp_path / "c"), "--dry-run"])
+    assert res.exit_code == 0 and not (tmp_path / "c").exists()
 
 
 def test_pendulum_bad_arguments_give_one_clear_line(tmp_path):

@@ -102,3 +102,17 @@ def test_reserved_key_is_refused_and_a_malformed_tag_is_corruption(tmp_path):
         f.write('{"scenario": "toy", "method": "m", "K": 1, "seed": 0, "x": {"$float": "big"}}\n')
     with pytest.raises(ResultsError, match="line 2 is corrupt"):
         ResultsStore(path, "toy")
+
+
+def test_a_read_only_store_creates_nothing_cuts_nothing_and_refuses_appends(tmp_path):
+    path = tmp_path / "sub" / "results.jsonl"
+    store = ResultsStore(path, "toy", meta={"options": {"a": 1}}, read_only=True)
+    assert store.rows == [] and store.header["options"] == {"a": 1} and not path.parent.exists()
+    with pytest.raises(ResultsError, match="read-only"):
+        store.append(ROWS[1])
+    ResultsStore(path, "toy").append(ROWS[1])
+    torn = path.read_bytes() + b'{"scenario": "toy", "meth'
+    path.write_bytes(torn)
+    store = ResultsStore(path, "toy", read_only=True)
+    assert len(store.rows) == 1 and store.torn_tail and path.read_bytes() == torn  # reported, not cut
+    assert ResultsStore(path, "toy").torn_tail and path.read_bytes() != torn  # a writer cuts it

@@ -1,7 +1,7 @@
 """One campaign command per registered experiment (``paper.registry``), generated from its entry.
 
 Every command takes the same grid options (--runs, --samples, --methods, --out, --jobs, --executor,
---address, --frames, --estimate; defaults: the experiment's full preset, the paper's size) plus the
+--address, --frames, --estimate, --dry-run; defaults: the experiment's full preset, the paper's size) plus the
 experiment's own (``Option``), and does the same things in the same order: check every input and
 setting (one line and exit 2 on the first bad one, before anything runs), print the estimated
 duration, run the pending runs with a progress bar, render the table and figures.
@@ -63,6 +63,16 @@ def _print_estimate(experiment: Experiment, options: dict, specs, store, executo
                   "remaining time is the better figure once runs finish)")
 
 
+def _print_grid(specs, store, executor) -> int:
+    """Print how many runs the grid has, are done and are left; returns the number done."""
+    from biased_mppi.experiments.store import run_key
+
+    done = sum(store.done(run_key(s._asdict())) for s in specs)
+    console.print(f"{len(specs)} runs in the grid, {done} already in {store.path}, {len(specs) - done} to run on "
+                  f"{executor.describe()}")
+    return done
+
+
 def run_with_progress(experiment: Experiment, options: dict, specs, store, executor) -> list[dict]:
     """Run the pending specs with a progress bar; returns every row in the results file (the table and figures
     cover the whole folder, as ``report`` does, not only this invocation's grid)."""
@@ -70,11 +80,8 @@ def run_with_progress(experiment: Experiment, options: dict, specs, store, execu
                                TimeRemainingColumn)
 
     from biased_mppi.experiments.campaign import CampaignInterrupted, run_campaign
-    from biased_mppi.experiments.store import run_key
 
-    done = sum(store.done(run_key(s._asdict())) for s in specs)
-    console.print(f"{len(specs)} runs in the grid, {done} already in {store.path}, {len(specs) - done} to run on "
-                  f"{executor.describe()}")
+    done = _print_grid(specs, store, executor)
     if done < len(specs):
         columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                    TextColumn("eta"), TimeRemainingColumn())
@@ -123,6 +130,9 @@ def campaign_command(experiment: Experiment):
         ("frames", int, typer.Option(experiment.frames, min=2, help="Frames per animation (GIF).")),
         ("estimate", bool, typer.Option(True, help="Print the campaign's estimated duration first (run times "
                                                   "measured on a reference machine, scaled to this one).")),
+        ("dry_run", bool, typer.Option(False, "--dry-run", help="Check every setting, print what would run and "
+                                                                "the estimated duration, and stop: nothing is run "
+                                                                "or written.")),
     ]
     own = [(o.name, o.type if o.default is not None else o.type | None, typer.Option(o.default, help=o.help))
            for o in experiment.options]
@@ -164,14 +174,21 @@ def run_command(experiment: Experiment, kw: dict) -> None:
     except (TypeError, ValueError) as e:
         raise typer.BadParameter(str(e)) from None
     try:
-        store = open_results(out / "results.jsonl", scenario, experiment.factory(), options, specs)
+        store = open_results(out / "results.jsonl", scenario, experiment.factory(), options, specs,
+                             read_only=kw["dry_run"])
     except ResultsError as e:
         fail(str(e))
     if store.torn_tail:
-        console.print("[yellow]the last line of results.jsonl was an unfinished write; it was cut and that run will "
-                      "be redone[/yellow]")
+        console.print("[yellow]the last line of results.jsonl " + (
+            "is an unfinished write; a run would cut it and redo that run" if kw["dry_run"] else
+            "was an unfinished write; it was cut and that run will be redone") + "[/yellow]")
     executor = make_executor(kw["executor"], kw["jobs"], kw["address"], experiment.local_jobs)
     try:
+        if kw["dry_run"]:
+            _print_grid(specs, store, executor)
+            _print_estimate(experiment, options, specs, store, executor)
+            console.print("dry run: nothing was run or written")
+            return
         if kw["estimate"]:
             _print_estimate(experiment, options, specs, store, executor)
         rows = run_with_progress(experiment, options, specs, store, executor)

@@ -29,6 +29,8 @@ def reproduce(
     estimate: bool = typer.Option(True, help="Print the estimated duration first (run times measured on a "
                                              "reference machine, scaled by a short probe of this one)."),
     only: str | None = typer.Option(None, help="Comma-separated experiments to run (default: every one)."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Check the settings, print the plan and the estimated "
+                                                          "duration, and stop: nothing is run or written."),
 ):
     """Every registered experiment of the paper, then DIR/report.md and a self-contained DIR/report.html."""
     if quick + full + tiny > 1:
@@ -46,30 +48,42 @@ def reproduce(
     names = parse_names(only) if only else None
     ex = make_executor(executor, jobs, address)  # an executor that cannot run fails first, in one line
     try:  # every experiment's settings and grid, checked before anything runs
-        plan(out, preset, names)
+        items = plan(out, preset, names, read_only=True)
     except ReproductionError as e:
         ex.close()
         fail(str(e))
+
+    def show_plan(items):
+        total = sum(len(i.specs) for i in items)
+        pending = {i.name: i.pending for i in items}
+        console.print(f"{preset} reproduction into {out}: {len(items)} experiments, {total} runs, "
+                      f"{sum(pending.values())} to run on {ex.describe()}")
+        for i in items:
+            console.print(f"  {i.name}: {len(i.specs)} runs ({len(i.specs) - pending[i.name]} done), "
+                          f"{i.preset.runs} per method and K, K = {', '.join(map(str, i.preset.samples))}")
+        if (estimate or dry_run) and preset != "tiny" and sum(pending.values()):  # tiny's episodes: never timed
+            with console.status("timing a few closed-loop steps to estimate the duration..."):
+                guess = estimate_duration(items, ex)
+            parts = ", ".join(f"{name} {duration(v)}" for name, v in guess.items() if v == v and v > 0)
+            console.print(f"estimated duration: about {duration(guess.total)} ({parts}; runs measured on the "
+                          f"reference machine, scaled by this machine's probe: x{guess.scale:.2f})")
+        return pending
+
+    if dry_run:
+        try:
+            show_plan(items)
+        finally:
+            ex.close()
+        console.print("dry run: nothing was run or written")
+        return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("left"), TimeRemainingColumn())
     progress = Progress(*columns, console=console)
 
     class Bars(Listener):
         def planned(self, items):
-            total = sum(len(i.specs) for i in items)
-            pending = {i.name: i.pending for i in items}
+            pending = show_plan(items)
             self.n = len(items)
-            console.print(f"{preset} reproduction into {out}: {self.n} experiments, {total} runs, "
-                          f"{sum(pending.values())} to run on {ex.describe()}")
-            for i in items:
-                console.print(f"  {i.name}: {len(i.specs)} runs ({len(i.specs) - pending[i.name]} done), "
-                              f"{i.preset.runs} per method and K, K = {', '.join(map(str, i.preset.samples))}")
-            if estimate and preset != "tiny" and sum(pending.values()):  # tiny's short episodes were never measured
-                with console.status("timing a few closed-loop steps to estimate the duration..."):
-                    guess = estimate_duration(items, ex)
-                parts = ", ".join(f"{name} {duration(v)}" for name, v in guess.items() if v == v and v > 0)
-                console.print(f"estimated duration: about {duration(guess.total)} ({parts}; runs measured on the "
-                              f"reference machine, scaled by this machine's probe: x{guess.scale:.2f})")
             self.all = progress.add_task("all runs", total=sum(pending.values()))
             self.base = 0
 

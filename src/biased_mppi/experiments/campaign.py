@@ -58,12 +58,13 @@ def settings_conflict(store: ResultsStore, scenario: Scenario, specs: Sequence[R
 
 
 def open_results(path: str | Path, scenario: Scenario, factory: ScenarioFactory, options: dict,
-                 specs: Sequence[RunSpec] = ()) -> ResultsStore:
+                 specs: Sequence[RunSpec] = (), read_only: bool = False) -> ResultsStore:
     """The results store at ``path`` for ``specs`` of ``scenario`` (made by ``factory(**options)``),
-    created or resumed. Raises ``ResultsError`` for a foreign or corrupt file and ``SettingsMismatch``
-    (one line, saying how to proceed) when its runs were made with other options or settings."""
+    created or resumed (read_only: neither, for a dry run: ``ResultsStore``). Raises ``ResultsError`` for a
+    foreign or corrupt file and ``SettingsMismatch`` (one line, saying how to proceed) when its runs were
+    made with other options or settings."""
     path = Path(path)
-    store = ResultsStore(path, scenario.name, meta={"options": options})
+    store = ResultsStore(path, scenario.name, meta={"options": options}, read_only=read_only)
     held = store.header.get("options", {})
     if not same_options(factory, held, options):
         raise SettingsMismatch(f"{path} holds runs made with options {json.dumps(held)}, not {json.dumps(options)}; "

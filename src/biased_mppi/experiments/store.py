@@ -96,11 +96,15 @@ def read_header(path: str | os.PathLike) -> dict:
 
 
 class ResultsStore:
-    """Append-only JSONL results of one experiment. ``rows`` holds every finished run."""
+    """Append-only JSONL results of one experiment. ``rows`` holds every finished run.
 
-    def __init__(self, path: str | os.PathLike, experiment: str, meta: dict | None = None):
+    read_only: look, do not touch (a dry run): a missing file is not created (the store is empty, with
+    the header it would have), a torn last line is reported but not cut, and ``append`` is refused."""
+
+    def __init__(self, path: str | os.PathLike, experiment: str, meta: dict | None = None, read_only: bool = False):
         self.path = Path(path)
         self.experiment = experiment
+        self.read_only = read_only
         self.torn_tail: str | None = None
         self.rows: list[dict] = []
         if self.path.exists() and not self.path.is_file():
@@ -108,12 +112,13 @@ class ResultsStore:
         if self.path.exists() and self.path.stat().st_size > 0:
             self._load()
         else:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
             header = {"format": FORMAT, "format_version": FORMAT_VERSION, "experiment": experiment, **(meta or {})}
-            with open(self.path, "w") as f:
-                f.write(dumps_line(header) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
+            if not read_only:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                with open(self.path, "w") as f:
+                    f.write(dumps_line(header) + "\n")
+                    f.flush()
+                    os.fsync(f.fileno())
             self.header = header
         self._done = {run_key(r) for r in self.rows}
 
@@ -157,6 +162,8 @@ class ResultsStore:
         if tail.strip():
             # The torn write of an unfinished run: cut it off (only it), it will be redone.
             self.torn_tail = tail
+            if self.read_only:
+                return
             with open(self.path, "r+b") as f:
                 f.truncate(len(raw) - len(tail.encode("utf-8", errors="replace")))
                 f.flush()
@@ -168,6 +175,8 @@ class ResultsStore:
 
     def append(self, row: dict) -> None:
         key = run_key(row)
+        if self.read_only:
+            raise ResultsError(f"{self.path} was opened read-only (a dry run); nothing can be appended")
         if key in self._done:
             raise ResultsError(f"run {key} is already in {self.path}")
         line = dumps_line(row) + "\n"

@@ -145,10 +145,12 @@ def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = Non
     return durations.estimate(pending, workers, scale=scale)
 
 
-def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None) -> list[PlanItem]:
-    """Every registered experiment's grid and results store under ``out`` (created or resumed). Raises
-    ReproductionError (one line) for a folder holding runs made with other settings, or a grid that
-    cannot run. names: only these experiments (default: every registered one)."""
+def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None,
+         read_only: bool = False) -> list[PlanItem]:
+    """Every registered experiment's grid and results store under ``out`` (created or resumed; with
+    read_only, neither: nothing is written, for a dry run). Raises ReproductionError (one line) for a folder
+    holding runs made with other settings, or a grid that cannot run. names: only these experiments
+    (default: every registered one)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {list(PRESETS)}")
     unknown = sorted(set(names or ()) - set(EXPERIMENTS))
@@ -164,7 +166,8 @@ def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None) -
             scenario = experiment.build(p.options)
             specs = grid(scenario, experiment.methods, p.samples, range(p.runs))
             check_grid(scenario, specs)
-            store = open_results(folder / RESULTS, scenario, experiment.factory(), p.options, specs)
+            store = open_results(folder / RESULTS, scenario, experiment.factory(), p.options, specs,
+                                 read_only=read_only)
         except (ResultsError, ValueError) as e:
             raise ReproductionError(f"{experiment.name}: {e}" if not isinstance(e, ResultsError) else str(e)) from None
         items.append(PlanItem(experiment, p, folder, specs, store, scenario))
