@@ -3,7 +3,6 @@ with what the code would run now (otherwise `open_results` refuses it, and a rep
 size could no longer be extended). A change that alters what runs shows up here first."""
 
 import json
-import shutil
 from pathlib import Path
 
 import pytest
@@ -18,10 +17,9 @@ FOLDERS = sorted(p.parent for p in RESULTS.rglob("results.jsonl"))
 
 
 @pytest.mark.parametrize("folder", FOLDERS, ids=[str(f.relative_to(RESULTS)) for f in FOLDERS])
-def test_committed_results_agree_with_what_would_run_now(folder, tmp_path):
-    copy = tmp_path / "results.jsonl"
-    shutil.copy(folder / "results.jsonl", copy)  # open_results may cut a torn tail: never on the original
-    lines = copy.read_text().splitlines()
+def test_committed_results_agree_with_what_would_run_now(folder):
+    path = folder / "results.jsonl"
+    lines = path.read_text().splitlines()
     header = json.loads(lines[0])
     experiment = EXPERIMENTS[header["experiment"]]
     options = header.get("options", {})
@@ -30,23 +28,22 @@ def test_committed_results_agree_with_what_would_run_now(folder, tmp_path):
     methods = sorted({r["method"] for r in rows})
     ks = sorted({r["K"] for r in rows if r["K"] is not None})
     specs = grid(scenario, methods, ks, range(1))
-    store = open_results(copy, scenario, experiment.factory(), options, specs)  # raises SettingsMismatch
-    assert len(store.rows) == len(rows)
+    # raises SettingsMismatch; read-only: a torn tail would be reported, never cut from the committed file
+    store = open_results(path, scenario, experiment.factory(), options, specs, read_only=True)
+    assert len(store.rows) == len(rows) and store.torn_tail is None
 
 
-def test_the_committed_results_are_the_reproduction_folder_reproduce_full_resumes(tmp_path):
+def test_the_committed_results_are_the_reproduction_folder_reproduce_full_resumes():
     """`biased-mppi reproduce --full --out results` finds every experiment's committed folder (none is
-    created anew) and has nothing left to run but the canal's K = 2000, which is being filled in."""
+    created anew) and has nothing left to run but the canal's K = 2000, which is being filled in. Planned
+    read-only, as `--dry-run` does: not a committed file is touched."""
     from biased_mppi.paper.reproduce import plan
 
-    for path in RESULTS.rglob("results.jsonl"):  # a copy: planning creates the files of missing folders
-        target = tmp_path / path.relative_to(RESULTS)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(path, target)
-    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("results.jsonl"))
-    items = plan(tmp_path, "full")
-    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("results.jsonl")) == before
+    before = {p: p.stat().st_mtime_ns for p in RESULTS.rglob("results.jsonl")}
+    items = plan(RESULTS, "full", read_only=True)
+    assert {p: p.stat().st_mtime_ns for p in RESULTS.rglob("results.jsonl")} == before
     assert {item.name for item in items} == set(EXPERIMENTS)
+    assert all(item.store.path in before for item in items)  # every experiment's folder is a committed one
     pending = {item.name: [s for s in item.specs if not item.store.done((s.scenario, s.method, s.K, s.seed))]
                for item in items}
     assert all(not specs for name, specs in pending.items() if name != "canal"), pending
