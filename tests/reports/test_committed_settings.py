@@ -35,8 +35,8 @@ def test_committed_results_agree_with_what_would_run_now(folder):
 
 def test_the_committed_results_are_the_reproduction_folder_reproduce_full_resumes():
     """`biased-mppi reproduce --full --out results` finds every experiment's committed folder (none is
-    created anew) and has nothing left to run but the canal's K = 2000, which is being filled in. Planned
-    read-only, as `--dry-run` does: not a committed file is touched."""
+    created anew) and has nothing left to run: the committed reproduction is complete. Planned read-only,
+    as `--dry-run` does: not a committed file is touched."""
     from biased_mppi.paper.reproduce import plan
 
     before = {p: p.stat().st_mtime_ns for p in RESULTS.rglob("results.jsonl")}
@@ -46,5 +46,4 @@ def test_the_committed_results_are_the_reproduction_folder_reproduce_full_resume
     assert all(item.store.path in before for item in items)  # every experiment's folder is a committed one
     pending = {item.name: [s for s in item.specs if not item.store.done((s.scenario, s.method, s.K, s.seed))]
                for item in items}
-    assert all(not specs for name, specs in pending.items() if name != "canal"), pending
-    assert all(s.K == 2000 for s in pending["canal"])
+    assert not any(pending.values()), {name: len(specs) for name, specs in pending.items()}
