@@ -222,6 +222,7 @@ def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an
     assert unknown == ["elsewhere/mystery (not-an-experiment)"]
     md = write_report(tmp_path, sections, unknown=unknown).read_text()
     assert len(re.findall(r"^## ", md, re.M)) == 4 and "Table I): `crossing-authors-costs`" in md
+    assert "The paper-size grid of these 4 folders has" in md and "runs, 0 of them done." in md
     assert "Fig. 8): `thrown-box/white`" in md
     assert "results: `thrown-box/white/results.jsonl`" in md and "elsewhere/mystery (not-an-experiment)" in md
     assert EXPERIMENTS["thrown-box"].folder_name({"sampling": "halton"}) == "thrown-box/halton"

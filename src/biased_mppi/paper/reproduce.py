@@ -331,9 +331,10 @@ def _table_body(folder: Path) -> str:
     return "\n".join(("###" + ln[1:]) if ln.startswith("#") else ln for ln in lines).strip()
 
 
-def _full_size(experiment: Experiment) -> int:
+def _full_grid(experiment: Experiment) -> set[tuple]:
+    """The run keys of ``experiment``'s paper-size grid."""
     p = experiment.presets["full"]
-    return len(grid(experiment.build(p.options), experiment.methods, p.samples, range(p.runs)))
+    return {tuple(s) for s in grid(experiment.build(p.options), experiment.methods, p.samples, range(p.runs))}
 
 
 def write_report(out: Path, sections: Sequence[Section], manifest: dict | None = None,
@@ -344,7 +345,9 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
     info = machine_info()
     preset = manifest.get("preset")
     total = sum(len(s.rows) for s in sections)
-    full = sum(_full_size(s.experiment) for s in sections)
+    grids = {name: _full_grid(EXPERIMENTS[name]) for name in {s.experiment.name for s in sections}}
+    full = sum(len(grids[s.experiment.name]) for s in sections)
+    in_grid = sum(run_key(r) in grids[s.experiment.name] for s in sections for r in s.rows)
     versions = sorted({str(r.get("version")) for s in sections for r in s.rows})
     md = ["# Biased-MPPI: reproduction of the paper's experiments", ""]
     if preset == "quick":
@@ -356,7 +359,11 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
     elif preset == "full":
         md += [f"**Full run**: {total} runs, the paper's sizes.", ""]
     else:
-        md += [f"Rendered from the results files: {total} runs (the paper-size grid has {full}).", ""]
+        folders = f"{len(sections)} folder{'s' if len(sections) != 1 else ''}"
+        extra = (f"; the other {total - in_grid} are further methods or K (e.g. an ablation)"
+                 if total > in_grid else "")
+        md += [f"Rendered from the results files: {total} runs. The paper-size grid of these {folders} has {full} "
+               f"runs, {'all' if in_grid == full else in_grid} of them done{extra}.", ""]
     sessions = manifest.get("sessions", [])
     executor = manifest.get("executor", "-")
     md += ["| setting | value |", "|---|---|",
