@@ -212,7 +212,11 @@ def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an
     folder("crossing-authors-costs", "crossing", {"costs": "authors"})
     folder("crossing", "crossing", {})
     folder("elsewhere/mystery", "not-an-experiment", {})
+    in_flight = tmp_path / "crossing" / "results.jsonl"  # a campaign mid-write: a report must not cut its line
+    torn = in_flight.read_bytes() + b'{"scenario": "crossing", "meth'
+    in_flight.write_bytes(torn)
     sections, unknown = _sections(tmp_path)
+    assert in_flight.read_bytes() == torn
     labels = [(s.experiment.name, s.folder.relative_to(tmp_path).as_posix()) for s in sections]
     assert {s.folder.name: s.options for s in sections}["knots"] == {"sampling": "knots"}
     order = list(EXPERIMENTS)

@@ -171,6 +171,11 @@ def test_merge_gathers_campaigns_run_apart_into_what_one_campaign_writes(tmp_pat
     merged = ResultsStore(dest, "toy")
     assert strip(merged.rows) == strip(reference) and merged.header["options"] == {}
     assert merge_results(dest, [tmp_path / "a" / "results.jsonl"], {"toy": _Entry}) == (0, len(a))  # idempotent
+    # a source whose campaign is mid-write (a torn last line) is merged as it stands, and left untouched
+    source = tmp_path / "b" / "results.jsonl"
+    torn = source.read_bytes() + b'{"scenario": "toy", "meth'
+    source.write_bytes(torn)
+    assert merge_results(dest, [source], {"toy": _Entry}) == (0, len(b)) and source.read_bytes() == torn
     # the merged folder resumes like any other: nothing left to run
     assert run_campaign(TOY, {}, specs, open_results(dest, TOY(), TOY, {}, specs), jobs=1) == []
 

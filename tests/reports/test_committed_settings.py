@@ -44,6 +44,5 @@ def test_the_committed_results_are_the_reproduction_folder_reproduce_full_resume
     assert {p: p.stat().st_mtime_ns for p in RESULTS.rglob("results.jsonl")} == before
     assert {item.name for item in items} == set(EXPERIMENTS)
     assert all(item.store.path in before for item in items)  # every experiment's folder is a committed one
-    pending = {item.name: [s for s in item.specs if not item.store.done((s.scenario, s.method, s.K, s.seed))]
-               for item in items}
-    assert not any(pending.values()), {name: len(specs) for name, specs in pending.items()}
+    pending = {item.name: item.pending for item in items}
+    assert not any(pending.values()), pending

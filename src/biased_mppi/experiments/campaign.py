@@ -132,8 +132,8 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
             raise ResultsError(f"{src}: no such results file")
         if src.resolve() == dest.resolve():
             raise ResultsError(f"{src} is the destination itself")
-        # a torn last line is cut, as on resuming
-        opened.append((src, ResultsStore(src, read_header(src).get("experiment"))))
+        # read-only: a source is never changed (a torn last line, a run in flight, is left to its campaign)
+        opened.append((src, ResultsStore(src, read_header(src).get("experiment"), read_only=True)))
     names = {st.header["experiment"] for _, st in opened}
     if dest.is_file():
         names.add(read_header(dest).get("experiment"))

@@ -264,7 +264,7 @@ def _sections(folder: Path) -> tuple[list[Section], list[str]]:
             unknown.append(f"{_label(folder, sub)} ({name})")
             continue
         try:
-            rows = ResultsStore(sub / RESULTS, name).rows
+            rows = ResultsStore(sub / RESULTS, name, read_only=True).rows  # a report only reads
         except ResultsError as e:
             raise ReproductionError(str(e)) from None
         sections.append(Section(EXPERIMENTS[name], sub, rows, header.get("options", {})))
