@@ -12,12 +12,13 @@ ROOT = Path(biased_mppi.__file__).parent
 LAYERS = [
     ["_version", "numerics"],
     ["core"],
-    ["loop", "models", "maps"],
+    ["loop", "models", "maps", "robot"],  # robot: the control cycle on a robot (no ROS)
     ["ancillary"],
-    ["predictors.trajectory", "predictors.features"],
+    ["predictors.trajectory"],
     ["scenarios"],
     ["envs"],  # closed loops against gymnasium environments
     ["predictors", "experiments", "benchmarking"],  # predictors.training builds data from the canal scenario
+    ["ros"],  # the ROS 2 node, simulator and campaign (the [ros] extra): scenarios and experiments below it
     ["plotting"],
     ["reports"],
     ["paper"],

@@ -1,5 +1,6 @@
 """The ``biased-mppi`` command line: ``demo``, ``bench``, ``train-predictor``, one campaign command per
-registered experiment (generated from ``paper.registry``), ``reproduce`` and ``report``.
+registered experiment (generated from ``paper.registry``), ``reproduce``, ``report``, ``merge`` and ``ros``
+(the ROS 2 node, simulator and thrown-box campaign).
 
 Heavy imports happen inside the commands, so that ``bench`` can configure XLA threads before JAX
 loads and ``--help`` stays instant.
@@ -11,6 +12,7 @@ import typer
 
 from biased_mppi.cli import reproduction, tools
 from biased_mppi.cli.campaigns import add_campaign_commands
+from biased_mppi.cli.ros import ros_app
 
 __all__ = ["app", "make_app"]
 
@@ -25,6 +27,7 @@ def make_app() -> typer.Typer:
     app.command()(reproduction.reproduce)
     app.command()(reproduction.report)
     app.command()(reproduction.merge)
+    app.add_typer(ros_app, name="ros")
     return app
 
 

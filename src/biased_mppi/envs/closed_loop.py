@@ -3,9 +3,12 @@ env is the plant.
 
 Each step reads the env's *true* state through ``state_of(env)`` (not the observation: Pendulum-v1
 observes [cos, sin, theta_dot], our models take [theta, theta_dot]), asks the controller for an
-input and sends it to ``env.step``. The loop runs on the host, one eager ``controller.step`` per env
-step: the controller's jitted step is compiled at the first call and reused by every later step and
-every later run with the same controller (the eager path returns NumPy, see ``core.stepping``).
+input and sends it to ``env.step``. The loop runs on the host through ``robot.RobotLoop``, as on a
+robot: one cycle per env step, the controller state held between them, and the named safe action
+(default: zero) sent on a step that falls back. The controller's jitted step is compiled at the
+first call and reused by every later step and every later run with the same controller (the eager
+path returns NumPy, see ``core.stepping``); the recorded controller states are stacked in NumPy, so
+an episode of a new length compiles nothing either.
 
 Conventions: an integer ``seed`` seeds both ``env.reset`` and the controller's key
 (``jax.random.key(seed)``). An episode stops after ``num_steps`` steps or when the env terminates or
@@ -24,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 
 from biased_mppi.core import ControllerState
+from biased_mppi.robot import RobotLoop, SafeAction
 
 __all__ = ["GymEpisode", "run_gym", "check_action_space", "unwrapped_state", "set_unwrapped_state",
            "stack_episodes"]
@@ -114,6 +118,7 @@ def run_gym(
     initial_state=None,
     set_state: Callable[[Any, Any], None] = set_unwrapped_state,
     params: Any = None,
+    safe_action: SafeAction | None = None,
 ) -> GymEpisode:
     """Run ``controller`` (``init(key)``, ``step(state, x, params) -> (u, state, info)``) against the
     gymnasium ``env`` for at most ``num_steps`` steps.
@@ -121,7 +126,8 @@ def run_gym(
     The env is reset with ``seed`` (the controller's key is ``jax.random.key(seed)``); if
     ``initial_state`` [n] is given, ``set_state(env, initial_state)`` then puts the env in that state
     (default: ``env.unwrapped.state = initial_state``). ``state_of(env) -> x [n]`` reads the true
-    state before every step. Raises ``ValueError`` before any step if the env's action space does not
+    state before every step. ``safe_action`` (default ``SafeAction.zero()``) is sent on a step that falls
+    back (no valid sample). Raises ``ValueError`` before any step if the env's action space does not
     match the controller (``check_action_space``) or ``state_of`` returns the wrong shape."""
     check_action_space(controller, env)
     n = controller.config.state_dim
@@ -130,33 +136,31 @@ def run_gym(
         set_state(env, initial_state)
     x = _checked_state(state_of, env, n)
     space = env.action_space
-    cstate = controller.init(jax.random.key(int(seed)))
+    loop = RobotLoop(controller, x, params, key=jax.random.key(int(seed)), safe_action=safe_action, warm_up=False)
+    cstate = loop.state
     states, actions, rewards, terminated, truncated = [x], [], [], [], []
     cstates, eta, temperature, fallback, shares, best = [], [], [], [], [], []
     for _ in range(num_steps):
-        u, next_cstate, info = controller.step(cstate, x, params)
-        action = np.asarray(u, dtype=space.dtype).reshape(space.shape)
+        command = loop.command(x, params)
+        info = command.info
+        action = np.asarray(command.control, dtype=space.dtype).reshape(space.shape)
         _, reward, term, trunc, _ = env.step(action)
-        cstates.append(cstate)
+        cstates.append(command.state)
         actions.append(action)
         rewards.append(float(reward))
         terminated.append(bool(term))
         truncated.append(bool(trunc))
         eta.append(info.eta)
         temperature.append(info.temperature)
-        fallback.append(bool(info.fallback))
+        fallback.append(command.source != "plan")
         shares.append(np.asarray(info.shares))
         best.append(np.min(info.costs))
-        cstate = next_cstate
         x = _checked_state(state_of, env, n)
         states.append(x)
         if term or trunc:
             break
     m, num_sources = controller.config.control_dim, len(controller.source_names)
-    if cstates:
-        stacked = jax.tree.map(lambda *leaves: jnp.stack(leaves), *cstates)
-    else:  # num_steps = 0: empty [0, ...] leaves
-        stacked = jax.tree.map(lambda leaf: jnp.zeros((0, *jnp.shape(leaf)), leaf.dtype), cstate)
+    stacked = _stack_states(cstates, cstate)
     return GymEpisode(
         states=np.stack(states),
         actions=np.asarray(actions, dtype=space.dtype).reshape(len(actions), m),
@@ -170,6 +174,22 @@ def run_gym(
         shares=np.asarray(shares, np.float64).reshape(len(shares), num_sources),
         best_cost=np.asarray(best, np.float64),
     )
+
+
+def _stack_host(leaves, like):
+    """Leaves of one kind stacked on the host: NumPy arrays, PRNG keys as one key array. (``jnp.stack`` of
+    N arrays compiles a new program for every N: 5.7 s once, then 15-17 ms per step for episodes of
+    changing length.)"""
+    if jax.dtypes.issubdtype(like.dtype, jax.dtypes.prng_key):
+        data = np.stack([np.asarray(jax.random.key_data(k)) for k in leaves]) if leaves else \
+            np.zeros((0, *np.shape(jax.random.key_data(like))), np.uint32)
+        return jax.random.wrap_key_data(data, impl=jax.random.key_impl(like))
+    return np.stack([np.asarray(a) for a in leaves]) if leaves else np.zeros((0, *np.shape(like)), like.dtype)
+
+
+def _stack_states(cstates: list, like: ControllerState) -> ControllerState:
+    """The controller states of an episode as one ControllerState with a leading [N] axis."""
+    return ControllerState(*[_stack_host([s[i] for s in cstates], like[i]) for i in range(len(like))])
 
 
 def stack_episodes(episodes: Sequence[GymEpisode]) -> GymEpisode:

@@ -26,6 +26,11 @@ the same sampler and plan filter: ``sampling``, a preset of ``scenarios.sampling
   biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence, ``ANCILLARY``).
   classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
 
+Loop: ``loop="in-process"`` (this module: one ``lax.scan``, the box seen exactly) or ``"ros2"`` (the
+controller as a ROS 2 node and a simulated base whose motion capture publishes both poses, as separate
+processes: ``biased_mppi.ros``; the box's velocity is then estimated from its poses). A ros2 folder's
+settings record the loop's rates, noise and watchdog, so its runs never mix with in-process ones.
+
 Seeds: ``run(seed)`` draws the throw from ``jax.random.key(seed)`` fold_in 0 and the controller's
 initial state (its sampling noise) from fold_in 1.
 
@@ -61,7 +66,7 @@ from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
            "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",
-           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING", "ANCILLARY"]
+           "GOAL_TOLERANCE", "SUBSTEPS", "METRICS", "RATE_METRICS", "SAMPLING", "ANCILLARY", "LOOPS"]
 
 X0 = np.array([-5.0, 0.0, 0.0])
 GOAL = np.array([2.7, 0.0])
@@ -79,6 +84,7 @@ THROW_SPEED = (1.5, 3.0)  # m/s
 LANDING_TIME = (2.2, 2.9)  # s
 
 SAMPLING = SAMPLING_PRESETS  # the names ThrownBoxScenario.sampling accepts
+LOOPS = ("in-process", "ros2")  # how ThrownBoxScenario's loop is closed
 
 
 def _braking():
@@ -197,11 +203,23 @@ class ThrownBoxScenario(SingleAgentOptions):
 
     num_steps: int = 100
     sampling: str = "white"  # a preset of SAMPLING, shared by both methods
+    # How the loop is closed: "in-process" (one lax.scan, exact box) or "ros2" (the controller node and a
+    # simulated base with motion capture as separate processes over ROS 2: ``biased_mppi.ros``), with the
+    # ros2 loop's rates, the motion capture's position noise [m] and the base's command watchdog [s].
+    loop: str = "in-process"
+    rate_hz: float = 10.0
+    mocap_hz: float = 100.0
+    pose_noise: float = 0.0
+    watchdog_s: float = 0.3
     name: str = "thrown-box"
     methods: tuple[str, ...] = ("biased", "classic")
     _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        if self.loop not in LOOPS:
+            raise ValueError(f"unknown loop {self.loop!r}; choose from {list(LOOPS)}")
+        if not (self.rate_hz > 0 and self.mocap_hz > 0 and self.watchdog_s > 0 and self.pose_noise >= 0):
+            raise ValueError("rate_hz, mocap_hz and watchdog_s must be positive and pose_noise >= 0")
         # built once (an unknown preset fails here, before anything compiles); the controllers and
         # describe() use these very objects
         object.__setattr__(self, "_setup", sampling_preset(self.sampling))
@@ -252,6 +270,9 @@ class ThrownBoxScenario(SingleAgentOptions):
             **planner_settings(ctrl),
             "sampling": self.sampling, "sampler": repr(cfg.sampler),
             "plan_filter": None if cfg.plan_filter is None else repr(cfg.plan_filter),
+            **({} if self.loop == "in-process" else {"loop": {
+                "kind": self.loop, "rate_hz": self.rate_hz, "mocap_hz": self.mocap_hz, "pose_noise": self.pose_noise,
+                "watchdog_s": self.watchdog_s}}),
         }
 
     # ------------------------------------------------------------------ episodes
@@ -284,6 +305,9 @@ class ThrownBoxScenario(SingleAgentOptions):
         """(controller, ``run(seed) -> EpisodeRecord``) against the seed's throw; compiled once and
         reused for every seed. Plans are always recorded (``record_plans`` changes nothing)."""
         del record_plans
+        if self.loop != "in-process":
+            raise ValueError(f"a {self.loop} thrown-box run is not an in-process episode: run it with "
+                             f"biased-mppi ros thrown-box (biased_mppi.ros.campaign)")
         return self._episode_fn(method, num_samples)
 
     @functools.lru_cache(maxsize=4)  # the report replays runs the campaign just compiled
