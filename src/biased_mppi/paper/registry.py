@@ -84,11 +84,17 @@ class Experiment:
     local_jobs: int | None = None  # cap on local worker processes (None: all asked for)
     frames: int = 60  # frames per animation by default
     subfolder: Callable[[dict], str] | None = None  # options -> its folder under results/ (default: the name)
+    variant_figures: Callable[[dict], tuple] | None = None  # options -> the figures of that variant (default: figures)
 
     def folder_name(self, options: dict | None = None) -> str:
         """The folder (relative, under a results or reproduction folder) of a campaign with these scenario
         options: the name, or ``subfolder(options)`` for an experiment whose variants live side by side."""
         return self.subfolder(dict(options or {})) if self.subfolder else self.name
+
+    def figures_of(self, options: dict | None = None) -> tuple[tuple[str, str], ...]:
+        """The figures (file name, caption) a folder of these scenario options holds, in report order."""
+        variant = self.variant_figures(dict(options or {})) if self.variant_figures else None
+        return variant or self.figures
 
     def factory(self) -> Callable[..., Any]:
         """The scenario factory (a class: picklable, so workers rebuild the scenario from it)."""
@@ -245,6 +251,12 @@ def _render_canal(out, rows, scenario, replay=True, frames=60):
     return render(out, rows, scenario, replay=replay, frames=frames)
 
 
+def _thrown_box_loop_figures():
+    from biased_mppi.reports.thrown_box import LOOP_FIGURES
+
+    return LOOP_FIGURES
+
+
 def _thrown_box_sampling():
     from biased_mppi.scenarios.thrown_box import SAMPLING
 
@@ -378,6 +390,8 @@ register(Experiment(
     },
     render=_render_thrown_box, compare=_compare_thrown_box, local_jobs=1,
     subfolder=lambda options: f"thrown-box/{options.get('sampling', THROWN_BOX_SAMPLING)}",
+    variant_figures=lambda options: _thrown_box_loop_figures() if options.get("loop", "in-process") != "in-process"
+    else None,
     figures=(("fig8.png", "The lowest-cost sampled trajectories (at most 50) when the box lands, per method (the "
                           "paper's Fig. 8)."),
              ("run_biased.gif", "Biased-MPPI, the replayed run."),

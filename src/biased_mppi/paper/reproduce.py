@@ -410,7 +410,7 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
             if own:
                 md.append(f"- {m}: `{_config_line(own)}`")
         md += ["", "### Our table", "", _table_body(folder), "", "### Figures", ""]
-        for name, caption in experiment.figures:
+        for name, caption in experiment.figures_of(options):
             if (folder / name).is_file():
                 md += [f"![{caption}]({rel}{name})", "", f"*{caption}*", ""]
             else:

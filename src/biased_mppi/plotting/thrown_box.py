@@ -16,7 +16,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-__all__ = ["draw_scene", "sample_panel", "samples_shown", "fig8", "animate_run", "METHOD_TITLES"]
+__all__ = ["draw_scene", "sample_panel", "samples_shown", "fig8", "animate_run", "run_paths", "METHOD_TITLES"]
 
 METHOD_TITLES = {"classic": "MPPI", "biased": "Biased-MPPI (braking ancillary)"}
 ROBOT_COLOUR = "tab:blue"
@@ -100,6 +100,34 @@ def fig8(path, panels, goal, robot_radius, box_radius, cost_radius, top=50, titl
         sm = plt.cm.ScalarMappable(norm=norm, cmap="viridis")
         fig.colorbar(sm, ax=ax, label="sample cost S_k", shrink=0.9)
         ax.legend(loc="upper left", fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return fig
+
+
+def run_paths(path, panels, goal, robot_radius, box_radius, title=""):
+    """Every run's path, one panel per method. panels: list of dict(method, runs), runs a list of
+    dict(seed, path [L, 2] (the robot's ground truth), landing [2] (where its box came to rest),
+    collided). A collided run is drawn red over the others, with its box. Returns the figure."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8.5, 3.4 * len(panels)), constrained_layout=True,
+                             squeeze=False)
+    for ax, p in zip(axes[:, 0], panels):
+        runs = sorted(p["runs"], key=lambda r: r["collided"])  # collisions drawn last, on top
+        for r in runs:
+            colour = "tab:red" if r["collided"] else ROBOT_COLOUR
+            ax.plot(r["path"][:, 0], r["path"][:, 1], color=colour, lw=1.2 if r["collided"] else 0.9,
+                    alpha=0.9 if r["collided"] else 0.6, zorder=4 if r["collided"] else 3)
+            ax.add_patch(Circle(r["landing"], box_radius, facecolor=BOX_COLOUR, edgecolor="none",
+                                alpha=0.35 if r["collided"] else 0.08, zorder=2))
+        start = runs[0]["path"][0] if runs else np.array([-5.0, 0.0])
+        ax.add_patch(Circle(start, robot_radius, facecolor=ROBOT_COLOUR, edgecolor="k", zorder=5))
+        ax.plot(*goal, marker="*", color="tab:green", ms=14, zorder=6, ls="none")
+        _axes_limits(ax, goal, start)
+        hits = sum(r["collided"] for r in runs)
+        ax.set_title(f"{METHOD_TITLES.get(p['method'], p['method'])}: {hits}/{len(runs)} runs collided (red), "
+                     "the boxes where they came to rest", fontsize=10)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.savefig(path, dpi=110)

@@ -29,7 +29,7 @@ from biased_mppi.scenarios.thrown_box import (
     box_state, clearances,
 )
 
-__all__ = ["render", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
+__all__ = ["render", "render_loop", "loop_table", "LOOP_FIGURES", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
 
 PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
 SAMPLING_TEXT = {
@@ -40,6 +40,12 @@ SAMPLING_TEXT = {
     "knots": "white noise at a knot every 5 steps, linearly interpolated, no plan filter",
 }
 METHOD_ORDER = ("biased", "classic")
+# The figures of a folder run through ROS 2 (``ThrownBoxScenario(loop="ros2")``), in report order.
+LOOP_FIGURES = (("paths.png", "Every throw's robot path (the simulator's ground truth) per method; runs that hit "
+                              "the box in red."),
+                ("loop.png", "The control loop per run: latency from the state's stamp to the command's "
+                             "publication (99th percentile), the controller step's compute time (median), missed "
+                             "deadlines."))
 
 
 def _fisher_less(ours: tuple[int, int], theirs: tuple[int, int]) -> float:
@@ -157,6 +163,8 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
 
     out = Path(out)
     scenario = scenario or ThrownBoxScenario()
+    if scenario.loop != "in-process":
+        return render_loop(out, rows, scenario)
     ran = sampling_of(rows)
     if ran - {scenario.sampling}:
         raise ValueError(f"the rows were run with sampling {sorted(ran)}, the scenario samples with "
@@ -207,4 +215,78 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
                     title=f"{METHOD_TITLES.get(m, m)}, seed {seed}", frames=frames,
                     focus=(r["throw_step"] - 3, r["step"] + 15))
         written[f"run_{m}"] = path
+    return written
+
+
+def loop_table(rows: list[dict]) -> str:
+    """Markdown: the control loop's figures per method and K (over the runs: medians, the worst p99, sums)."""
+    head = ["method", "K", "runs", "missed deadlines (sum)", "latency p50 [ms] (median)", "latency p99 [ms] (worst)",
+            "compute p50 [ms] (median)", "compute p99 [ms] (worst)", "dropped messages (sum)", "stale cycles (sum)",
+            "watchdog stops (sum)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["method"], r["K"]), []).append(r)
+
+    def values(g, key):
+        v = np.asarray([r.get(key) for r in g if r.get(key) is not None], float)
+        return v[np.isfinite(v)]
+
+    def cell(v, fn, fmt="{:.1f}"):
+        return fmt.format(fn(v)) if v.size else "-"
+
+    for (method, k), g in sorted(groups.items(), key=lambda item: (item[0][1] or 0, str(item[0][0]))):
+        lines.append(" | ".join([
+            f"| {method}", str(k), str(len(g)), cell(values(g, "missed_deadlines"), np.sum, "{:.0f}"),
+            cell(values(g, "latency_p50_ms"), np.median), cell(values(g, "latency_p99_ms"), np.max),
+            cell(values(g, "compute_p50_ms"), np.median, "{:.2f}"), cell(values(g, "compute_p99_ms"), np.max, "{:.2f}"),
+            cell(values(g, "dropped_messages"), np.sum, "{:.0f}"), cell(values(g, "stale_cycles"), np.sum, "{:.0f}"),
+            cell(values(g, "watchdog_stops"), np.sum, "{:.0f}")]) + " |")
+    return "\n".join(lines)
+
+
+def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario) -> dict[str, Path]:
+    """A folder run through ROS 2 (``biased_mppi.ros.campaign``): table.md (collisions, the loop's figures,
+    the metrics), paths.png from the saved trajectories, loop.png (``LOOP_FIGURES``)."""
+    from biased_mppi.plotting.campaign import box_plots
+    from biased_mppi.plotting.thrown_box import run_paths
+
+    out = Path(out)
+    written = {}
+    header = (
+        f"# Thrown box (paper Sec. VI) through ROS 2: sampling {scenario.sampling}\n\n"
+        f"The controller ran as a ROS 2 lifecycle node at {scenario.rate_hz:g} Hz and the robot as a separate "
+        f"simulator process: a unicycle base (exact arcs, a {scenario.watchdog_s:g} s command watchdog) whose motion "
+        f"capture published the robot's and the box's poses at {scenario.mocap_hz:g} Hz (position noise "
+        f"{scenario.pose_noise:g} m); the node estimated the box's velocity from its poses. Collision: the robot disc "
+        f"(radius {ROBOT_RADIUS} m) overlaps the true box (radius {BOX_RADIUS} m), from the simulator's ground truth. "
+        "The paper's numbers are from ten runs on the real Jackal.\n\n"
+    )
+    summary = markdown_table(rows, METRICS, RATE_METRICS)
+    (out / "table.md").write_text(header + collision_table(rows) + "\n\nThe control loop:\n\n" + loop_table(rows)
+                                  + "\n\nMedian [IQR] over the runs:\n\n" + summary + "\n")
+    written["table"] = out / "table.md"
+    methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
+    panels = []
+    for m in methods:
+        runs = []
+        for r in sorted((r for r in rows if r["method"] == m), key=lambda r: r["seed"]):
+            saved = out / "trajectories" / f"{m}-K{r['K']}-seed{r['seed']}.npz"
+            if not saved.is_file():
+                continue
+            with np.load(saved) as f:
+                path = f["trajectory"][:, 1:3]
+            runs.append(dict(seed=r["seed"], path=path, collided=bool(r["collision"]),
+                             landing=np.asarray(scenario.throw(r["seed"]).landing, np.float64)))
+        if runs:
+            panels.append(dict(method=m, runs=runs))
+    if panels:
+        run_paths(out / "paths.png", panels, GOAL, ROBOT_RADIUS, BOX_RADIUS,
+                  title=f"Thrown box through ROS 2, K = {', '.join(str(k) for k in sorted({r['K'] for r in rows}))}")
+        written["paths"] = out / "paths.png"
+    if rows:
+        box_plots(out / "loop.png", rows, ["latency_p99_ms", "compute_p50_ms", "missed_deadlines"],
+                  labels={"latency_p99_ms": "latency p99 [ms]", "compute_p50_ms": "compute time p50 [ms]",
+                          "missed_deadlines": "missed deadlines per run"}, methods=methods)
+        written["loop"] = out / "loop.png"
     return written
