@@ -1,8 +1,8 @@
 """Messages to states and inputs to messages: how a ``ControllerNode`` is wired to a robot.
 
 A **state adapter** reads one message into a ``Reading`` (x [n] and the time it was measured) or None
-when the message cannot be planned on (a field missing, a wrong length, NaN or inf): the node drops
-it and counts it. Built in:
+when the message cannot be planned on (a field missing, a wrong length, NaN or inf, an orientation
+that is not a unit quaternion): the node drops it and counts it. Built in:
   ``odometry(fields)``      nav_msgs/Odometry (pose, and the twist in the child frame)
   ``pose(fields, window)``  geometry_msgs/PoseStamped, velocities estimated from successive poses (a
                             ``robot.VelocityEstimator``, as the paper did with motion capture)
@@ -56,6 +56,13 @@ def stamp_seconds(header) -> float:
 def yaw_of(q) -> float:
     """The yaw [rad] of a geometry_msgs/Quaternion (rotation about z, in (-pi, pi])."""
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _check_quaternion(q) -> None:
+    """ValueError unless q is finite with a norm near 1 (a zero quaternion, an unset orientation, is malformed)."""
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if not (math.isfinite(norm) and abs(norm - 1.0) < 0.1):
+        raise ValueError(f"orientation is not a unit quaternion (norm {norm})")
 
 
 def _roll_pitch(q) -> tuple[float, float]:
@@ -114,6 +121,7 @@ def odometry(fields: Sequence[str] = ("x", "y", "yaw")) -> StateAdapter:
 
     def read(msg, received):
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        _check_quaternion(q)
         lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
         roll, pitch = _roll_pitch(q)
         values = dict(x=p.x, y=p.y, z=p.z, yaw=yaw_of(q), roll=roll, pitch=pitch, v=lin.x, vx=lin.x, vy=lin.y,
@@ -134,6 +142,7 @@ def pose(fields: Sequence[str] = ("x", "y", "yaw"), window: float = 0.1) -> Stat
 
     def read(msg, received):
         p, q = msg.pose.position, msg.pose.orientation
+        _check_quaternion(q)
         stamp = stamp_seconds(msg.header)
         measured = _finite([p.x, p.y, yaw_of(q)])
         if measured is None:

@@ -156,6 +156,7 @@ class Peer:
             pass
 
     def close(self) -> None:
+        self.executor.remove_node(self.node)
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.context.try_shutdown()

@@ -53,6 +53,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA, String
@@ -227,6 +228,10 @@ class ControllerNode(LifecycleNode):
         self._compiling: threading.Thread | None = None
         self._activations = 0
         self._lock = threading.Lock()
+        # The cycle, the inputs and the services (parameters, lifecycle) each in a group of their own, spun by
+        # a multi-threaded executor (``serve``): a parameter check or a burst of messages never delays a cycle.
+        self._cycle_group, self._input_group = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
+        self._cycle_lock = threading.Lock()  # a transition waits for the cycle in flight
 
     # ------------------------------------------------------------------ parameters
     def _read_settings(self, overrides: dict) -> NodeSettings:
@@ -256,6 +261,7 @@ class ControllerNode(LifecycleNode):
             return SetParametersResult(successful=True)
         try:
             settings = self._read_settings(overrides)
+            settings.check()
             rebuild = any(getattr(settings, k) != getattr(self.settings, k) for k in _CONTROLLER_KEYS)
             ctrl = self._candidate(settings) if rebuild else None
         except ValueError as e:
@@ -319,10 +325,12 @@ class ControllerNode(LifecycleNode):
             "summary": self.create_publisher(String, "~/loop_summary", QoSProfile(
                 depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)),
         }
-        self._subs = [self.create_subscription(spec.state.msg_type, spec.state_topic, self._on_state, 5)]
+        self._subs = [self.create_subscription(spec.state.msg_type, spec.state_topic, self._on_state, 5,
+                                               callback_group=self._input_group)]
         for item in spec.inputs:
             self._subs.append(self.create_subscription(
-                item.adapter.msg_type, item.topic, lambda msg, item=item: self._on_input(item, msg), 5))
+                item.adapter.msg_type, item.topic, lambda msg, item=item: self._on_input(item, msg), 5,
+                callback_group=self._input_group))
         self.get_logger().info(
             f"configured: K = {ctrl.config.num_samples}, T = {ctrl.config.horizon}, {self.settings.rate_hz:g} Hz, "
             f"compiled in {self.loop.compile_s:.2f} s")
@@ -339,13 +347,15 @@ class ControllerNode(LifecycleNode):
         return super().on_activate(state)
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
-        self._stop_timer()
-        self._publish_safe()
+        with self._cycle_lock:
+            self._stop_timer()
+            self._publish_safe()
         self._pubs["summary"].publish(String(data=json.dumps(self.summary())))
         return super().on_deactivate(state)
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
-        self._stop_timer()
+        with self._cycle_lock:
+            self._stop_timer()
         for sub in self._subs:
             self.destroy_subscription(sub)
         for pub in self._pubs.values():
@@ -358,14 +368,15 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:
-        if self._timer is not None:
-            self._stop_timer()
-            self._publish_safe()
+        with self._cycle_lock:
+            if self._timer is not None:
+                self._stop_timer()
+                self._publish_safe()
         return TransitionCallbackReturn.SUCCESS
 
     def _restart_timer(self):
         self._stop_timer()
-        self._timer = self.create_timer(self.settings.period, self._tick)
+        self._timer = self.create_timer(self.settings.period, self._tick, callback_group=self._cycle_group)
 
     def _stop_timer(self):
         if self._timer is not None:
@@ -424,6 +435,11 @@ class ControllerNode(LifecycleNode):
 
     # ------------------------------------------------------------------ one cycle
     def _tick(self) -> None:
+        with self._cycle_lock:
+            if self._timer is not None and self.loop is not None:
+                self._cycle()
+
+    def _cycle(self) -> None:
         self._adopt_swap()
         loop, settings = self.loop, self.settings
         now = self._now()
@@ -447,7 +463,7 @@ class ControllerNode(LifecycleNode):
                                       throttle_duration_sec=1.0)
         elif cmd.source == "fallback":
             self.get_logger().warning("no valid sample: sending the safe action", throttle_duration_sec=1.0)
-        self._publish_diagnostics(cmd, latency)
+        self._publish_diagnostics(cmd, latency, math.nan if reading is None else now - reading.stamp)
         if cmd.info is not None:
             self._publish_plan(cmd)
 
@@ -477,14 +493,17 @@ class ControllerNode(LifecycleNode):
             "compile_s": None if self.loop is None else self.loop.compile_s,
         }
 
-    def _publish_diagnostics(self, cmd, latency: float) -> None:
+    def _publish_diagnostics(self, cmd, latency: float, state_age: float) -> None:
         stats = self.loop.stats
         info = cmd.info
         values = {"source": cmd.source, "safe_action": self.loop.safe_action.name,
                   "compute_ms": f"{cmd.compute_s * 1e3:.3f}", "latency_ms": f"{latency:.3f}",
+                  "state_age_ms": f"{state_age * 1e3:.3f}",
                   "missed_deadlines": str(stats.missed_deadlines), "dropped_messages": str(self.dropped),
                   "fallbacks": str(stats.fallbacks), "stale_cycles": str(stats.stale),
                   "invalid_cycles": str(stats.invalid), "cycles": str(stats.cycles),
+                  "num_samples": str(self.loop.controller.config.num_samples),
+                  "horizon": str(self.loop.controller.config.horizon),
                   "latency_p99_ms": f"{_percentile(self._latency_ms, 99):.3f}"}
         if info is not None:
             values.update(eta=f"{float(info.eta):.4g}", temperature=f"{float(info.temperature):.4g}",
@@ -550,7 +569,7 @@ def serve(make_node: Callable[[], Any], on_stop: Callable[[Any], None] | None = 
     signal handlers are off: they would shut the context down before ``on_stop``."""
     import signal
 
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -558,7 +577,7 @@ def serve(make_node: Callable[[], Any], on_stop: Callable[[Any], None] | None = 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     node = make_node()
-    executor = SingleThreadedExecutor()
+    executor = MultiThreadedExecutor(num_threads=3)
     executor.add_node(node)
     try:
         if autostart is not None:
@@ -589,10 +608,11 @@ def run_node(spec: ControllerSpec, node_name: str = "biased_mppi_controller", au
         node.trigger_activate()
 
     def stop(node):
-        if node._timer is not None:  # leave the robot with the safe action
-            node._stop_timer()
-            node._publish_safe()
-            time.sleep(0.05)
+        with node._cycle_lock:
+            if node._timer is not None:  # leave the robot with the safe action
+                node._stop_timer()
+                node._publish_safe()
+                time.sleep(0.05)
         if node.loop is not None:
             node.loop.close()
 
