@@ -1,6 +1,6 @@
 # Two entry points that work on a fresh machine with only Python 3.11+:
 #   make demo   -> virtual environment, install, run the demo (writes demo.png)
-#   make test   -> virtual environment, install with test extras, run the test suite
+#   make test   -> virtual environment, install with the test and ros extras, run the test suite
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -13,14 +13,15 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e ".[test]"
+	$(BIN)/python -m pip install -q -e ".[test,ros]"
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/biased-mppi demo --out demo.png
 
+# loadgroup: each ROS process test module (tests/ros, xdist_group) runs on one worker, beside the rest
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 -m "not docs"
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not docs"
 
 # docs: the documentation site into site/ (strict: a broken link or reference fails; runs the tutorials)
 DOCS_STAMP := $(VENV)/.installed-docs

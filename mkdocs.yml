@@ -81,6 +81,7 @@ nav:
       - Many controllers under vmap: tutorials/vmap.md
       - A multi-agent planner: tutorials/multiagent.md
   - Tuning guide: tuning.md
+  - On a robot (ROS 2): robot.md
   - Reproduction: reproduction.md
   - Deviations from the paper: deviations.md
   - Architecture: architecture.md
@@ -90,6 +91,7 @@ nav:
       - biased_mppi.core: api/core.md
       - biased_mppi.loop: api/loop.md
       - biased_mppi.envs: api/envs.md
+      - biased_mppi.robot and .ros: api/robot.md
       - biased_mppi.models: api/models.md
       - biased_mppi.ancillary: api/ancillary.md
       - biased_mppi.scenarios: api/scenarios.md

@@ -17,18 +17,19 @@ def test_readme_example_runs_and_reaches_the_goal():
 
 
 def test_the_commands_and_options_the_readme_shows_exist():
-    """README and --help cannot drift: every `biased-mppi CMD [--option ...]` in the README's command table is a
-    command whose --help lists each option shown."""
+    """README and --help cannot drift: every `biased-mppi CMD [SUBCMD] [--option ...]` in the README's command
+    table is a command whose --help lists each option shown."""
     from typer.testing import CliRunner
 
     from biased_mppi.cli import app
 
     table = README.read_text().split("## Command line", 1)[1].split("\n## ", 1)[0]
-    shown = re.findall(r"^\| `biased-mppi ([a-z-]+)([^`]*)`", table, re.M)
+    shown = re.findall(r"^\| `biased-mppi ((?:[a-z-]+ ?)+)([^`]*)`", table, re.M)
     assert len(shown) >= 8, shown
     runner = CliRunner()
     for command, rest in shown:
-        res = runner.invoke(app, [command, "--help"])
+        words = command.split()  # a command and its subcommand: `biased-mppi ros thrown-box ...`
+        res = runner.invoke(app, [*words, "--help"])
         assert res.exit_code == 0, (command, res.output)
         for option in re.findall(r"--[a-z][a-z-]*", rest):
             assert option in res.output, f"README shows `biased-mppi {command} {option}`, its --help does not"

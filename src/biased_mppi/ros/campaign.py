@@ -78,19 +78,23 @@ class _Episode:
 
 
 class _Boxes:
-    """The box's motion-capture poses, as they arrive."""
+    """The box's motion-capture poses, watched only while waiting for a reset (100 Hz costs CPU)."""
 
     def __init__(self, peer: Peer):
+        self.peer = peer
+
+    def wait_near(self, point, radius: float, timeout: float, publish: Callable[[], None]) -> bool:
+        """``publish()`` (the reset), then whether the box is seen within ``radius`` of ``point``."""
         from geometry_msgs.msg import PoseStamped
 
         from biased_mppi.ros.thrown_box import BOX_TOPIC
 
-        self.received = peer.collect(BOX_TOPIC, PoseStamped, keep=lambda m: (m.pose.position.x, m.pose.position.y))
-
-    def wait_near(self, point, radius: float, timeout: float) -> bool:
-        after = len(self.received)
-        return bool(Peer.wait_for(lambda: any(math.dist(p, point) < radius for _, p in self.received[after:]),
-                                  timeout))
+        received = self.peer.collect(BOX_TOPIC, PoseStamped, keep=lambda m: (m.pose.position.x, m.pose.position.y))
+        try:
+            publish()
+            return bool(Peer.wait_for(lambda: any(math.dist(p, point) < radius for _, p in received), timeout))
+        finally:
+            self.peer.stop_collecting(received)
 
 
 class _Summaries:
@@ -194,8 +198,7 @@ def run_thrown_box(out: str | Path, runs: int, methods: Sequence[str] = ("biased
                     request = String(data=json.dumps({"seed": spec.seed, "num_steps": scenario.num_steps}))
                     start = np.asarray(scenario.throw(spec.seed).start, np.float64)
                     for _ in range(3):  # the reset is in once the box is seen at the new throw's start
-                        reset.publish(request)
-                        if boxes.wait_near(start, 0.3 + 3 * pose_noise, 10.0):
+                        if boxes.wait_near(start, 0.3 + 3 * pose_noise, 10.0, lambda: reset.publish(request)):
                             break
                     else:
                         raise RuntimeError(f"the simulator did not reset to seed {spec.seed}")

@@ -146,6 +146,7 @@ class Peer:
         self._thread = threading.Thread(target=self._spin, name="biased-mppi-peer", daemon=True)
         self._thread.start()
         self._clients: dict = {}
+        self._subscriptions: dict = {}
 
     def _spin(self):
         from rclpy.executors import ExternalShutdownException
@@ -172,9 +173,16 @@ class Peer:
     def collect(self, topic: str, msg_type, qos=10, keep: Callable[[Any], Any] | None = None) -> list:
         """Every message received on ``topic`` from now on, as ``(receive time, keep(msg) or msg)``."""
         received: list = []
-        self.node.create_subscription(msg_type, topic,
-                                      lambda m: received.append((time.monotonic(), keep(m) if keep else m)), qos)
+        sub = self.node.create_subscription(msg_type, topic,
+                                            lambda m: received.append((time.monotonic(), keep(m) if keep else m)), qos)
+        self._subscriptions[id(received)] = sub
         return received
+
+    def stop_collecting(self, received: list) -> None:
+        """Destroy the subscription that fills ``received`` (a list from ``collect``)."""
+        sub = self._subscriptions.pop(id(received), None)
+        if sub is not None:
+            self.node.destroy_subscription(sub)
 
     def publisher(self, topic: str, msg_type, qos=10):
         return self.node.create_publisher(msg_type, topic, qos)

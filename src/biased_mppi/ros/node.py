@@ -40,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import threading
 import time
 from collections import deque
@@ -64,7 +65,8 @@ from biased_mppi.robot import RobotLoop, SafeAction
 from biased_mppi.ros.adapters import CommandAdapter, Reading, StateAdapter, quaternion_of_yaw
 from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
 
-__all__ = ["ControllerNode", "ControllerSpec", "Input", "NodeSettings", "PARAMETERS", "reconfigured", "run_node", "serve"]
+__all__ = ["ControllerNode", "ControllerSpec", "Input", "NodeSettings", "PARAMETERS", "reconfigured", "run_node", "serve",
+           "make_executor", "EXECUTORS"]
 
 _NOT_READY = object()
 
@@ -244,16 +246,11 @@ class ControllerNode(LifecycleNode):
         return NodeSettings(**values)
 
     def _candidate(self, settings: NodeSettings):
-        """The controller these settings give, traced once on the example (ValueError on any problem)."""
+        """The controller these settings give (ValueError from the settings' or the controller's own checks).
+        Cheap: nothing is traced here, so a parameter check never holds a cycle up; a trace-time error shows
+        when it compiles (``_compile_in_background`` then restores the previous values)."""
         settings.check()
-        ctrl = reconfigured(self.spec.controller, settings)
-        state = ctrl.init(jax.random.key(settings.seed))
-        try:
-            jax.eval_shape(ctrl._step, state, np.asarray(self.spec.example_state, ctrl.config.dtype),
-                           self.spec.example_params)
-        except Exception as e:  # a trace-time error of the model, cost or policies with these settings
-            raise ValueError(f"the controller does not build with these settings: {e}") from None
-        return ctrl
+        return reconfigured(self.spec.controller, settings)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         overrides = {p.name: p.value for p in params if p.name in PARAMETERS}
@@ -270,19 +267,23 @@ class ControllerNode(LifecycleNode):
         previous, self.settings = self.settings, settings
         if self.loop is not None:
             if ctrl is not None:
-                self._compile_in_background(ctrl, settings)
+                self._compile_in_background(ctrl, settings, previous)
             else:
                 self._apply_loop_settings(self.loop)
             if settings.rate_hz != previous.rate_hz and self._timer is not None:
                 self._restart_timer()
         return SetParametersResult(successful=True)
 
-    def _compile_in_background(self, ctrl, settings):
+    def _compile_in_background(self, ctrl, settings, previous: NodeSettings):
         def work():
             try:
                 new = self._new_loop(ctrl, settings)
-            except Exception as e:  # the old controller keeps control
+            except Exception as e:  # the old controller keeps control, and the parameters say so again
                 self.get_logger().error(f"the new controller did not compile, keeping the previous one: {e}")
+                from rclpy.parameter import Parameter
+
+                changed = [k for k in _CONTROLLER_KEYS if getattr(previous, k) != getattr(settings, k)]
+                self.set_parameters([Parameter(k, value=getattr(previous, k)) for k in changed])
                 return
             with self._lock:
                 self._swap = new
@@ -562,6 +563,26 @@ class ControllerNode(LifecycleNode):
             self._pubs["samples"].publish(markers)
 
 
+EXECUTORS = ("events", "single", "multi")
+
+
+def make_executor(kind: str | None = None):
+    """The executor a node process spins: ``kind`` or ``$BIASED_MPPI_ROS_EXECUTOR``, default "events" (rclpy's
+    EventsExecutor); "single" (SingleThreadedExecutor) or "multi" (MultiThreadedExecutor, 3 threads, the
+    node's callback groups then run side by side). Measured with the thrown-box node and simulator at 10 and
+    100 Hz (docs/robot.md): events 18 % and 14 % of a core, single 37 % and 23 %, multi 46 % and 28 %."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+    kind = kind or os.environ.get("BIASED_MPPI_ROS_EXECUTOR", "events")
+    if kind not in EXECUTORS:
+        raise ValueError(f"unknown executor {kind!r}; choose from {list(EXECUTORS)}")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor() if kind == "single" else MultiThreadedExecutor(num_threads=3)
+
+
 def serve(make_node: Callable[[], Any], on_stop: Callable[[Any], None] | None = None, args=None,
           autostart: Callable[[Any], None] | None = None) -> None:
     """Initialise rclpy, build the node, spin it until SIGINT or SIGTERM, then ``on_stop(node)`` while the
@@ -569,7 +590,6 @@ def serve(make_node: Callable[[], Any], on_stop: Callable[[Any], None] | None = 
     signal handlers are off: they would shut the context down before ``on_stop``."""
     import signal
 
-    from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -577,7 +597,7 @@ def serve(make_node: Callable[[], Any], on_stop: Callable[[Any], None] | None = 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     node = make_node()
-    executor = MultiThreadedExecutor(num_threads=3)
+    executor = make_executor()
     executor.add_node(node)
     try:
         if autostart is not None:
