@@ -227,6 +227,7 @@ class ControllerNode(LifecycleNode):
         self.dropped = 0
         self._latency_ms: deque = deque(maxlen=100_000)
         self._swap: RobotLoop | None = None
+        self._built: NodeSettings | None = None  # the settings of the controller in control or compiling
         self._compiling: threading.Thread | None = None
         self._activations = 0
         self._lock = threading.Lock()
@@ -259,7 +260,8 @@ class ControllerNode(LifecycleNode):
         try:
             settings = self._read_settings(overrides)
             settings.check()
-            rebuild = any(getattr(settings, k) != getattr(self.settings, k) for k in _CONTROLLER_KEYS)
+            built = self._built or self.settings  # what the controller in control (or compiling) was built with
+            rebuild = any(getattr(settings, k) != getattr(built, k) for k in _CONTROLLER_KEYS)
             ctrl = self._candidate(settings) if rebuild else None
         except ValueError as e:
             self.get_logger().error(f"parameters {sorted(overrides)} refused: {e}")
@@ -267,6 +269,7 @@ class ControllerNode(LifecycleNode):
         previous, self.settings = self.settings, settings
         if self.loop is not None:
             if ctrl is not None:
+                self._built = settings
                 self._compile_in_background(ctrl, settings, previous)
             else:
                 self._apply_loop_settings(self.loop)
@@ -283,6 +286,7 @@ class ControllerNode(LifecycleNode):
                 from rclpy.parameter import Parameter
 
                 changed = [k for k in _CONTROLLER_KEYS if getattr(previous, k) != getattr(settings, k)]
+                self._built = previous
                 self.set_parameters([Parameter(k, value=getattr(previous, k)) for k in changed])
                 return
             with self._lock:
@@ -313,6 +317,7 @@ class ControllerNode(LifecycleNode):
         try:
             ctrl = self._candidate(self.settings)
             self.loop = self._new_loop(ctrl, self.settings)
+            self._built = self.settings
         except Exception as e:
             self.get_logger().error(f"configure failed: {e}")
             self.loop = None
