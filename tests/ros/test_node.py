@@ -218,7 +218,8 @@ def test_the_simulator_killed_gives_the_safe_action_and_the_node_recovers_when_i
 
 
 def test_the_node_killed_the_base_stops_within_its_watchdog(lab):
-    time.sleep(1.5)  # driving
+    lab.reset(3)  # a new throw: the robot sets off at full speed, long before the box flies
+    time.sleep(1.0)
     moving = lab.since(lab.robot, time.monotonic() - 0.2)
     assert math.dist(moving[0], moving[-1]) > 0.05
     lab.node.kill()  # SIGKILL: nothing is sent on the way out

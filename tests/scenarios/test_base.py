@@ -40,7 +40,8 @@ def test_the_shared_bases_keep_every_options_name_and_default():
         "name": "pendulum", "methods": ["biased", "classic", "switching"]}
     assert option_defaults(ThrownBoxScenario) == {
         "num_steps": 100, "horizon": 50, "noise_cov": 0.5, "eta_min": 5.0, "eta_max": 10.0, "temperature": 0.1,
-        "sampling": "white", "name": "thrown-box", "methods": ["biased", "classic"]}
+        "sampling": "white", "loop": "in-process", "rate_hz": 10.0, "mocap_hz": 100.0, "pose_noise": 0.0,
+        "watchdog_s": 0.3, "name": "thrown-box", "methods": ["biased", "classic"]}
     vessel = {"horizon": 100, "eta_min": 5.0, "eta_max": 10.0, "temperature": 10.0, "chunk": 50, "lookahead": 20.0,
               "sampling": "knots10", "costs": "ours", "stages": "two-stage"}
     assert option_defaults(CrossingScenario) == {**vessel, "num_steps": 300, "coriolis": False, "name": "crossing",
