@@ -37,6 +37,11 @@ controllers for one vessel: they act on that vessel's state s [6] alone, output 
 read their vessel's row of the params (``params.goals[agent]``, ``params.predicted[agent]``); a
 tracker keeps one H-infinity state [5] (``HinfTracker.order``).
 
+Every tracker-based controller (braking, go_to_goal, track_prediction and their per-vessel versions)
+takes ``start`` (``hinf.STARTS``): "motion" (the default) starts each plan's tracker bumplessly, from
+the state that holds the vessel's current velocity; "rest" from zero, as if the vessel were at rest
+(``hinf.start_state``).
+
 Rationale (how the paper's descriptions were read): docs/vessels.md.
 """
 
@@ -48,7 +53,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi import numerics
-from biased_mppi.ancillary.hinf import HinfTracker, synthesize, tracker_update, velocity_tracking_policy
+from biased_mppi.ancillary.hinf import (STARTS, HinfTracker, check_start, start_state, synthesize, tracker_update,
+                                        velocity_tracking_policy)
 from biased_mppi.core.multiagent import AgentFeedbackPolicy, AgentOpenLoop, agent_constant
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
 from biased_mppi.models import roboat
@@ -83,15 +89,15 @@ def go_fast(num_agents: int, thrust: float = GO_FAST_THRUST) -> OpenLoop:
     return constant(jnp.asarray(_surge(num_agents, thrust)), name="go_fast")
 
 
-def braking(num_agents: int) -> FeedbackPolicy:
-    """Every vessel: track nu_ref = 0 with the H-infinity controller."""
+def braking(num_agents: int, start: str = STARTS[0]) -> FeedbackPolicy:
+    """Every vessel: track nu_ref = 0 with the H-infinity controller (started as ``start`` says)."""
     count = int(num_agents)
 
     def reference(x, t, params):
         del t, params
         return jnp.zeros((count, 3), x.dtype)
 
-    return velocity_tracking_policy(reference, count, "braking")
+    return velocity_tracking_policy(reference, count, "braking", start=start)
 
 
 def goal_reference(x, goals, speed: float = V_GOAL, k_heading: float = K_HEADING, r_max: float = R_MAX):
@@ -109,21 +115,22 @@ def goal_reference(x, goals, speed: float = V_GOAL, k_heading: float = K_HEADING
     return jnp.stack([u_ref, v_ref, r_ref], axis=1)
 
 
-def go_to_goal(num_agents: int, goals_of: Callable | None = None) -> FeedbackPolicy:
+def go_to_goal(num_agents: int, goals_of: Callable | None = None, start: str = STARTS[0]) -> FeedbackPolicy:
     """Every vessel: towards its goal, re-aimed at every horizon step. ``goals_of(params) -> [A, 2]``
-    (default ``params.goals``)."""
+    (default ``params.goals``); the tracker starts as ``start`` says."""
     goals_of = goals_of or (lambda params: params.goals)
 
     def reference(x, t, params):
         del t
         return goal_reference(x, jnp.asarray(goals_of(params), x.dtype))
 
-    return velocity_tracking_policy(reference, int(num_agents), "go_to_goal")
+    return velocity_tracking_policy(reference, int(num_agents), "go_to_goal", start=start)
 
 
-def vessel_ancillaries(num_agents: int, goals_of: Callable | None = None) -> tuple:
-    """The paper's four: (go_slow, go_fast, braking, go_to_goal)."""
-    return (go_slow(num_agents), go_fast(num_agents), braking(num_agents), go_to_goal(num_agents, goals_of))
+def vessel_ancillaries(num_agents: int, goals_of: Callable | None = None, start: str = STARTS[0]) -> tuple:
+    """The paper's four: (go_slow, go_fast, braking, go_to_goal), the trackers started as ``start`` says."""
+    return (go_slow(num_agents), go_fast(num_agents), braking(num_agents, start),
+            go_to_goal(num_agents, goals_of, start))
 
 
 def prediction_reference(x, t, predicted, k_position: float = K_POSITION, lead: int = LEAD,
@@ -149,15 +156,15 @@ def prediction_reference(x, t, predicted, k_position: float = K_POSITION, lead: 
     return jnp.stack([u_ref, v_ref, r_ref], axis=1)
 
 
-def track_prediction(num_agents: int, predicted_of: Callable | None = None) -> FeedbackPolicy:
-    """Every vessel: track its learned predicted trajectory with the H-infinity controller.
-    ``predicted_of(params) -> [A, T + 1, 2]`` (default ``params.predicted``)."""
+def track_prediction(num_agents: int, predicted_of: Callable | None = None, start: str = STARTS[0]) -> FeedbackPolicy:
+    """Every vessel: track its learned predicted trajectory with the H-infinity controller (started as
+    ``start`` says). ``predicted_of(params) -> [A, T + 1, 2]`` (default ``params.predicted``)."""
     predicted_of = predicted_of or (lambda params: params.predicted)
 
     def reference(x, t, params):
         return prediction_reference(x, t, jnp.asarray(predicted_of(params), x.dtype))
 
-    return velocity_tracking_policy(reference, int(num_agents), "learned")
+    return velocity_tracking_policy(reference, int(num_agents), "learned", start=start)
 
 
 # ------------------------------------------------------------------ per vessel (two-stage planner)
@@ -171,14 +178,17 @@ def agent_go_fast(thrust: float = GO_FAST_THRUST) -> AgentOpenLoop:
     return agent_constant(jnp.asarray(_surge(1, thrust)), name="go_fast")
 
 
-def agent_velocity_tracking(reference: Callable, name: str, tracker: HinfTracker | None = None) -> AgentFeedbackPolicy:
+def agent_velocity_tracking(reference: Callable, name: str, tracker: HinfTracker | None = None,
+                            start: str = STARTS[0]) -> AgentFeedbackPolicy:
     """One vessel tracking ``reference(s [6], t, agent, params) -> nu_ref [3]`` with its own H-infinity
-    controller (state [nk], zero at the plan's start); returns thrusts [4]."""
+    controller (state [nk], set at the plan's start as ``start`` says: ``hinf.start_state``); returns
+    thrusts [4]."""
     tracker = tracker or synthesize()
+    start = check_start(start)
 
     def init(s0, agent, params):
-        del agent, params
-        return jnp.zeros((tracker.order,), s0.dtype)
+        error = jnp.asarray(reference(s0, jnp.zeros((), jnp.int32), agent, params), s0.dtype) - s0[3:]
+        return start_state(tracker, start, s0[3:], error)
 
     def policy(s, t, agent, params, xc):
         error = jnp.asarray(reference(s, t, agent, params), s.dtype) - s[3:]
@@ -187,19 +197,19 @@ def agent_velocity_tracking(reference: Callable, name: str, tracker: HinfTracker
     return AgentFeedbackPolicy(policy=policy, name=name, init=init)
 
 
-def agent_braking() -> AgentFeedbackPolicy:
-    """One vessel: track nu_ref = 0."""
+def agent_braking(start: str = STARTS[0]) -> AgentFeedbackPolicy:
+    """One vessel: track nu_ref = 0 (the tracker started as ``start`` says)."""
 
     def reference(s, t, agent, params):
         del t, agent, params
         return jnp.zeros((3,), s.dtype)
 
-    return agent_velocity_tracking(reference, "braking")
+    return agent_velocity_tracking(reference, "braking", start=start)
 
 
-def agent_go_to_goal(goals_of: Callable | None = None) -> AgentFeedbackPolicy:
+def agent_go_to_goal(goals_of: Callable | None = None, start: str = STARTS[0]) -> AgentFeedbackPolicy:
     """One vessel: towards its goal ``goals_of(params)[agent]`` (default ``params.goals``), re-aimed at every
-    horizon step."""
+    horizon step; the tracker starts as ``start`` says."""
     goals_of = goals_of or (lambda params: params.goals)
 
     def reference(s, t, agent, params):
@@ -207,21 +217,22 @@ def agent_go_to_goal(goals_of: Callable | None = None) -> AgentFeedbackPolicy:
         goal = jnp.asarray(goals_of(params), s.dtype)[agent]
         return goal_reference(s, goal[None])[0]
 
-    return agent_velocity_tracking(reference, "go_to_goal")
+    return agent_velocity_tracking(reference, "go_to_goal", start=start)
 
 
-def agent_track_prediction(predicted_of: Callable | None = None) -> AgentFeedbackPolicy:
+def agent_track_prediction(predicted_of: Callable | None = None, start: str = STARTS[0]) -> AgentFeedbackPolicy:
     """One vessel: track its learned predicted trajectory ``predicted_of(params)[agent]`` [T + 1, 2]
-    (default ``params.predicted``)."""
+    (default ``params.predicted``); the tracker starts as ``start`` says."""
     predicted_of = predicted_of or (lambda params: params.predicted)
 
     def reference(s, t, agent, params):
         predicted = jnp.asarray(predicted_of(params), s.dtype)[agent]
         return prediction_reference(s, t, predicted[None])[0]
 
-    return agent_velocity_tracking(reference, "learned")
+    return agent_velocity_tracking(reference, "learned", start=start)
 
 
-def agent_ancillaries(goals_of: Callable | None = None) -> tuple:
-    """The paper's four for one vessel each: (go_slow, go_fast, braking, go_to_goal)."""
-    return (agent_go_slow(), agent_go_fast(), agent_braking(), agent_go_to_goal(goals_of))
+def agent_ancillaries(goals_of: Callable | None = None, start: str = STARTS[0]) -> tuple:
+    """The paper's four for one vessel each: (go_slow, go_fast, braking, go_to_goal), the trackers started
+    as ``start`` says."""
+    return (agent_go_slow(), agent_go_fast(), agent_braking(start), agent_go_to_goal(goals_of, start))
