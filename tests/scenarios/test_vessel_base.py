@@ -1,7 +1,14 @@
-"""The geometry both vessel scenarios (crossing, canal) use for their metrics, on hand-made poses."""
+"""The geometry both vessel scenarios (crossing, canal) use for their metrics, on hand-made poses, and
+the options they share (how Biased-IA-MPPI's trackers start a plan)."""
 
+import types
+
+import jax.numpy as jnp
 import numpy as np
+import pytest
 
+from biased_mppi.experiments.campaign import settings_conflict
+from biased_mppi.experiments.contract import RunSpec
 from biased_mppi.scenarios import canal, crossing, vessel_base
 
 
@@ -36,3 +43,42 @@ def test_both_scenarios_measure_with_the_shared_geometry():
     # The crossing's and the canal's metrics call the shared functions (one definition of a collision).
     assert crossing.hulls_overlap is vessel_base.hulls_overlap
     assert canal.vessel_hits is vessel_base.vessel_hits and canal.hull_corners is vessel_base.hull_corners
+
+
+# ---------------------------------------------------------------------- the trackers' start
+def _first_tracker_states(scenario, method="biased"):
+    """The tracker states [nk] Braking and Go-to-Goal (and the learned one) start with for vessel 0 of
+    a scenario's planner, sailing at 1.4 m/s towards a goal ahead."""
+    s0 = jnp.asarray([0, 0, 0, 1.4, 0, 0], jnp.float32)
+    params = types.SimpleNamespace(goals=jnp.asarray([[20.0, 0.0]] * 4, jnp.float32),
+                                   predicted=jnp.zeros((4, scenario.horizon + 1, 2), jnp.float32))
+    return [np.asarray(a.init(s0, jnp.int32(0), params)) for a in scenario.ancillary(method)
+            if getattr(a, "stateful", False)]
+
+
+@pytest.mark.parametrize("make", [crossing.CrossingScenario, canal.CanalScenario])
+def test_the_trackers_start_from_the_motion_by_default_and_from_rest_on_request(make):
+    motion, rest = make(), make(tracker_start="rest")
+    trackers = 3 if make is canal.CanalScenario else 2  # braking, go_to_goal (and the learned one)
+    started = _first_tracker_states(motion)
+    assert len(started) == trackers and all(np.abs(xc).max() > 0.5 for xc in started)
+    stopped = _first_tracker_states(rest)
+    assert len(stopped) == trackers and all(np.all(xc == 0.0) for xc in stopped)
+    # what ran is recorded, for the methods that have trackers; IA-MPPI's settings do not change
+    assert motion.describe("biased", 16)["tracker_start"] == "motion"
+    assert rest.describe("biased", 16)["tracker_start"] == "rest"
+    assert "tracker_start" not in motion.describe("classic", 16)
+    with pytest.raises(ValueError, match="rest"):
+        make(tracker_start="cold")
+
+
+def test_runs_made_before_the_tracker_start_was_recorded_cannot_be_mixed_with_new_ones():
+    # A folder of runs from before (their config has no tracker_start, and their trackers started from
+    # rest) is refused for Biased-IA-MPPI, whichever start is asked; its IA-MPPI runs stay compatible.
+    sc = crossing.CrossingScenario()
+    old = {m: {k: v for k, v in sc.describe(m, 16).items() if k != "tracker_start"} for m in ("biased", "classic")}
+    store = types.SimpleNamespace(rows=[{"method": m, "config": old[m]} for m in old])
+    for scenario in (sc, crossing.CrossingScenario(tracker_start="rest")):
+        why = settings_conflict(store, scenario, [RunSpec("crossing", "biased", 16, 0)])
+        assert why and "tracker_start" in why
+    assert settings_conflict(store, sc, [RunSpec("crossing", "classic", 16, 0)]) is None

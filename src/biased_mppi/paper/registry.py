@@ -269,6 +269,12 @@ def _stages():
     return tuple(SAMPLING)
 
 
+def _tracker_starts():
+    from biased_mppi.ancillary.hinf import STARTS
+
+    return STARTS
+
+
 def _canal_steps(seconds: float) -> dict:
     from biased_mppi.scenarios.canal import CHUNK, CanalScenario
 
@@ -283,6 +289,10 @@ VESSEL_OPTIONS = (
                                "default: the scenario's.", choices=_cost_variants),
     Option("stages", str, None, "Sampling stages of both methods: joint (one stage over the joint state) or "
                                 "two-stage (IA-MPPI's); default: the scenario's.", choices=_stages),
+    Option("tracker_start", str, None, "How Biased-IA-MPPI's H-infinity trackers (Braking, Go-to-Goal, the learned "
+                                       "one) start every plan: motion (bumpless, from the thrust that holds the "
+                                       "vessel's velocity) or rest (from zero, the old start); default: the "
+                                       "scenario's.", choices=_tracker_starts),
 )
 
 

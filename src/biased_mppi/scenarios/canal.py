@@ -32,7 +32,8 @@ WALL_CLEARANCE of land, or "joint"), the noise (``sampling``, default "knots10")
            and the learned one: a vessel's trajectory predicted by ``predictors.trajectory`` tracked by
            the H-infinity controller. Each planner predicts its own vessel along its own global path
            (which only it knows) and the others from their last second (HISTORY states) and the map.
-           ``learned=False``: the four only.
+           ``learned=False``: the four only. The trackers (Braking, Go-to-Goal, the learned one) start
+           every plan as ``tracker_start`` says (``ancillary.hinf.STARTS``, default "motion").
   classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
   biased-no-learned (ABLATION): Biased-IA-MPPI without the learned ancillary.
 ``describe()`` reads these settings from the planner that runs and the scenario's objects.
@@ -291,7 +292,7 @@ class CanalScenario(VesselScenario):
         per-vessel for the two-stage sampler, joint for one joint stage (``vessel_base.ancillary_recipe``)."""
         if method not in ("biased", ABLATION):
             return ()
-        return ancillary_recipe(self.stages, NUM_AGENTS, learned=self.uses_predictor(method))
+        return ancillary_recipe(self.stages, NUM_AGENTS, learned=self.uses_predictor(method), start=self.tracker_start)
 
     def free(self):
         """The goal step-back's test: p [2] -> True at least WALL_CLEARANCE m from land."""

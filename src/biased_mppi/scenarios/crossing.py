@@ -24,9 +24,12 @@ costs (``costs``: a variant of ``ia_mppi.COST_VARIANTS``, default "ours"), built
            eta in [5, 10], the paper's weighting, plus the four ancillary controllers Go-Slow,
            Go-Fast, Braking, Go-to-Goal (``vessel_base.ancillary_recipe``): per vessel with two stages
            (each vessel's own version joins its pool, and one joint sample per controller has every
-           vessel on it), one joint sample per controller with one joint stage.
+           vessel on it), one joint sample per controller with one joint stage. The trackers of Braking
+           and Go-to-Goal start every plan as ``tracker_start`` says (``ancillary.hinf.STARTS``:
+           "motion", the default, from the thrust that holds the vessel's velocity; "rest", from zero).
   classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
-``describe()`` reads these settings from the planner that runs and the scenario's cost objects.
+``describe()`` reads these settings from the planner that runs and the scenario's cost objects (and
+records ``tracker_start`` for the methods with trackers).
 Episodes last until both vessels have arrived, a collision, or ``num_steps`` = NUM_STEPS (300 steps,
 30 s); they are simulated in chunks of ``chunk`` = 50 steps and stop after the chunk in which that
 happens.
@@ -175,7 +178,7 @@ class CrossingScenario(VesselScenario):
     def _ancillary_recipe(self, method: str) -> tuple:
         """The four of ``vessel_base.ancillary_recipe`` for biased (per vessel for the two-stage sampler,
         joint for one joint stage), none for classic."""
-        return ancillary_recipe(self.stages, NUM_AGENTS) if method == "biased" else ()
+        return ancillary_recipe(self.stages, NUM_AGENTS, start=self.tracker_start) if method == "biased" else ()
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         """The settings (method, K) runs with, read from its planner and the scenario's cost objects."""

@@ -17,7 +17,7 @@ from typing import ClassVar
 import jax
 import numpy as np
 
-from biased_mppi.ancillary import vessels
+from biased_mppi.ancillary import hinf, vessels
 from biased_mppi.core import Controller, TwoStageController
 from biased_mppi.models import roboat
 from biased_mppi.scenarios import ia_mppi
@@ -53,6 +53,7 @@ class VesselScenario:
     sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for every method
     costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), every method
     stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), every method
+    tracker_start: str = hinf.STARTS[0]  # how the ancillary trackers start a plan ("motion" or "rest", hinf.STARTS)
     _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -60,6 +61,7 @@ class VesselScenario:
         # controllers, the closed loop and describe() use these very objects
         if self.stages not in ia_mppi.SAMPLING:
             raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
+        hinf.check_start(self.tracker_start)
         object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
 
     def sampler_and_filter(self):
@@ -112,10 +114,12 @@ class VesselScenario:
     # ------------------------------------------------------------------ describe()
     def describe_planner(self, ctrl) -> dict:
         """The planner part of ``describe()``, read from the planner ``ctrl``: ``base.planner_settings``
-        (Sigma_s per vessel) with the sampling stages and the noise (preset, sampler, plan filter)."""
+        (Sigma_s per vessel) with the sampling stages and the noise (preset, sampler, plan filter), then,
+        for a planner with ancillary controllers, how their trackers start a plan (``tracker_start``)."""
         cfg = ctrl.config
         noise = {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)}
-        return planner_settings(ctrl, roboat.INPUT_DIM, sampling=sampling_stages(ctrl), noise=noise)
+        settings = planner_settings(ctrl, roboat.INPUT_DIM, sampling=sampling_stages(ctrl), noise=noise)
+        return {**settings, **({"tracker_start": self.tracker_start} if settings["ancillary"] else {})}
 
     def describe_costs(self) -> dict:
         """The cost part of ``describe()``: the variant's name, its weights and its geometry."""
@@ -123,17 +127,24 @@ class VesselScenario:
         return {"costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict()}
 
 
-def ancillary_recipe(stages: str, num_agents: int, learned: bool = False) -> tuple[Callable, ...]:
+def ancillary_recipe(stages: str, num_agents: int, learned: bool = False,
+                     start: str = hinf.STARTS[0]) -> tuple[Callable, ...]:
     """Factories (no arguments) of Biased-IA-MPPI's ancillary controllers (``ancillary.vessels``): the
     paper's four, Go-Slow, Go-Fast, Braking and Go-to-Goal, then with ``learned`` the learned one (the
-    predicted trajectory tracked by H-infinity). Per vessel (``agent_*``) for ``stages="two-stage"``,
-    joint ones (every vessel on one controller) for one joint stage. Their number is known without
-    building them (building designs the trackers)."""
+    predicted trajectory tracked by H-infinity); the trackers start every plan as ``start`` says
+    (``hinf.STARTS``). Per vessel (``agent_*``) for ``stages="two-stage"``, joint ones (every vessel on
+    one controller) for one joint stage. Their number is known without building them (building designs
+    the trackers)."""
+
+    def tracked(make):
+        return functools.partial(make, start=start)
+
     if stages == "two-stage":
-        makers = (vessels.agent_go_slow, vessels.agent_go_fast, vessels.agent_braking, vessels.agent_go_to_goal)
-        return makers + ((vessels.agent_track_prediction,) if learned else ())
-    joint = (vessels.go_slow, vessels.go_fast, vessels.braking, vessels.go_to_goal)
-    joint += (vessels.track_prediction,) if learned else ()
+        makers = (vessels.agent_go_slow, vessels.agent_go_fast, tracked(vessels.agent_braking),
+                  tracked(vessels.agent_go_to_goal))
+        return makers + ((tracked(vessels.agent_track_prediction),) if learned else ())
+    joint = (vessels.go_slow, vessels.go_fast, tracked(vessels.braking), tracked(vessels.go_to_goal))
+    joint += (tracked(vessels.track_prediction),) if learned else ()
     return tuple(functools.partial(make, num_agents) for make in joint)
 
 
