@@ -57,28 +57,29 @@ def _first_tracker_states(scenario, method="biased"):
 
 
 @pytest.mark.parametrize("make", [crossing.CrossingScenario, canal.CanalScenario])
-def test_the_trackers_start_from_the_motion_by_default_and_from_rest_on_request(make):
-    motion, rest = make(), make(tracker_start="rest")
+def test_the_trackers_start_from_rest_by_default_and_from_the_motion_on_request(make):
+    # The experiments keep the committed tables' start (rest) until they are rerun; motion is asked for.
+    rest, motion = make(), make(tracker_start="motion")
     trackers = 3 if make is canal.CanalScenario else 2  # braking, go_to_goal (and the learned one)
     started = _first_tracker_states(motion)
     assert len(started) == trackers and all(np.abs(xc).max() > 0.5 for xc in started)
     stopped = _first_tracker_states(rest)
     assert len(stopped) == trackers and all(np.all(xc == 0.0) for xc in stopped)
-    # what ran is recorded, for the methods that have trackers; IA-MPPI's settings do not change
+    # what ran is recorded for the methods that have trackers when it is not the start every older run had
     assert motion.describe("biased", 16)["tracker_start"] == "motion"
-    assert rest.describe("biased", 16)["tracker_start"] == "rest"
+    assert "tracker_start" not in rest.describe("biased", 16)
     assert "tracker_start" not in motion.describe("classic", 16)
     with pytest.raises(ValueError, match="rest"):
         make(tracker_start="cold")
 
 
-def test_runs_made_before_the_tracker_start_was_recorded_cannot_be_mixed_with_new_ones():
-    # A folder of runs from before (their config has no tracker_start, and their trackers started from
-    # rest) is refused for Biased-IA-MPPI, whichever start is asked; its IA-MPPI runs stay compatible.
-    sc = crossing.CrossingScenario()
-    old = {m: {k: v for k, v in sc.describe(m, 16).items() if k != "tracker_start"} for m in ("biased", "classic")}
+def test_runs_made_before_the_tracker_start_existed_mix_only_with_rest():
+    # A folder of runs from before (their config has no tracker_start: their trackers started from rest)
+    # resumes with rest and is refused for Biased-IA-MPPI with motion; its IA-MPPI runs stay compatible.
+    rest, motion = crossing.CrossingScenario(), crossing.CrossingScenario(tracker_start="motion")
+    old = {m: rest.describe(m, 16) for m in ("biased", "classic")}
     store = types.SimpleNamespace(rows=[{"method": m, "config": old[m]} for m in old])
-    for scenario in (sc, crossing.CrossingScenario(tracker_start="rest")):
-        why = settings_conflict(store, scenario, [RunSpec("crossing", "biased", 16, 0)])
-        assert why and "tracker_start" in why
-    assert settings_conflict(store, sc, [RunSpec("crossing", "classic", 16, 0)]) is None
+    assert settings_conflict(store, rest, [RunSpec("crossing", "biased", 16, 0)]) is None
+    why = settings_conflict(store, motion, [RunSpec("crossing", "biased", 16, 0)])
+    assert why and "tracker_start" in why
+    assert settings_conflict(store, motion, [RunSpec("crossing", "classic", 16, 0)]) is None

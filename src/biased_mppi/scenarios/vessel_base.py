@@ -53,7 +53,10 @@ class VesselScenario:
     sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for every method
     costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), every method
     stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), every method
-    tracker_start: str = hinf.STARTS[0]  # how the ancillary trackers start a plan ("motion" or "rest", hinf.STARTS)
+    # How the ancillary trackers start a plan (hinf.STARTS). The library's trackers start from the motion; the
+    # experiments keep "rest" until Tables I and II are rerun with "motion" (the committed folders ran with rest,
+    # and a folder never mixes the two): ``--tracker-start motion`` asks for it now (docs/vessels.md).
+    tracker_start: str = "rest"
     _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -115,11 +118,14 @@ class VesselScenario:
     def describe_planner(self, ctrl) -> dict:
         """The planner part of ``describe()``, read from the planner ``ctrl``: ``base.planner_settings``
         (Sigma_s per vessel) with the sampling stages and the noise (preset, sampler, plan filter), then,
-        for a planner with ancillary controllers, how their trackers start a plan (``tracker_start``)."""
+        for a planner with ancillary controllers whose trackers start from the motion, ``tracker_start``
+        (absent for "rest", what every run before the option did)."""
         cfg = ctrl.config
         noise = {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)}
         settings = planner_settings(ctrl, roboat.INPUT_DIM, sampling=sampling_stages(ctrl), noise=noise)
-        return {**settings, **({"tracker_start": self.tracker_start} if settings["ancillary"] else {})}
+        # recorded when it is not "rest", the start of every run made before the option existed
+        recorded = settings["ancillary"] and self.tracker_start != "rest"
+        return {**settings, **({"tracker_start": self.tracker_start} if recorded else {})}
 
     def describe_costs(self) -> dict:
         """The cost part of ``describe()``: the variant's name, its weights and its geometry."""
