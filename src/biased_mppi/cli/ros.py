@@ -105,7 +105,7 @@ def thrown_box(
     watchdog: float = typer.Option(0.3, min=0.01, help="The base's command watchdog [s]."),
     steps: int = typer.Option(100, min=10, help="Control periods per throw (100 = 10 s at 10 Hz)."),
     domain_id: int = typer.Option(None, help="ROS_DOMAIN_ID (default: drawn at random in 1..100)."),
-    render: bool = typer.Option(True, help="Write the table and figures when done (as biased-mppi report)."),
+    render: bool = typer.Option(True, help="Write the folder's table and figures when done."),
 ):
     """The paper's real-world experiment through ROS 2: a controller node and a simulated base with motion capture
     as separate processes, N throws per method, into a results folder that biased-mppi report renders."""
@@ -135,11 +135,12 @@ def thrown_box(
         except (ResultsError, ValueError, RuntimeError) as e:
             fail(str(e))
     console.print(f"{len(rows)} throws run now; {out / 'results.jsonl'}")
-    if render:
-        from biased_mppi.paper.reproduce import ReproductionError, render_folder
+    if render:  # the folder's table and figures, as the campaign commands draw theirs
+        from biased_mppi.experiments.store import ResultsStore
+        from biased_mppi.paper.registry import EXPERIMENTS
+        from biased_mppi.ros.campaign import thrown_box_scenario
 
-        try:
-            report_md, _ = render_folder(out)
-        except ReproductionError as e:
-            fail(str(e))
-        console.print(f"report: {report_md}")
+        scenario, _ = thrown_box_scenario(sampling, rate, mocap_hz, pose_noise, watchdog, steps)
+        rows = ResultsStore(out / "results.jsonl", scenario.name, read_only=True).rows
+        written = EXPERIMENTS[scenario.name].render(out, rows, scenario)
+        console.print(f"{out}: " + ", ".join(p.name for p in written.values()))
