@@ -145,7 +145,7 @@ class RobotLoop:
       warm_up: compile now (default); False leaves it to ``warm_up()`` or the first cycle.
     """
 
-    def __init__(self, controller, example_state, example_params=None, *, key=None,
+    def __init__(self, controller: Any, example_state: Any, example_params: Any = None, *, key: jax.Array | None = None,
                  safe_action: SafeAction | None = None, max_age: float | None = None, overrun_hold: int = 3,
                  period: float | None = None, delay_compensation: bool = False, warm_up: bool = True):
         cfg = controller.config
