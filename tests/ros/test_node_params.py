@@ -83,3 +83,34 @@ def test_values_no_controller_takes_are_refused_with_the_reason(node):
     result, = node.set_parameters([Parameter("stale_periods", value=0)])
     assert not result.successful and "stale_periods" in result.reason
     assert node.get_parameter("num_samples").value == 16
+
+
+def test_a_two_stage_controller_runs_in_the_node():
+    from std_msgs.msg import Float64MultiArray
+
+    from biased_mppi.core import TwoStageController
+
+    cfg = MPPIConfig(horizon=8, num_samples=12, state_dim=4, control_dim=2, noise_cov=0.5, lower=-1.0, upper=1.0)
+    ctrl = TwoStageController(cfg, 2, lambda x, u, p: jnp.stack([x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]]),
+                              lambda x, u, t, a, p: (x[0] - 1.0) ** 2)
+    spec = ControllerSpec(controller=ctrl, state=adapters.array(4), command=adapters.array_command(),
+                          example_state=np.zeros(4, np.float32))
+    context = Context()
+    rclpy.init(context=context, domain_id=random_domain_id())
+    node = ControllerNode(spec, "two_stage_node", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        node.trigger_configure()
+        node.trigger_activate()
+        node._on_state(Float64MultiArray(data=[0.0, 0.0, 0.5, 0.0]))
+        assert wait_for(lambda: node.loop.stats.planned >= 3, 20.0)
+        assert node.loop.controller.config.num_samples == 12 and node.dropped == 0
+        node._on_state(Float64MultiArray(data=[0.0, 0.0, 0.5]))  # wrong length: dropped
+        assert node.dropped == 1
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        context.try_shutdown()
