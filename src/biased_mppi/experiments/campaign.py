@@ -2,7 +2,8 @@
 
 Only the parent writes results: every finished run is appended to the ``ResultsStore`` at once, so
 Ctrl-C, a kill or a crash loses at most the runs in flight; re-running the same command skips the
-finished ones. ``open_results`` refuses a results file whose runs were made with other settings
+finished ones. A row that cannot be written (a full disk) stops the campaign with a one-line
+``ResultsWriteError`` and is put in a rescue file elsewhere (``ResultsStore.rescue``), never dropped. ``open_results`` refuses a results file whose runs were made with other settings
 (the header's scenario options, or any row's ``config`` against what the scenario would run now),
 so one file never mixes settings.
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from biased_mppi.experiments.contract import RunSpec, Scenario, ScenarioFactory, same_options
 from biased_mppi.experiments.executors import Executor, LocalExecutor
-from biased_mppi.experiments.store import ResultsError, ResultsStore, read_header, run_key
+from biased_mppi.experiments.store import ResultsError, ResultsStore, ResultsWriteError, read_header, run_key
 
 __all__ = ["run_campaign", "open_results", "settings_conflict", "merge_results", "CampaignInterrupted",
            "SettingsMismatch"]
@@ -99,7 +100,15 @@ def run_campaign(
     rows = executor.rows(factory, options, pending)
     try:
         for row in rows:
-            store.append(row)
+            try:
+                store.append(row)
+            except ResultsWriteError as e:
+                rows.close()  # stop the workers: nothing more can be stored
+                rescued = store.rescue([e.row])
+                where = (f"that run's row was saved in {rescued} (gather it: biased-mppi merge {rescued} --into "
+                         f"{store.path.parent})" if rescued else "that run's row could not be saved anywhere")
+                raise ResultsWriteError(f"{e}; {len(written)} runs of this session are saved, {where}; fix the "
+                                        "folder (free space), then run the same command to resume", e.row) from None
             written.append(row)
             if on_row:
                 on_row(row, len(written), total)
@@ -163,12 +172,13 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
             raise SettingsMismatch(f"{dest}: {why}; nothing was merged")
     target = held or ResultsStore(dest, name, meta={"options": options})
     added = skipped = 0
-    for store in stores:
-        for row in store.rows:
-            if target.done(run_key(row)):
-                skipped += 1
-                continue
-            target.append(row)
-            added += 1
+    with target:  # the destination's writer until every row is in
+        for store in stores:
+            for row in store.rows:
+                if target.done(run_key(row)):
+                    skipped += 1
+                    continue
+                target.append(row)
+                added += 1
     return added, skipped
 

@@ -23,6 +23,14 @@ On opening an existing file:
     the line (the file is never rewritten or overwritten);
   * an unterminated last line is the torn write of a run that had not finished: it is reported
     (``torn_tail``), cut off, and that run is simply redone.
+
+A writer (not ``read_only``) is the file's only one: it holds ``experiments.lock``'s lock beside the file
+from opening until ``close()`` (or the end of the process), and a second process opening it for writing
+gets ``ResultsLocked`` naming the holder. Opening a writer is its write probe: a folder that cannot be
+created or written (read-only, permission denied, full, a path that cannot exist) is a one-line
+``ResultsError`` before any run. A row whose write fails later (the disk filled up) is retried, then
+undone to the last complete line and raised as ``ResultsWriteError`` carrying the row, so the caller can
+put it elsewhere (``rescue``); a torn line is never left behind by a failed write.
 """
 
 from __future__ import annotations
@@ -30,10 +38,16 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterable
+import tempfile
+import time
+import weakref
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-__all__ = ["ResultsStore", "ResultsError", "FORMAT", "run_key", "dumps_line", "loads_line", "read_header"]
+from biased_mppi.experiments.lock import LockHeld, WriterLock
+
+__all__ = ["ResultsStore", "ResultsError", "ResultsLocked", "ResultsWriteError", "FORMAT", "run_key", "dumps_line",
+           "loads_line", "read_header"]
 
 FORMAT = "biased-mppi-results"
 FORMAT_VERSION = 1
@@ -42,8 +56,28 @@ FLOAT_TAG = "$float"
 _NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
+WRITE_ATTEMPTS = 3  # a row's write is tried this often, RETRY_SECONDS apart, before it is given up
+RETRY_SECONDS = 0.5
+
+
 class ResultsError(RuntimeError):
-    """The results file cannot be used as it is (foreign, corrupt, or not a file)."""
+    """The results file cannot be used as it is (foreign, corrupt, not a file, or not writable)."""
+
+
+class ResultsLocked(ResultsError):
+    """Another process is writing this results file."""
+
+
+class ResultsWriteError(ResultsError):
+    """A finished run's row could not be written (``row``); the file ends with its last complete line."""
+
+    def __init__(self, message: str, row: dict):
+        super().__init__(message)
+        self.row = row
+
+
+def _os_reason(e: OSError) -> str:
+    return e.strerror or str(e)
 
 
 def run_key(row: dict) -> tuple:
@@ -98,8 +132,9 @@ def read_header(path: str | os.PathLike) -> dict:
 class ResultsStore:
     """Append-only JSONL results of one experiment. ``rows`` holds every finished run.
 
-    read_only: look, do not touch (a dry run): a missing file is not created (the store is empty, with
-    the header it would have), a torn last line is reported but not cut, and ``append`` is refused."""
+    read_only: look, do not touch (a dry run, a report): a missing file is not created (the store is empty,
+    with the header it would have), a torn last line is reported but not cut, no lock is taken, and
+    ``append`` is refused. Otherwise the store is the file's writer until ``close()`` (module docstring)."""
 
     def __init__(self, path: str | os.PathLike, experiment: str, meta: dict | None = None, read_only: bool = False):
         self.path = Path(path)
@@ -107,20 +142,68 @@ class ResultsStore:
         self.read_only = read_only
         self.torn_tail: str | None = None
         self.rows: list[dict] = []
+        self._lock: WriterLock | None = None
         if self.path.exists() and not self.path.is_file():
             raise ResultsError(f"{self.path} exists and is not a file")
-        if self.path.exists() and self.path.stat().st_size > 0:
-            self._load()
-        else:
-            header = {"format": FORMAT, "format_version": FORMAT_VERSION, "experiment": experiment, **(meta or {})}
-            if not read_only:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-                with open(self.path, "w") as f:
-                    f.write(dumps_line(header) + "\n")
-                    f.flush()
-                    os.fsync(f.fileno())
-            self.header = header
+        if not read_only:
+            self._lock = self._take_lock()
+            self._unlock = weakref.finalize(self, self._lock.release)  # a store dropped unclosed lets go too
+        try:
+            if self.path.exists() and self.path.stat().st_size > 0:
+                self._load()
+                if not read_only:
+                    self._probe()
+            else:
+                header = {"format": FORMAT, "format_version": FORMAT_VERSION, "experiment": experiment, **(meta or {})}
+                if not read_only:
+                    self._write_new(dumps_line(header) + "\n")
+                self.header = header
+        except BaseException:
+            self.close()
+            raise
         self._done = {run_key(r) for r in self.rows}
+
+    def _take_lock(self) -> WriterLock:
+        folder = self.path.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            return WriterLock.acquire(self.path)
+        except LockHeld as e:
+            raise ResultsLocked(str(e)) from None
+        except OSError as e:
+            raise ResultsError(f"{folder}: cannot write results there ({_os_reason(e)}); choose another "
+                               "folder or fix this one") from None
+
+    def _probe(self) -> None:
+        """The existing file can be appended to (its permissions; the lock already wrote in the folder)."""
+        try:
+            os.close(os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CLOEXEC))
+        except OSError as e:
+            raise ResultsError(f"{self.path}: cannot append results to it ({_os_reason(e)})") from None
+
+    def _write_new(self, text: str) -> None:
+        try:
+            with open(self.path, "w") as f:  # missing or empty, and ours (the lock)
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as e:
+            self.path.unlink(missing_ok=True)  # no half header: the folder stays as it was
+            raise ResultsError(f"{self.path}: cannot write results there ({_os_reason(e)}); choose another "
+                               "folder or fix this one") from None
+
+    def close(self) -> None:
+        """Stop being the file's writer (releases the lock; later ``append``s are refused). Idempotent."""
+        if self._lock is not None:
+            self._unlock()
+            self._lock = None
+            self.read_only = True
+
+    def __enter__(self) -> ResultsStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     # ------------------------------------------------------------------
     def _load(self) -> None:
@@ -176,16 +259,58 @@ class ResultsStore:
     def append(self, row: dict) -> None:
         key = run_key(row)
         if self.read_only:
-            raise ResultsError(f"{self.path} was opened read-only (a dry run); nothing can be appended")
+            raise ResultsError(f"{self.path} was opened read-only (a dry run) or closed; nothing can be appended")
         if key in self._done:
             raise ResultsError(f"run {key} is already in {self.path}")
-        line = dumps_line(row) + "\n"
-        with open(self.path, "a") as f:
-            f.write(line)
-            f.flush()
-            os.fsync(f.fileno())
+        data = (dumps_line(row) + "\n").encode()
+        for attempt in range(WRITE_ATTEMPTS):
+            try:
+                self._append_line(data)
+                break
+            except OSError as e:
+                if attempt + 1 == WRITE_ATTEMPTS:
+                    raise ResultsWriteError(f"{self.path}: the row of run {key} could not be written "
+                                            f"({_os_reason(e)}, {WRITE_ATTEMPTS} tries)", row) from None
+                time.sleep(RETRY_SECONDS)
         self.rows.append(row)
         self._done.add(key)
+
+    def _append_line(self, data: bytes) -> None:
+        """Append one complete line, fsynced; on failure the file is cut back to where it ended (no torn line)."""
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CLOEXEC)
+        try:
+            end = os.fstat(fd).st_size
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view):]
+                os.fsync(fd)
+            except OSError:
+                try:
+                    os.ftruncate(fd, end)
+                    os.fsync(fd)
+                except OSError:
+                    pass  # the folder went read-only: a torn tail is cut when the file is next opened
+                raise
+        finally:
+            os.close(fd)
+
+    def rescue(self, rows: Sequence[dict], folder: str | os.PathLike | None = None) -> Path | None:
+        """Write ``rows`` (that could not be appended here) with this file's header to a new results file in
+        ``folder`` (default: the system's temporary folder); returns it, or None if that fails too. Gather it
+        back with ``campaign.merge_results`` (``biased-mppi merge``)."""
+        base = Path(folder or tempfile.gettempdir())
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        target = base / f"biased-mppi-unsaved-{self.experiment}-{stamp}-{os.getpid()}" / self.path.name
+        try:
+            target.parent.mkdir(parents=True)
+            with open(target, "x") as f:
+                f.write("".join(dumps_line(v) + "\n" for v in [self.header, *rows]))
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError:
+            return None
+        return target
 
     def extend(self, rows: Iterable[dict]) -> None:
         for r in rows:
