@@ -173,26 +173,39 @@ def run_command(experiment: Experiment, kw: dict) -> None:
         check_grid(scenario, specs)
     except (TypeError, ValueError) as e:
         raise typer.BadParameter(str(e)) from None
-    try:
-        store = open_results(out / "results.jsonl", scenario, experiment.factory(), options, specs,
-                             read_only=kw["dry_run"])
+
+    def results(read_only: bool):
+        return open_results(out / "results.jsonl", scenario, experiment.factory(), options, specs, read_only=read_only)
+
+    try:  # look first: nothing is created until every input, the folder's runs and the executor are checked
+        store = results(read_only=True)
     except ResultsError as e:
         fail(str(e))
-    if store.torn_tail:
-        console.print("[yellow]the last line of results.jsonl " + (
-            "is an unfinished write; a run would cut it and redo that run" if kw["dry_run"] else
-            "was an unfinished write; it was cut and that run will be redone") + "[/yellow]")
     executor = make_executor(kw["executor"], kw["jobs"], kw["address"], experiment.local_jobs)
     try:
+        if not kw["dry_run"]:
+            try:  # now the folder's writer (its lock, its write probe, the header of a new file)
+                store = results(read_only=False)
+            except ResultsError as e:
+                fail(str(e))
+        if store.torn_tail:
+            console.print("[yellow]the last line of results.jsonl " + (
+                "is an unfinished write; a run would cut it and redo that run" if kw["dry_run"] else
+                "was an unfinished write; it was cut and that run will be redone") + "[/yellow]")
         if kw["dry_run"]:
             _print_grid(specs, store, executor)
-            _print_estimate(experiment, options, specs, store, executor)
+            if kw["estimate"]:
+                _print_estimate(experiment, options, specs, store, executor)
             console.print("dry run: nothing was run or written")
             return
         if kw["estimate"]:
             _print_estimate(experiment, options, specs, store, executor)
-        rows = run_with_progress(experiment, options, specs, store, executor)
+        try:
+            rows = run_with_progress(experiment, options, specs, store, executor)
+        except ResultsError as e:  # a row that could not be written (the disk filled up): said, and rescued
+            fail(str(e), code=1)
     finally:
+        store.close()
         executor.close()
     with console.status("rendering the table and figures..."):
         written = experiment.render(out, rows, scenario, replay=True, frames=kw["frames"])

@@ -42,6 +42,7 @@ def reproduce(
                                TimeRemainingColumn)
 
     from biased_mppi.experiments.campaign import CampaignInterrupted
+    from biased_mppi.experiments.store import ResultsError
     from biased_mppi.paper.reproduce import Listener, ReproductionError, estimate_duration, plan
     from biased_mppi.paper.reproduce import reproduce as run_reproduction
 
@@ -61,7 +62,7 @@ def reproduce(
         for i in items:
             console.print(f"  {i.name}: {len(i.specs)} runs ({len(i.specs) - pending[i.name]} done), "
                           f"{i.preset.runs} per method and K, K = {', '.join(map(str, i.preset.samples))}")
-        if (estimate or dry_run) and preset != "tiny" and sum(pending.values()):  # tiny's episodes: never timed
+        if estimate and preset != "tiny" and sum(pending.values()):  # tiny's episodes: never timed
             with console.status("timing a few closed-loop steps to estimate the duration..."):
                 guess = estimate_duration(items, ex)
             parts = ", ".join(f"{name} {duration(v)}" for name, v in guess.items() if v == v and v > 0)
@@ -110,6 +111,8 @@ def reproduce(
         raise typer.Exit(130) from None
     except ReproductionError as e:
         fail(str(e))
+    except ResultsError as e:  # a row that could not be written (the disk filled up): said, and rescued
+        fail(str(e), code=1)
     finally:
         ex.close()
     console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")

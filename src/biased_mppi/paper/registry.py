@@ -31,7 +31,8 @@ class Option:
 
     ``to_options(value) -> dict`` gives the scenario options (default: ``{name: value}``); a value of
     None (an option whose default is "the scenario's") adds nothing. ``choices`` are checked before
-    anything runs. A bool option with default True reads ``--x/--no-x``.
+    anything runs, and so is ``minimum`` (the smallest value a number may take). A bool option with default
+    True reads ``--x/--no-x``.
     """
 
     name: str
@@ -40,6 +41,7 @@ class Option:
     help: str
     to_options: Callable[[Any], dict] | None = None
     choices: tuple | Callable[[], tuple] | None = None
+    minimum: float | None = None
 
     def allowed(self) -> tuple | None:
         return self.choices() if callable(self.choices) else self.choices
@@ -50,6 +52,8 @@ class Option:
         allowed = self.allowed()
         if allowed is not None and value not in allowed:
             raise ValueError(f"unknown --{self.name.replace('_', '-')} {value!r}; choose from {list(allowed)}")
+        if self.minimum is not None and not value >= self.minimum:  # NaN too
+            raise ValueError(f"--{self.name.replace('_', '-')} must be at least {self.minimum}, got {value!r}")
         return self.to_options(value) if self.to_options else {self.name: value}
 
 
@@ -317,7 +321,7 @@ register(Experiment(
     methods_help="biased (Biased-MPPI), classic (MPPI with Gaussian samples only, the paper's weighting), switching "
                  "(the energy / LQR / LQI switching controller, no samples).",
     options=(Option("steps", int, 250, "Steps per episode (250 = 5 s at 50 Hz).",
-                    to_options=lambda v: {"num_steps": v}),),
+                    to_options=lambda v: {"num_steps": v}, minimum=1),),
     presets={
         "tiny": Preset(1, (16,), {"num_steps": 30}),
         "quick": Preset(20, (50, 200, 1000), {"num_steps": 250}),
@@ -364,7 +368,7 @@ register(Experiment(
                                            "tracked by H-infinity); --no-learned: only the crossing's four.",
                     to_options=lambda v: {} if v else {"learned": False}),
              Option("time_limit", float, 120.0, "Seconds per run before it counts as a deadlock.",
-                    to_options=_canal_steps),
+                    to_options=_canal_steps, minimum=1.0),
              *VESSEL_OPTIONS),
     presets={
         "tiny": Preset(1, (16,), {"num_steps": 50, "horizon": 20}, {"frames": 4}),

@@ -13,6 +13,7 @@ replay data saved beside the figures) alone: ``dir`` is one experiment's folder 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import importlib.metadata
@@ -101,8 +102,14 @@ def _load_manifest(out: Path) -> dict:
 
 def _save_manifest(out: Path, manifest: dict) -> None:
     tmp = out / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=1))
-    os.replace(tmp, out / MANIFEST)
+    try:
+        tmp.write_text(json.dumps(manifest, indent=1))
+        os.replace(tmp, out / MANIFEST)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise ReproductionError(f"{out / MANIFEST}: cannot be written ({e.strerror or e}); the finished runs are "
+                                "in their results files") from None
 
 
 def machine_info() -> dict:
@@ -147,8 +154,8 @@ def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = Non
 
 def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None,
          read_only: bool = False) -> list[PlanItem]:
-    """Every registered experiment's grid and results store under ``out`` (created or resumed; with
-    read_only, neither: nothing is written, for a dry run). Raises ReproductionError (one line) for a folder
+    """Every registered experiment's grid and results store under ``out`` (created or resumed, each store its
+    folder's writer until closed; with read_only, neither: nothing is written, for a dry run). Raises ReproductionError (one line) for a folder
     holding runs made with other settings, or a grid that cannot run. names: only these experiments
     (default: every registered one)."""
     if preset not in PRESETS:
@@ -169,6 +176,8 @@ def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None,
             store = open_results(folder / RESULTS, scenario, experiment.factory(), p.options, specs,
                                  read_only=read_only)
         except (ResultsError, ValueError) as e:
+            for item in items:  # the writers opened so far let go
+                item.store.close()
             raise ReproductionError(f"{experiment.name}: {e}" if not isinstance(e, ResultsError) else str(e)) from None
         items.append(PlanItem(experiment, p, folder, specs, store, scenario))
     return items
@@ -183,10 +192,21 @@ def reproduce(out: str | Path, preset: str = "quick", executor: Executor | None 
     Raises ``CampaignInterrupted`` on Ctrl-C with every finished run on disk.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ReproductionError(f"{out}: cannot create the folder ({e.strerror or e})") from None
     listener = listener or Listener()
     executor = executor or LocalExecutor(1)
-    items = plan(out, preset, names)
+    items = plan(out, preset, names)  # every experiment's writer: its lock and write probe, before any run
+    try:
+        return _reproduce(out, preset, executor, listener, items)
+    finally:
+        for item in items:
+            item.store.close()
+
+
+def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, items: list[PlanItem]) -> Path:
     manifest = _load_manifest(out)
     manifest.update(preset=preset, executor=executor.describe(), machine=machine_info())
     session = {"started": datetime.datetime.now().isoformat(timespec="seconds"), "preset": preset,
