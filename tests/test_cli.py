@@ -208,3 +208,42 @@ def test_help_shows_every_experiment_and_its_options():
     assert "biased-mppi[cluster]" in flat(res.output).replace("biased- mppi", "biased-mppi")
     res = runner.invoke(app, ["pendulum", "--help"])
     assert "[default: 50" in flat(res.output)  # the paper's runs, as the README says
+
+
+def test_refused_commands_create_no_folder(tmp_path):
+    base = ["pendulum", "--runs", "1", "--samples", "16", "--steps", "5", "--jobs", "1", "--no-estimate"]
+    cases = [(["--steps", "-5"], "--steps must be at least 1, got -5"),
+             (["--executor", "dask"], "unknown executor 'dask'"),
+             (["--address", "foo:1"], "--address is for the ray executor"),
+             (["--methods", "biased,magic"], "unknown method")]
+    for extra, message in cases:
+        out = tmp_path / "p"
+        assert message in one_line_error(runner.invoke(app, [*base, *extra, "--out", str(out)])), extra
+        assert not out.exists(), extra  # no folder, no header
+    res = runner.invoke(app, ["canal", "--time-limit", "-1", "--out", str(tmp_path / "c"), "--no-estimate"])
+    assert "--time-limit must be at least 1.0" in one_line_error(res) and not (tmp_path / "c").exists()
+    assert "cannot write results there" in one_line_error(runner.invoke(app, [*base, "--out", "/proc/nope"]))
+
+
+def test_a_second_writer_of_a_folder_is_refused_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "p"
+    hold = ("import time; from biased_mppi.experiments import ResultsStore; "
+            f"s = ResultsStore({str(out / 'results.jsonl')!r}, 'pendulum', meta={{'options': {{'num_steps': 5}}}}); "
+            "print('holding', flush=True); time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", hold], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "holding"
+        before = (out / "results.jsonl").read_bytes()
+        args = ["pendulum", "--runs", "1", "--samples", "16", "--steps", "5", "--jobs", "1", "--out", str(out)]
+        text = one_line_error(runner.invoke(app, [*args, "--no-estimate"]))
+        assert f"is being written by process {proc.pid}" in text
+        assert (out / "results.jsonl").read_bytes() == before
+        res = runner.invoke(app, [*args, "--dry-run", "--no-estimate"])  # a reader: not refused, and no probe
+        assert res.exit_code == 0 and "dry run: nothing was run or written" in flat(res.output), res.output
+        assert "estimated duration" not in res.output and "timing a few" not in res.output
+    finally:
+        proc.kill()
+        proc.wait()
