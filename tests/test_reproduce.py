@@ -198,7 +198,7 @@ def test_the_quick_and_full_presets_get_a_finite_estimate_that_grows_with_the_gr
         2 * quick.total)
 
 
-def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an_experiment(tmp_path):
+def test_a_results_tree_reports_its_folders_the_known_layout_and_each_variant_of_an_experiment(tmp_path):
     from biased_mppi.paper.reproduce import _sections, write_report
 
     def folder(rel, experiment, options):
@@ -216,6 +216,10 @@ def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an
     torn = in_flight.read_bytes() + b'{"scenario": "crossing", "meth'
     in_flight.write_bytes(torn)
     sections, unknown = _sections(tmp_path)
+    assert unknown == []  # elsewhere/mystery is two levels down, and no registered layout: not looked at
+    assert {s.folder.relative_to(tmp_path).as_posix() for s in sections} == {
+        "crossing", "crossing-authors-costs", "thrown-box/white", "thrown-box/knots"}
+    sections, unknown = _sections(tmp_path, recursive=True)
     assert in_flight.read_bytes() == torn
     labels = [(s.experiment.name, s.folder.relative_to(tmp_path).as_posix()) for s in sections]
     assert {s.folder.name: s.options for s in sections}["knots"] == {"sampling": "knots"}
@@ -231,3 +235,36 @@ def test_a_results_tree_reports_every_folder_at_any_depth_and_each_variant_of_an
     assert "results: `thrown-box/white/results.jsonl`" in md and "elsewhere/mystery (not-an-experiment)" in md
     assert EXPERIMENTS["thrown-box"].folder_name({"sampling": "halton"}) == "thrown-box/halton"
     assert EXPERIMENTS["canal"].folder_name({"learned": False}) == "canal"
+
+
+def test_report_of_a_parent_touches_nothing_below_its_children_and_redraws_nothing_up_to_date(tmp_path):
+    """A committed results folder as a direct child (its figures newer than its results) and another two levels
+    down: ``report`` draws neither, changes no file but its own report, and only --recursive sees the deep one."""
+    import os
+    import shutil
+
+    committed = Path(__file__).resolve().parents[1] / "results" / "pendulum"
+    parent = tmp_path / "parent"
+    for rel in ("pendulum", "deep/inner"):
+        shutil.copytree(committed, parent / rel)
+        for name in ("table.md", "boxplots.png", "influence.png"):  # drawn after the results: up to date
+            os.utime(parent / rel / name, ns=(2 * 10**18, 2 * 10**18))
+
+    def stamps():
+        return {p: p.stat().st_mtime_ns for p in parent.rglob("*") if p.parent != parent}
+
+    before = stamps()
+    res = runner.invoke(app, ["report", str(parent)])
+    assert res.exit_code == 0, res.output
+    assert "pendulum: up to date" in flat(res.output) and "drawing" not in res.output
+    assert stamps() == before  # nothing below the folder itself was written
+    assert "deep/inner" not in (parent / "report.md").read_text()
+    report_mtime = (parent / "report.md").stat().st_mtime_ns
+    assert runner.invoke(app, ["report", str(parent)]).exit_code == 0
+    assert (parent / "report.md").stat().st_mtime_ns == report_mtime  # the same inputs: not rewritten
+    res = runner.invoke(app, ["report", str(parent), "--recursive"])
+    assert res.exit_code == 0 and "deep/inner" in (parent / "report.md").read_text() and stamps() == before
+    os.utime(parent / "pendulum" / "results.jsonl", ns=(3 * 10**18, 3 * 10**18))  # new runs: drawn again
+    from biased_mppi.paper.reproduce import _sections, up_to_date
+
+    assert [up_to_date(s) for s in _sections(parent)[0]] == [False]

@@ -119,23 +119,31 @@ def reproduce(
 
 
 def report(
-    folder: Path = typer.Argument(..., metavar="DIR", help="An experiment's results folder or a reproduction folder."),
+    folder: Path = typer.Argument(..., metavar="DIR", help="An experiment's results folder or a reproduction folder "
+                                                            "(its direct sub-folders, and thrown-box/VARIANT)."),
     replay: bool = typer.Option(False, "--replay", help="Re-run the few episodes a figure replays when their saved "
                                                         "data are missing (otherwise nothing is simulated)."),
     frames: int | None = typer.Option(None, min=2, help="Frames per animation (default: the reproduction's, else "
                                                         "each experiment's)."),
+    recursive: bool = typer.Option(False, "--recursive", help="Every results folder below DIR, at any depth."),
+    force: bool = typer.Option(False, "--force", help="Redraw every table and figure, even those newer than their "
+                                                      "results."),
 ):
-    """Re-render tables, figures and DIR/report.md + report.html from the results files alone."""
+    """Re-render tables, figures and DIR/report.md + report.html from the results files alone (a folder whose
+    figures are newer than its results is left as it is)."""
     from biased_mppi.paper.reproduce import ReproductionError, render_folder
 
+    def drawing(label, index, total):
+        console.print(escape(f"[{index + 1}/{total}] drawing {label}..."))
+
     try:
-        with console.status("rendering...") as status:
-            report_md, written = render_folder(folder, replay=replay, frames=frames,
-                                               on_render=lambda name: status.update(f"rendering {name}..."))
+        report_md, written = render_folder(folder, replay=replay, frames=frames, recursive=recursive, force=force,
+                                           on_render=drawing)
     except ReproductionError as e:
         fail(str(e))
     for name, files in written.items():
-        console.print(f"{name}: " + ", ".join(p.name for p in files.values()))
+        console.print(f"{name}: " + (", ".join(p.name for p in files.values()) if files else
+                                     "up to date (not redrawn; --force redraws it)"))
     console.print(f"report: [bold]{report_md}[/bold] and [bold]{report_md.with_suffix('.html')}[/bold]")
 
 

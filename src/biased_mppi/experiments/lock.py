@@ -13,6 +13,7 @@ Readers (a dry run, ``report``, ``merge``'s sources) never take it.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import fcntl
 import json
@@ -87,8 +88,15 @@ class WriterLock:
                 if same:
                     break
                 os.close(fd)
-            os.ftruncate(fd, 0)
-            os.write(fd, (json.dumps(_holder()) + "\n").encode())
+            try:  # who holds it, for a refused writer's message (and the folder's write probe)
+                os.ftruncate(fd, 0)
+                os.write(fd, (json.dumps(_holder()) + "\n").encode())
+                os.fsync(fd)
+            except OSError:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
+                os.close(fd)
+                raise
             _HELD[key] = [fd, 1]
         return cls(key)
 
@@ -105,8 +113,6 @@ class WriterLock:
             if held[1] > 0:
                 return
             del _HELD[self._key]
-            try:
+            with contextlib.suppress(OSError):
                 os.unlink(self._key)  # while still locked, so nobody locks a file about to vanish
-            except OSError:
-                pass
             os.close(held[0])

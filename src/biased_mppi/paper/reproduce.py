@@ -8,7 +8,9 @@ got new runs (or lack a table or figure). ``DIR/reproduction.json`` records the
 preset, the executor and the time each invocation took.
 
 ``render_folder(dir)`` re-renders tables, figures and the report from the results files (and the
-replay data saved beside the figures) alone: ``dir`` is one experiment's folder or a reproduction's.
+replay data saved beside the figures) alone: ``dir`` is one experiment's folder or a reproduction's
+(its direct sub-folders and the registered variant folders such as ``thrown-box/white``; deeper only
+when asked), and a folder whose figures are newer than its results is left as it is.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
 from biased_mppi.reports.html import markdown_to_html
 
 __all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener",
-           "ReproductionError", "machine_info", "MANIFEST"]
+           "ReproductionError", "machine_info", "up_to_date", "MANIFEST"]
 
 MANIFEST = "reproduction.json"
 RESULTS = "results.jsonl"
@@ -266,16 +268,41 @@ class Section(NamedTuple):
     options: dict
 
 
-def _sections(folder: Path) -> tuple[list[Section], list[str]]:
-    """The ``Section`` of every results folder at or under ``folder`` (at any depth, e.g.
-    ``thrown-box/white``; an experiment may have several, e.g. the crossing with other cost weights), in
-    registry order, then by path; and the folders of unknown experiments."""
+def _layout_parents() -> set[str]:
+    """The folders (relative) that registered experiments keep their variants in, e.g. ``thrown-box`` for
+    ``thrown-box/white``: a results tree's known layout, looked into without ``recursive``."""
+    parents = set()
+    for experiment in EXPERIMENTS.values():
+        for preset in experiment.presets.values():
+            parent = Path(experiment.folder_name(preset.options)).parent
+            if parent != Path("."):
+                parents.add(parent.as_posix())
+    return parents
+
+
+def _candidates(folder: Path, recursive: bool) -> list[Path]:
+    """The results folders a report of ``folder`` covers: itself, else its direct sub-folders and the known
+    layout's variant folders (``_layout_parents``), else (recursive) every folder below it."""
     if (folder / RESULTS).is_file():
-        candidates = [folder]
+        return [folder]
+    if not folder.is_dir():
+        return []
+    if recursive:
+        files = folder.rglob(RESULTS)
     else:
-        candidates = sorted(p.parent for p in folder.rglob(RESULTS) if p.is_file()) if folder.is_dir() else []
+        files = [*folder.glob(f"*/{RESULTS}"), *(f for parent in _layout_parents()
+                                                 for f in (folder / parent).glob(f"*/{RESULTS}"))]
+    return sorted({p.parent for p in files if p.is_file()})
+
+
+def _sections(folder: Path, recursive: bool = False) -> tuple[list[Section], list[str]]:
+    """The ``Section`` of every results folder ``folder`` covers (``_candidates``; an experiment may have
+    several, e.g. the crossing with other cost weights), in registry order, then by path; and the folders
+    of unknown experiments."""
+    candidates = _candidates(folder, recursive)
     if not candidates:
-        raise ReproductionError(f"{folder}: no {RESULTS} there or in its sub-folders")
+        deeper = "" if recursive else " (--recursive looks deeper)"
+        raise ReproductionError(f"{folder}: no {RESULTS} there or in its direct sub-folders{deeper}")
     sections, unknown = [], []
     for sub in candidates:
         header = _read_header(sub / RESULTS)
@@ -298,22 +325,44 @@ def _label(root: Path, sub: Path) -> str:
     return Path(os.path.relpath(sub, root)).as_posix()
 
 
-def render_folder(folder: str | Path, replay: bool = False, on_render=None,
-                  frames: int | None = None) -> tuple[Path, dict[str, dict]]:
-    """Re-render every experiment's table and figures at or under ``folder`` and write the report.
+def up_to_date(section: Section) -> bool:
+    """Whether ``section``'s table and figures are drawn from its inputs as they are now: table.md and every
+    figure (but those that may be absent by nature, ``Experiment.missing_figures``) exist, none older than
+    results.jsonl or the replay data (``*.npz``) beside it. A missing figure or a newer input: not."""
+    experiment, folder, _, options = section
+    outputs = [folder / "table.md", *(folder / name for name, _ in experiment.figures_of(options)
+                                      if name not in experiment.missing_figures or (folder / name).exists())]
+    if not all(p.is_file() for p in outputs):
+        return False
+    newest_input = max(p.stat().st_mtime_ns for p in [folder / RESULTS, *folder.glob("*.npz")])
+    return min(p.stat().st_mtime_ns for p in outputs) >= newest_input
 
-    replay: re-run the few episodes a figure replays when their saved data are missing (otherwise
-    that figure is left as it is); frames: frames per animation instead of the saved render options. Returns
-    (report.md, {experiment name, or the folder relative to ``folder``: {name: path written}}).
+
+def render_folder(folder: str | Path, replay: bool = False, on_render=None, frames: int | None = None,
+                  recursive: bool = False, force: bool = False) -> tuple[Path, dict[str, dict]]:
+    """Re-render the table and figures of every results folder ``folder`` covers and write its report.
+
+    ``folder`` covers itself if it is a results folder, else its direct sub-folders and the registered
+    experiments' variant folders (``thrown-box/white``); recursive: every results folder below it. A folder
+    whose outputs are newer than its inputs (``up_to_date``) is not drawn again, unless force, replay
+    or frames asks for it. replay: re-run the few episodes a figure replays when their saved data are
+    missing (otherwise that figure is left as it is); frames: frames per animation instead of the saved
+    render options. on_render(label, index, total) is called before each folder is drawn. Returns
+    (report.md, {experiment name, or the folder relative to ``folder``: {name: path written}, empty if up to
+    date}).
     """
     folder = Path(folder)
-    sections, unknown = _sections(folder)
+    sections, unknown = _sections(folder, recursive)
     manifest = _load_manifest(folder)
     written = {}
-    for experiment, sub, rows, options in sections:
+    stale = [i for i, s in enumerate(sections) if force or replay or frames is not None or not up_to_date(s)]
+    for i, (experiment, sub, rows, options) in enumerate(sections):
         label = experiment.name if sub == folder else _label(folder, sub)
+        if i not in stale:
+            written[label] = {}
+            continue
         if on_render:
-            on_render(label)
+            on_render(label, stale.index(i), len(stale))
         render_options = dict(manifest.get("experiments", {}).get(experiment.name, {}).get("render", {}))
         if frames is not None:
             render_options["frames"] = frames
@@ -437,6 +486,12 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
                 why = experiment.missing_figures.get(name, "no saved replay data: run `biased-mppi report --replay`")
                 md += [f"*{name} was not rendered ({why}).*", ""]
     text = "\n".join(md).rstrip() + "\n"
-    (out / "report.md").write_text(text)
-    (out / "report.html").write_text(markdown_to_html(text, base=out, title="Biased-MPPI reproduction"))
-    return out / "report.md"
+
+    def dated(t: str) -> str:  # the text without the date it was written: what decides whether it changed
+        return "\n".join(line for line in t.splitlines() if not line.startswith("| report written |"))
+
+    path, html = out / "report.md", out / "report.html"
+    if not (path.is_file() and html.is_file() and dated(path.read_text()) == dated(text)):
+        path.write_text(text)
+        html.write_text(markdown_to_html(text, base=out, title="Biased-MPPI reproduction"))
+    return path
