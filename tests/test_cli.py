@@ -247,3 +247,12 @@ def test_a_second_writer_of_a_folder_is_refused_in_one_line(tmp_path):
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_version_and_a_bench_with_nothing_to_time():
+    from biased_mppi._version import __version__
+
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.output.strip() == f"biased-mppi {__version__}"
+    text = one_line_error(runner.invoke(app, ["bench", "--modes", "classic", "--samplers", "knots"]))
+    assert "nothing to time" in text

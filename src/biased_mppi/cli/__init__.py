@@ -16,10 +16,23 @@ from biased_mppi.cli.ros import ros_app
 
 __all__ = ["app", "make_app"]
 
+def _version(value: bool) -> None:
+    if value:
+        from biased_mppi._version import __version__
+
+        typer.echo(f"biased-mppi {__version__}")
+        raise typer.Exit()
+
+
 def make_app() -> typer.Typer:
     """The command line of the experiments registered now (``paper.registry.register``)."""
     app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                       help="Biased-MPPI: sampling-based MPC in JAX.")
+
+    @app.callback()
+    def main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")) -> None:
+        """Biased-MPPI: sampling-based MPC in JAX."""
     app.command()(tools.demo)
     app.command()(tools.bench)
     add_campaign_commands(app)

@@ -122,6 +122,9 @@ def bench(
     for s in sampler_list:
         if s not in benchmarking.SAMPLERS:
             raise typer.BadParameter(f"unknown sampler {s!r}; use {', '.join(benchmarking.SAMPLERS)}")
+    if not any(m != "classic" or s == "white" for m in mode_list for s in sampler_list):
+        raise typer.BadParameter("nothing to time: the classic mode has no density for knot noise; add --modes "
+                                 "biased or --samplers white")
     notes = Console(stderr=True)
     if benchmarking.backend_started():
         notes.print("[yellow]JAX's backend started before the benchmark: its XLA thread flags may not apply "
