@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -31,13 +32,13 @@ import sys
 sys.path.insert(0, {here!r})
 from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
 from toy_scenario import ToyScenario
-specs = grid(ToyScenario(delay=0.05), ["good", "bad", "fixed"], [10, 20], range(4))
+specs = grid(ToyScenario(delay=0.2), ["good", "bad", "fixed"], [10, 20], range(4))
 try:
     store = ResultsStore({path!r}, "toy")
 except ResultsError as e:
     print("refused:", e, flush=True)
     sys.exit(3)
-run_campaign(ToyScenario, {{"delay": 0.05}}, specs, store, jobs=1)
+run_campaign(ToyScenario, {{"delay": 0.2}}, specs, store, jobs=1)
 """
 
 
@@ -68,16 +69,24 @@ def test_a_second_writer_is_refused_naming_the_holder_and_readers_are_not(tmp_pa
     assert len(ResultsStore(path, "toy", read_only=True).rows) == 1
 
 
-def test_two_campaigns_started_at_once_on_one_file_write_each_run_once(tmp_path):
+def test_a_campaign_started_on_a_file_another_is_writing_is_refused_and_no_run_is_written_twice(tmp_path):
     path = tmp_path / "r.jsonl"
     code = CAMPAIGN.format(here=str(HERE), path=str(path))
-    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for _ in range(2)]
-    results = [(p.wait(timeout=120), p.stdout.read()) for p in procs]
-    codes = sorted(rc for rc, _ in results)
-    assert codes == [0, 3], results  # one ran, one was refused before running anything
-    refused = next(out for rc, out in results if rc == 3)
-    assert refused.count("\n") == 1 and "being written by process" in refused
+
+    def start():
+        return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+
+    first = start()
+    deadline = time.time() + 60
+    while not (path.exists() and len(path.read_text().splitlines()) >= 3):  # header + 2 rows: it is running
+        assert time.time() < deadline and first.poll() is None
+        time.sleep(0.02)
+    second = start()  # the same campaign again, on the same file, while the first still runs (22 runs x 0.2 s)
+    assert second.wait(timeout=120) == 3, second.communicate()
+    refused = second.stdout.read()
+    assert refused.count("\n") == 1 and f"being written by process {first.pid}" in refused
+    assert first.wait(timeout=120) == 0, first.communicate()
     specs = grid(ToyScenario(), ["good", "bad", "fixed"], [10, 20], range(4))
     lines = path.read_text().splitlines()[1:]
     keys = [(r["method"], r["K"], r["seed"]) for r in map(json.loads, lines)]

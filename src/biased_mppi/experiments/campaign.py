@@ -67,12 +67,14 @@ def open_results(path: str | Path, scenario: Scenario, factory: ScenarioFactory,
     path = Path(path)
     store = ResultsStore(path, scenario.name, meta={"options": options}, read_only=read_only)
     held = store.header.get("options", {})
+    why = None
     if not same_options(factory, held, options):
-        raise SettingsMismatch(f"{path} holds runs made with options {json.dumps(held)}, not {json.dumps(options)}; "
-                               "choose another --out (or delete the folder to start over)")
-    why = settings_conflict(store, scenario, specs)
+        why = f"{path} holds runs made with options {json.dumps(held)}, not {json.dumps(options)}"
+    elif reason := settings_conflict(store, scenario, specs):
+        why = f"{path}: {reason}"
     if why:
-        raise SettingsMismatch(f"{path}: {why}; choose another --out (or delete the folder to start over)")
+        store.close()  # a refused writer lets go of the folder at once
+        raise SettingsMismatch(f"{why}; choose another --out (or delete the folder to start over)")
     return store
 
 
