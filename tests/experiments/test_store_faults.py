@@ -28,17 +28,20 @@ time.sleep(60)
 """
 
 CAMPAIGN = """
-import sys
+import os, sys, time
 sys.path.insert(0, {here!r})
 from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
 from toy_scenario import ToyScenario
-specs = grid(ToyScenario(delay=0.2), ["good", "bad", "fixed"], [10, 20], range(4))
+specs = grid(ToyScenario(delay=0.01), ["good", "bad", "fixed"], [10, 20], range(4))
 try:
     store = ResultsStore({path!r}, "toy")
 except ResultsError as e:
     print("refused:", e, flush=True)
     sys.exit(3)
-run_campaign(ToyScenario, {{"delay": 0.2}}, specs, store, jobs=1)
+print("holding", flush=True)
+while not os.path.exists({go!r}):  # the test says when to go on: the other writer has been answered by then
+    time.sleep(0.01)
+run_campaign(ToyScenario, {{"delay": 0.01}}, specs, store, jobs=1)
 """
 
 
@@ -71,21 +74,20 @@ def test_a_second_writer_is_refused_naming_the_holder_and_readers_are_not(tmp_pa
 
 def test_a_campaign_started_on_a_file_another_is_writing_is_refused_and_no_run_is_written_twice(tmp_path):
     path = tmp_path / "r.jsonl"
-    code = CAMPAIGN.format(here=str(HERE), path=str(path))
+    go = tmp_path / "go"
+    code = CAMPAIGN.format(here=str(HERE), path=str(path), go=str(go))
 
     def start():
         return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True)
 
     first = start()
-    deadline = time.time() + 60
-    while not (path.exists() and len(path.read_text().splitlines()) >= 3):  # header + 2 rows: it is running
-        assert time.time() < deadline and first.poll() is None
-        time.sleep(0.02)
-    second = start()  # the same campaign again, on the same file, while the first still runs (22 runs x 0.2 s)
+    assert first.stdout.readline().strip() == "holding"  # its store is open: it is the writer
+    second = start()  # the same campaign again, on the same file, while the first has not finished
     assert second.wait(timeout=120) == 3, second.communicate()
     refused = second.stdout.read()
     assert refused.count("\n") == 1 and f"being written by process {first.pid}" in refused
+    go.touch()
     assert first.wait(timeout=120) == 0, first.communicate()
     specs = grid(ToyScenario(), ["good", "bad", "fixed"], [10, 20], range(4))
     lines = path.read_text().splitlines()[1:]
