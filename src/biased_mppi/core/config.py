@@ -28,6 +28,10 @@ __all__ = ["MPPIConfig", "Weighting", "ShiftFill"]
 
 ShiftFill = Literal["repeat", "zero"]
 
+_SCALE_MARGIN = 1e6
+"""How far below the dtype's largest number the noise scale must stay: room for ~6-sigma draws, the plan
+added to them and sums over the horizon."""
+
 
 def _as_cov(value, m: int, what: str) -> np.ndarray:
     """A scalar, [m] diagonal or [m, m] covariance as a validated [m, m] float64 matrix."""
@@ -196,6 +200,14 @@ class MPPIConfig:
         if self.dtype == "float64" and not jax.config.jax_enable_x64:
             raise ValueError(
                 "dtype='float64' needs 64-bit JAX: call jax.config.update('jax_enable_x64', True) first"
+            )
+        scale = math.sqrt(float(np.linalg.eigvalsh(cov).max()))
+        if scale * _SCALE_MARGIN > float(np.finfo(self.dtype).max):
+            raise ValueError(
+                f"noise_cov (Sigma_s) is too large for {self.dtype}: its scale sqrt(largest eigenvalue) = {scale:.3g} "
+                f"leaves no room below the dtype's largest number ({float(np.finfo(self.dtype).max):.3g}, margin "
+                f"{_SCALE_MARGIN:g}), so the samples would overflow and every step fall back: use a smaller noise_cov "
+                "(the bounds already limit the inputs)" + (" or dtype='float64'" if self.dtype == "float32" else "")
             )
         # Derived arrays, cached on the frozen instance (float64 NumPy; cast when used).
         object.__setattr__(self, "_sampling_cov", cov)

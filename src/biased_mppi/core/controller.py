@@ -41,7 +41,8 @@ from biased_mppi.core.config import MPPIConfig
 from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
-from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_policy_output,
+from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_arity,
+                                       check_output_dtype, check_policy_output, first_step_temperature,
                                        perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.weighting import normalized_weights, sanitize_costs
 
@@ -120,10 +121,21 @@ class Controller(SteppingController):
                 raise TypeError(f"{name} must be callable")
         if self.terminal_cost is not None and not callable(self.terminal_cost):
             raise TypeError("terminal_cost must be callable or None")
+        check_arity("dynamics(x, u, params)", self.dynamics)
+        check_arity("running_cost(x_next, u, t, params)", self.running_cost)
+        if self.terminal_cost is not None:
+            check_arity("terminal_cost(x_T, params)", self.terminal_cost)
         anc = tuple(self.ancillary)
         for a in anc:
             if not isinstance(a, (FeedbackPolicy, OpenLoop)):
                 raise TypeError(f"ancillary controllers must be FeedbackPolicy or OpenLoop, got {type(a).__name__}")
+            if isinstance(a, OpenLoop):
+                check_arity(f"OpenLoop {a.name!r}: sequence(x0, params)", a.sequence)
+            elif a.stateful:
+                check_arity(f"FeedbackPolicy {a.name!r}: policy(x, t, params, state)", a.policy)
+                check_arity(f"FeedbackPolicy {a.name!r}: init(x0, params)", a.init)
+            else:
+                check_arity(f"FeedbackPolicy {a.name!r}: policy(x, t, params)", a.policy)
         names = [a.name for a in anc]
         if len(set(names)) != len(names) or {"plan", "gaussian"} & set(names):
             raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian': {names}")
@@ -175,17 +187,21 @@ class Controller(SteppingController):
             check_policy_output(what, u, m)
 
     def _check_model(self, x, u, params):
+        """Trace-time checks of the model's and the costs' outputs: shapes, and dtypes the scan can carry."""
         n = self.config.state_dim
         out = jax.eval_shape(self.dynamics, x, u, params)
         if getattr(out, "shape", None) != (n,):
             raise ValueError(f"dynamics(x, u, params) must return shape ({n},), got {getattr(out, 'shape', out)}")
+        check_output_dtype("dynamics(x, u, params)", out, x.dtype, exact=True)
         c = jax.eval_shape(self.running_cost, x, u, jnp.int32(0), params)
         if getattr(c, "shape", None) != ():
             raise ValueError(f"running_cost(x, u, t, params) must return a scalar, got shape {getattr(c, 'shape', c)}")
+        check_output_dtype("running_cost(x, u, t, params)", c, x.dtype, exact=False)
         if self.terminal_cost is not None:
             c = jax.eval_shape(self.terminal_cost, x, params)
             if getattr(c, "shape", None) != ():
                 raise ValueError(f"terminal_cost(x, params) must return a scalar, got shape {getattr(c, 'shape', c)}")
+            check_output_dtype("terminal_cost(x, params)", c, x.dtype, exact=False)
         self._check_ancillary(x, params)
 
     def _sample_controls(self, key, plan, x, params):
@@ -311,6 +327,7 @@ class Controller(SteppingController):
             costs = costs.at[: self.num_ancillary].set(jnp.where(anc_ok, costs[: self.num_ancillary], jnp.inf))
         lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
         placeholder = jnp.clip(jnp.zeros_like(lo), lo, hi)  # what the feedback columns of ``controls`` hold
+        temperature = first_step_temperature(cfg.temperature_rule, state.step, temperature, costs)
 
         control_cost = cfg.control_cost  # the weighting's term, bound once with the config (or None)
         if control_cost is None:
@@ -329,6 +346,7 @@ class Controller(SteppingController):
             average = jnp.clip(cfg.plan_filter.apply(average), lo, hi)
         ok = ok & jnp.all(jnp.isfinite(average))
         weights = jnp.where(ok, weights, 0.0)
+        eta = jnp.where(ok, eta, 0.0)  # as documented: 0 on fallback (the weights may have been valid)
         new_plan = jnp.where(ok, average, plan)
         next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
 

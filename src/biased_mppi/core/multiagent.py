@@ -61,7 +61,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
-from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_policy_output,
+from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_arity,
+                                       check_output_dtype, check_policy_output, first_step_temperature,
                                        perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
@@ -163,6 +164,11 @@ class TwoStageInfo(NamedTuple):
     agent_states: jax.Array | None
 
 
+_CALLS = ("agent_dynamics(x_a, u_a, params)", "agent_cost(x_a, u_a, t, agent, params)",
+          "agent_terminal_cost(x_a, agent, params)", "discard(x_a, u_a, t, agent, params)",
+          "interaction_cost(x, t, params)", "interaction_terminal_cost(x, params)")
+"""How the controller calls each user function (checked by signature at construction, by output when traced)."""
+
 _INT_FIELDS = ("best_index", "sources", "fallback", "agent_valid", "survivors", "agent_fallback", "choices")
 _BOOL_FIELDS = ("fallback", "agent_valid", "agent_fallback")
 
@@ -223,6 +229,10 @@ class TwoStageController(SteppingController):
         for name in ("interaction_cost", "agent_terminal_cost", "interaction_terminal_cost", "discard"):
             if getattr(self, name) is not None and not callable(getattr(self, name)):
                 raise TypeError(f"{name} must be callable or None")
+        for call in _CALLS:
+            fn = getattr(self, call[: call.index("(")])
+            if fn is not None:
+                check_arity(call, fn)
         if cfg.control_cost is not None:
             raise ValueError(
                 f"TwoStageController needs weighting='biased' (got {cfg.weighting_name!r}): a recombined joint sample "
@@ -231,7 +241,11 @@ class TwoStageController(SteppingController):
         if not cfg.include_plan:
             raise ValueError("TwoStageController needs include_plan=True: the plan sample is what an agent without "
                              "survivors is pinned to")
-        threshold = float(self.discard_threshold)
+        try:
+            threshold = float(self.discard_threshold)
+        except (TypeError, ValueError):
+            raise ValueError(f"discard_threshold must be a number (a pool sample whose own cost reaches it is "
+                             f"discarded; math.inf: only non-finite costs), got {self.discard_threshold!r}") from None
         if math.isnan(threshold):
             raise ValueError("discard_threshold must be a number (use math.inf to discard only non-finite costs)")
         object.__setattr__(self, "discard_threshold", threshold)
@@ -250,6 +264,13 @@ class TwoStageController(SteppingController):
                     if type(p).__name__ in ("FeedbackPolicy", "OpenLoop") else ""
                 raise TypeError(f"ancillary controllers must be AgentFeedbackPolicy or AgentOpenLoop, got "
                                 f"{type(p).__name__}{hint}")
+            if isinstance(p, AgentOpenLoop):
+                check_arity(f"AgentOpenLoop {p.name!r}: sequence(x_a0, agent, params)", p.sequence)
+            elif p.stateful:
+                check_arity(f"AgentFeedbackPolicy {p.name!r}: policy(x_a, t, agent, params, state)", p.policy)
+                check_arity(f"AgentFeedbackPolicy {p.name!r}: init(x_a0, agent, params)", p.init)
+            else:
+                check_arity(f"AgentFeedbackPolicy {p.name!r}: policy(x_a, t, agent, params)", p.policy)
         names = [p.name for p in anc]
         if len(set(names)) != len(names) or {"plan", "gaussian", "recombined"} & set(names):
             raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian'/'recombined': {names}")
@@ -305,20 +326,25 @@ class TwoStageController(SteppingController):
         if getattr(out, "shape", None) != (n,):
             raise ValueError(f"agent_dynamics(x_a, u_a, params) must return one agent's state of shape ({n},) "
                              f"(state_dim / num_agents), got {getattr(out, 'shape', out)}")
-        scalars = [("agent_cost(x_a, u_a, t, agent, params)", self.agent_cost, (xa, ua, t, agent, params))]
-        if self.agent_terminal_cost is not None:
-            scalars.append(("agent_terminal_cost(x_a, agent, params)", self.agent_terminal_cost, (xa, agent, params)))
-        if self.discard is not None:
-            scalars.append(("discard(x_a, u_a, t, agent, params)", self.discard, (xa, ua, t, agent, params)))
+        check_output_dtype("agent_dynamics(x_a, u_a, params)", out, xa.dtype, exact=True)
         xj = jax.ShapeDtypeStruct((self.config.state_dim,), xa.dtype)
-        if self.interaction_cost is not None:
-            scalars.append(("interaction_cost(x, t, params)", self.interaction_cost, (xj, t, params)))
-        if self.interaction_terminal_cost is not None:
-            scalars.append(("interaction_terminal_cost(x, params)", self.interaction_terminal_cost, (xj, params)))
-        for what, fn, args in scalars:
-            c = jax.eval_shape(fn, *args)
+        arguments = {"agent_cost": (xa, ua, t, agent, params), "agent_terminal_cost": (xa, agent, params),
+                     "discard": (xa, ua, t, agent, params), "interaction_cost": (xj, t, params),
+                     "interaction_terminal_cost": (xj, params)}
+        for call in _CALLS[1:]:
+            name = call[: call.index("(")]
+            fn = getattr(self, name)
+            if fn is None:
+                continue
+            c = jax.eval_shape(fn, *arguments[name])
             if getattr(c, "shape", None) != ():
-                raise ValueError(f"{what} must return a scalar, got shape {getattr(c, 'shape', c)}")
+                raise ValueError(f"{call} must return a scalar, got shape {getattr(c, 'shape', c)}")
+            if name == "discard":
+                if jnp.dtype(c.dtype) != jnp.bool_:
+                    raise ValueError(f"{call} must return a bool (True discards the agent's sample), got {c.dtype}: "
+                                     "return a comparison, e.g. jnp.linalg.norm(x_a[:2] - obstacle) < radius")
+            else:
+                check_output_dtype(call, c, xa.dtype, exact=False)
         for p in self.ancillary:
             if not isinstance(p, AgentFeedbackPolicy):
                 continue
@@ -547,6 +573,7 @@ class TwoStageController(SteppingController):
         interaction = sanitize_costs(jax.custom_batching.sequential_vmap(self._interaction)(rows, choices, x, params))
         costs = sanitize_costs(jnp.sum(jnp.take_along_axis(charged, choices, axis=1), axis=0) + interaction)
 
+        temperature = first_step_temperature(cfg.temperature_rule, state.step, temperature, costs)
         weights, eta, ok = normalized_weights(costs, temperature)
         # Each pool sample's total weight over the joint samples that chose it: [A, K].
         agent_weights = jnp.zeros((A, K), dtype).at[jnp.arange(A)[:, None], choices].add(weights[None, :])
@@ -572,6 +599,7 @@ class TwoStageController(SteppingController):
         ok = ok & jnp.all(jnp.isfinite(average))
         weights = jnp.where(ok, weights, 0.0)
         agent_weights = jnp.where(ok, agent_weights, 0.0)
+        eta = jnp.where(ok, eta, 0.0)  # as documented: 0 on fallback (the weights may have been valid)
         new_plan = jnp.where(ok, average, plan)
         next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
 

@@ -244,6 +244,31 @@ def _powerlaw_correlation(horizon: int, beta: float) -> np.ndarray:
     return r[np.abs(lag[:, None] - lag[None, :])]
 
 
+@functools.lru_cache(maxsize=64)
+def _powerlaw_root(horizon: int, beta: float) -> np.ndarray:
+    """The symmetric square root [T, T] of ``_powerlaw_correlation(horizon, beta)``."""
+    vals, vecs = np.linalg.eigh(_powerlaw_correlation(horizon, beta))
+    return (vecs * np.sqrt(np.clip(vals, 0.0, None))) @ vecs.T
+
+
+MAX_BETA = 20.0
+"""The largest exponent ``coloured`` accepts: by 20 the correlation over any horizon has stopped changing
+(the two lowest frequencies carry all the power), and far beyond it the spectrum overflows."""
+
+
+def _check_betas(beta) -> tuple[float, ...]:
+    """beta (a number or one per input) as a tuple of floats in [0, MAX_BETA], or a ValueError naming it."""
+    try:
+        betas = tuple(float(b) for b in np.atleast_1d(np.asarray(beta, dtype=np.float64)).ravel())
+    except (TypeError, ValueError):
+        raise ValueError(f"coloured: beta must be a number (0 white, 1 pink, 2 brown) or one number per input, "
+                         f"got {beta!r}") from None
+    if not betas or any(not (math.isfinite(b) and 0 <= b <= MAX_BETA) for b in betas):
+        raise ValueError(f"coloured: every beta must be in [0, {MAX_BETA:g}] (0 is white, 1 pink, 2 brown; beyond "
+                         f"{MAX_BETA:g} the noise no longer changes), got {beta!r}")
+    return betas
+
+
 @dataclasses.dataclass(frozen=True)
 class Coloured:
     """Power-law (coloured) noise, exponent ``beta`` per input (see the module docstring)."""
@@ -256,21 +281,26 @@ class Coloured:
 
     def validate(self, horizon, control_dim):
         _check_generator(self.generator)
-        if len(self.beta) not in (1, control_dim):
+        betas = _check_betas(self.beta)
+        if len(betas) not in (1, control_dim):
             raise ValueError(f"coloured: beta must be a scalar or have one exponent per input ({control_dim}), "
-                             f"got {len(self.beta)}")
-        if any(not (math.isfinite(b) and b >= 0) for b in self.beta):
-            raise ValueError(f"coloured: every beta must be finite and >= 0 (0 is white), got {self.beta}")
+                             f"got {len(betas)}")
+        for b in set(betas):
+            try:
+                root = _powerlaw_root(int(horizon), b)
+            except np.linalg.LinAlgError as e:
+                root, reason = None, str(e)
+            else:
+                reason = "not finite"
+            if root is None or not np.all(np.isfinite(root)):
+                raise ValueError(f"coloured: the noise covariance for beta={b:g} over T={horizon} steps has no usable "
+                                 f"square root ({reason}): choose a smaller beta")
 
     def temporal_covariance(self, horizon, control_dim):
         return np.stack([_powerlaw_correlation(horizon, float(b)) for b in self._betas(control_dim)])
 
     def _roots(self, horizon, control_dim) -> np.ndarray:
-        roots = []
-        for c in self.temporal_covariance(horizon, control_dim):
-            vals, vecs = np.linalg.eigh(c)
-            roots.append((vecs * np.sqrt(np.clip(vals, 0.0, None))) @ vecs.T)
-        return np.stack(roots)  # [m, T, T], symmetric square roots
+        return np.stack([_powerlaw_root(horizon, float(b)) for b in self._betas(control_dim)])  # [m, T, T]
 
     def sample(self, key, horizon, control_dim, num):
         w = standard_normal(key, (horizon, control_dim, num), self.generator)
@@ -288,7 +318,7 @@ class Coloured:
 
 def coloured(beta=1.0, generator: str = "hash") -> Coloured:
     """Coloured noise with spectrum f^-beta: a scalar beta for every input, or one per input."""
-    betas = tuple(float(b) for b in np.atleast_1d(np.asarray(beta, dtype=np.float64)))
+    betas = _check_betas(beta)
     _check_generator(generator)
     return Coloured(betas, generator)
 
@@ -333,6 +363,7 @@ class HaltonSpline:
         return self.num_knots if self.num_knots is not None else max(2, horizon // 2)
 
     def validate(self, horizon, control_dim):
+        _check_halton(self.reuse, self.seed)
         n = self.knot_count(horizon)
         if not (_is_int(n) and 2 <= n <= horizon):
             raise ValueError(f"halton_spline: num_knots must be an integer in [2, T] = [2, {horizon}], got {n!r}")
@@ -365,8 +396,22 @@ class HaltonSpline:
 
 def halton_spline(reuse: bool = True, *, num_knots: int | None = None, smoothing: float = 0.5,
                   seed: int = 0) -> HaltonSpline:
-    """The authors' Halton-spline noise; ``reuse=True`` is their setting."""
-    return HaltonSpline(reuse, num_knots, float(smoothing), int(seed))
+    """The authors' Halton-spline noise; ``reuse=True`` is their setting. ``seed``: a non-negative integer,
+    the scrambling of the Halton points."""
+    _check_halton(reuse, seed)
+    try:
+        smoothing = float(smoothing)
+    except (TypeError, ValueError):
+        raise ValueError(f"halton_spline: smoothing must be a number >= 0, got {smoothing!r}") from None
+    return HaltonSpline(reuse, num_knots, smoothing, int(seed))
+
+
+def _check_halton(reuse, seed) -> None:
+    if not isinstance(reuse, (bool, np.bool_)):
+        raise ValueError(f"halton_spline: reuse must be True or False, got {reuse!r}")
+    if not (_is_int(seed) and seed >= 0):
+        raise ValueError(f"halton_spline: seed must be a non-negative integer (it scrambles the Halton points), "
+                         f"got {seed!r}")
 
 
 def sample_noise(sampler, key, horizon: int, control_dim: int, num: int):

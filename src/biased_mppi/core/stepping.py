@@ -8,6 +8,7 @@ as int32), and ``Packing.unpack`` cuts them into NumPy views on the host. Under 
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any, NamedTuple
 
@@ -17,7 +18,7 @@ import numpy as np
 
 __all__ = ["ControllerState", "SteppingController", "is_tracer", "initial_state", "eager_state", "any_tracer",
            "Packing", "shift_plan", "perturbations", "traced_policy_output", "check_policy_output",
-           "check_policy_state"]
+           "check_policy_state", "check_arity", "check_output_dtype", "first_step_temperature"]
 
 
 class ControllerState(NamedTuple):
@@ -136,10 +137,58 @@ def check_policy_output(what: str, u, control_dim: int, what_input: str = "one i
 def check_policy_state(what: str, init_state, next_state, signature: str) -> None:
     """A stateful policy must return a state with the structure and shapes of its ``init``'s."""
     same = jax.tree.structure(init_state) == jax.tree.structure(next_state) and all(
-        a.shape == b.shape for a, b in zip(jax.tree.leaves(init_state), jax.tree.leaves(next_state)))
+        a.shape == b.shape and a.dtype == b.dtype
+        for a, b in zip(jax.tree.leaves(init_state), jax.tree.leaves(next_state)))
     if not same:
-        raise ValueError(f"{what}: the policy state it returns must have the structure and shapes of "
+        raise ValueError(f"{what}: the policy state it returns must have the structure, shapes and dtypes of "
                          f"{signature}: got {next_state}, expected {init_state}")
+
+
+def check_arity(call: str, fn) -> None:
+    """Raise ``TypeError`` naming the function unless ``fn`` accepts the positional arguments of ``call``
+    (e.g. ``"running_cost(x_next, u, t, params)"``). Defaults, ``*args`` and partials are read from the
+    signature; a callable whose signature cannot be read (some builtins) passes unchecked."""
+    try:
+        signature = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return
+    arguments = call[call.index("(") + 1: call.rindex(")")].split(", ")
+    try:
+        signature.bind(*arguments)
+    except TypeError as e:
+        name = call[: call.index("(")]
+        raise TypeError(f"{name} {getattr(fn, '__name__', type(fn).__name__)}{signature} cannot be called as "
+                        f"{call} ({e}): it must take these {len(arguments)} positional arguments (ignore the ones it "
+                        f"does not use)") from None
+
+
+def check_output_dtype(call: str, out, dtype, exact: bool) -> None:
+    """Raise ``ValueError`` naming ``call`` when its traced output ``out`` (a ``jax.eval_shape`` result) has a
+    floating dtype the controller cannot carry in the config's ``dtype``: ``exact`` (a model's next state)
+    needs that dtype itself, otherwise (a cost) any dtype that does not promote it (an int, a float16, a
+    weakly typed Python float). The usual cause is a float64 constant under ``jax_enable_x64``."""
+    got = jnp.dtype(out.dtype)
+    dtype = jnp.dtype(dtype)
+    if getattr(out, "weak_type", False) and not exact:
+        return
+    fits = got == dtype if exact else jnp.promote_types(got, dtype) == dtype
+    if fits:
+        return
+    fix = f"make it return {dtype} (cast its constants or its result to x.dtype)"
+    if got in (jnp.float32, jnp.float64):
+        fix += f" or set MPPIConfig(dtype='{got}')"
+    raise ValueError(f"{call} returned {got} where the config's dtype is {dtype} (a {got} constant or array inside "
+                     f"it, e.g. a NumPy float64 under jax_enable_x64?): {fix}")
+
+
+def first_step_temperature(rule, step, temperature, costs):
+    """The lambda [] a step's weights use: ``temperature``, or at step 0 (``step`` int32 []) the rule's
+    ``initial_temperature(temperature, costs)`` for a rule whose ``initial`` is ``"auto"``
+    (``core.temperature``). costs [K], NaN already +inf. Other rules add nothing to the step."""
+    if getattr(rule, "initial", None) != "auto":
+        return temperature
+    return jax.lax.cond(step == 0, lambda: jnp.asarray(rule.initial_temperature(temperature, costs), temperature.dtype),
+                        lambda: temperature)
 
 
 def shift_plan(config, plan):
