@@ -69,12 +69,22 @@ class GymEpisode(NamedTuple):
 def unwrapped_state(env) -> np.ndarray:
     """The true state of a classic-control env: ``env.unwrapped.state`` (Pendulum-v1: [theta,
     theta_dot]; MountainCarContinuous-v0: [position, velocity])."""
-    return np.asarray(env.unwrapped.state)
+    state = getattr(env.unwrapped, "state", None)
+    if state is None:
+        raise ValueError(
+            f"{type(env.unwrapped).__name__} has no env.unwrapped.state (the default state_of reads it): pass "
+            "run_gym(..., state_of=lambda env: ...) returning the env's true state [n] in the model's coordinates "
+            "(and set_state=(env, x) if you give initial_state)")
+    return np.asarray(state)
 
 
 def set_unwrapped_state(env, x) -> None:
     """Put a classic-control env in state x [n] (after ``reset``): ``env.unwrapped.state = x``, in the
     dtype the env keeps it in."""
+    if getattr(env.unwrapped, "state", None) is None:
+        raise ValueError(
+            f"{type(env.unwrapped).__name__} has no env.unwrapped.state to set (the default set_state writes it): "
+            "pass run_gym(..., set_state=lambda env, x: ...) that puts the env in state x")
     current = np.asarray(env.unwrapped.state)
     env.unwrapped.state = np.asarray(x, dtype=current.dtype).reshape(current.shape)
 
@@ -128,7 +138,12 @@ def run_gym(
     (default: ``env.unwrapped.state = initial_state``). ``state_of(env) -> x [n]`` reads the true
     state before every step. ``safe_action`` (default ``SafeAction.zero()``) is sent on a step that falls
     back (no valid sample). Raises ``ValueError`` before any step if the env's action space does not
-    match the controller (``check_action_space``) or ``state_of`` returns the wrong shape."""
+    match the controller (``check_action_space``), ``state_of`` returns the wrong shape, or ``num_steps`` or
+    ``seed`` is not a non-negative integer."""
+    for name, value in (("num_steps", num_steps), ("seed", seed)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"run_gym: {name} must be a non-negative integer, got {value!r}"
+                             + (" (the seed makes the env's reset and the controller's key)" if name == "seed" else ""))
     check_action_space(controller, env)
     n = controller.config.state_dim
     env.reset(seed=int(seed))
