@@ -97,3 +97,52 @@ def test_an_env_that_does_not_match_the_controller_is_refused_before_any_step():
     # A narrower range than the env's is fine: the env never clips it.
     ep = run_gym(controller(lower=-1.0, upper=1.0), env, 3, seed=0)
     assert np.all(np.abs(ep.actions) <= 1.0)
+
+
+def test_episodes_of_new_lengths_compile_nothing():
+    # 100-, 101- and 102-step episodes (gymnasium's TimeLimit ends them) with one tiny controller: after the
+    # first episode nothing is traced or compiled, neither the step nor the end-of-episode stacking.
+    traces, compiles = [], []
+
+    def counting_cost(x, u, t=None, params=None):
+        traces.append(1)  # runs only while JAX traces the step
+        return model.running_cost(x, u, t, params)
+
+    def on_event(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(event)
+
+    ctrl = dataclasses.replace(scen.make_controller("biased", 8, 10), running_cost=counting_cost)
+    jax.monitoring.register_event_duration_secs_listener(on_event)
+    try:
+        lengths = []
+        for k, steps in enumerate((100, 101, 102)):
+            ep = run_gym(ctrl, pendulum.make_env(max_episode_steps=steps), 200, seed=k)
+            lengths.append(ep.num_steps)
+            if k == 0:
+                traced, compiled = len(traces), len(compiles)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(on_event)
+    assert lengths == [100, 101, 102]
+    assert traced > 0 and compiled > 0
+    assert len(traces) == traced and len(compiles) == compiled
+
+
+def test_a_custom_env_or_a_bad_seed_is_told_what_to_pass():
+    class Custom(gymnasium.Env):
+        action_space = gymnasium.spaces.Box(-2.0, 2.0, (1,), np.float32)
+        observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+
+        def reset(self, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.zeros(2, np.float32), {}
+
+    with pytest.raises(ValueError, match=r"Custom has no env.unwrapped.state .*state_of="):
+        run_gym(shared(), Custom(), 5, seed=0)
+    with pytest.raises(ValueError, match="set_state="):
+        run_gym(shared(), Custom(), 5, seed=0, state_of=lambda e: np.zeros(2), initial_state=scen.X0)
+    for seed in (None, -1, 1.5, True):
+        with pytest.raises(ValueError, match="run_gym: seed must be a non-negative integer"):
+            run_gym(shared(), pendulum.make_env(), 5, seed=seed)
+    with pytest.raises(ValueError, match="num_steps must be a non-negative integer"):
+        run_gym(shared(), pendulum.make_env(), -5, seed=0)
