@@ -55,7 +55,8 @@ def x64():
 # ------------------------------------------------------------------------------ arity (at construction)
 @pytest.mark.parametrize("kwargs, match", [
     (dict(dynamics=lambda x, u: x), r"dynamics <lambda>\(x, u\) cannot be called as dynamics\(x, u, params\)"),
-    (dict(running_cost=lambda x, u: x[0]), r"running_cost <lambda>\(x, u\) cannot be called as running_cost\(x_next, u, t, params\)"),
+    (dict(running_cost=lambda x, u: x[0]),
+     r"running_cost <lambda>\(x, u\) cannot be called as running_cost\(x_next, u, t, params\)"),
     (dict(terminal_cost=lambda x, p, q: x[0]), r"terminal_cost .* cannot be called as terminal_cost\(x_T, params\)"),
     (dict(ancillary=(FeedbackPolicy(lambda x, t: x[:1], "pd"),)), r"FeedbackPolicy 'pd': policy\(x, t, params\)"),
     (dict(ancillary=(FeedbackPolicy(lambda x, t, p: x[:1], "pi", init=lambda x0, p: 0.0),)),
@@ -81,13 +82,16 @@ def test_defaults_varargs_and_partials_pass_the_arity_check():
 
 
 @pytest.mark.parametrize("name, fn, match", [
-    ("agent_cost", lambda x, u, t, p: 0.0, r"agent_cost .* cannot be called as agent_cost\(x_a, u_a, t, agent, params\)"),
+    ("agent_cost", lambda x, u, t, p: 0.0,
+     r"agent_cost .* cannot be called as agent_cost\(x_a, u_a, t, agent, params\)"),
     ("agent_dynamics", lambda x, u: x, r"agent_dynamics\(x_a, u_a, params\)"),
     ("interaction_cost", lambda x, p: 0.0, r"interaction_cost\(x, t, params\)"),
     ("discard", lambda x, u, t, p: False, r"discard\(x_a, u_a, t, agent, params\)"),
     ("agent_terminal_cost", lambda x: 0.0, r"agent_terminal_cost\(x_a, agent, params\)"),
-    ("ancillary", (AgentFeedbackPolicy(lambda x, t, p: x, "go"),), r"AgentFeedbackPolicy 'go': policy\(x_a, t, agent, params\)"),
-    ("ancillary", (AgentOpenLoop(lambda x0, p: x0, "hold"),), r"AgentOpenLoop 'hold': sequence\(x_a0, agent, params\)"),
+    ("ancillary", (AgentFeedbackPolicy(lambda x, t, p: x, "go"),),
+     r"AgentFeedbackPolicy 'go': policy\(x_a, t, agent, params\)"),
+    ("ancillary", (AgentOpenLoop(lambda x0, p: x0, "hold"),),
+     r"AgentOpenLoop 'hold': sequence\(x_a0, agent, params\)"),
 ])
 def test_a_two_stage_function_of_the_wrong_arity_is_named(name, fn, match):
     with pytest.raises(TypeError, match=match):
@@ -119,9 +123,12 @@ def test_float32_functions_under_x64_still_run(x64):
 
 
 @pytest.mark.parametrize("name, fn, match", [
-    ("agent_cost", lambda x, u, t, a, p: jnp.sum(x**2) + np.float64(0.5), r"agent_cost\(x_a, u_a, t, agent, params\) returned float64"),
-    ("agent_dynamics", lambda x, u, p: x + DT * u + np.zeros(2), r"agent_dynamics\(x_a, u_a, params\) returned float64"),
-    ("interaction_cost", lambda x, t, p: jnp.sum(x) * np.float64(2.0), r"interaction_cost\(x, t, params\) returned float64"),
+    ("agent_cost", lambda x, u, t, a, p: jnp.sum(x**2) + np.float64(0.5),
+     r"agent_cost\(x_a, u_a, t, agent, params\) returned float64"),
+    ("agent_dynamics", lambda x, u, p: x + DT * u + np.zeros(2),
+     r"agent_dynamics\(x_a, u_a, params\) returned float64"),
+    ("interaction_cost", lambda x, t, p: jnp.sum(x) * np.float64(2.0),
+     r"interaction_cost\(x, t, params\) returned float64"),
 ])
 def test_a_float64_two_stage_output_is_named(x64, name, fn, match):
     ctrl = two_stage(**{name: fn})

@@ -51,7 +51,8 @@ def test_temperature_for_eta_hits_the_target_on_hand_made_costs():
         lam = float(temperature_for_eta(jnp.array([0.0, d]), 1.5, 1e-6, 1e6))
         assert lam == pytest.approx(d / np.log(2.0), rel=1e-4)
     # Infinite costs take no part; a target beyond reach ends at the bracket's end.
-    assert float(temperature_for_eta(jnp.array([0.0, 1.0, jnp.inf]), 1.5, 1e-6, 1e6)) == pytest.approx(1 / np.log(2), rel=1e-4)
+    with_inf = jnp.array([0.0, 1.0, jnp.inf])
+    assert float(temperature_for_eta(with_inf, 1.5, 1e-6, 1e6)) == pytest.approx(1 / np.log(2), rel=1e-4)
     assert float(temperature_for_eta(jnp.array([0.0, 1.0]), 3.0, 1e-6, 1e6)) == pytest.approx(1e6, rel=1e-4)
 
 

@@ -42,8 +42,8 @@ from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
 from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_arity,
-                                       check_output_dtype, check_policy_output, first_step_temperature,
-                                       perturbations, shift_plan, traced_policy_output)
+                                       check_output_dtype, check_policy_output, check_proposal_arity,
+                                       first_step_temperature, perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.weighting import normalized_weights, sanitize_costs
 
 __all__ = ["Controller", "ControllerState", "StepInfo"]
@@ -129,13 +129,7 @@ class Controller(SteppingController):
         for a in anc:
             if not isinstance(a, (FeedbackPolicy, OpenLoop)):
                 raise TypeError(f"ancillary controllers must be FeedbackPolicy or OpenLoop, got {type(a).__name__}")
-            if isinstance(a, OpenLoop):
-                check_arity(f"OpenLoop {a.name!r}: sequence(x0, params)", a.sequence)
-            elif a.stateful:
-                check_arity(f"FeedbackPolicy {a.name!r}: policy(x, t, params, state)", a.policy)
-                check_arity(f"FeedbackPolicy {a.name!r}: init(x0, params)", a.init)
-            else:
-                check_arity(f"FeedbackPolicy {a.name!r}: policy(x, t, params)", a.policy)
+            check_proposal_arity(a, isinstance(a, OpenLoop), "x0, params", "x, t, params")
         names = [a.name for a in anc]
         if len(set(names)) != len(names) or {"plan", "gaussian"} & set(names):
             raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian': {names}")

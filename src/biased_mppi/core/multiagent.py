@@ -62,8 +62,8 @@ import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
 from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_arity,
-                                       check_output_dtype, check_policy_output, first_step_temperature,
-                                       perturbations, shift_plan, traced_policy_output)
+                                       check_output_dtype, check_policy_output, check_proposal_arity,
+                                       first_step_temperature, perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.noise import step_key
 from biased_mppi.core.samplers import sample_noise
 from biased_mppi.core.weighting import normalized_weights, sanitize_costs
@@ -264,13 +264,7 @@ class TwoStageController(SteppingController):
                     if type(p).__name__ in ("FeedbackPolicy", "OpenLoop") else ""
                 raise TypeError(f"ancillary controllers must be AgentFeedbackPolicy or AgentOpenLoop, got "
                                 f"{type(p).__name__}{hint}")
-            if isinstance(p, AgentOpenLoop):
-                check_arity(f"AgentOpenLoop {p.name!r}: sequence(x_a0, agent, params)", p.sequence)
-            elif p.stateful:
-                check_arity(f"AgentFeedbackPolicy {p.name!r}: policy(x_a, t, agent, params, state)", p.policy)
-                check_arity(f"AgentFeedbackPolicy {p.name!r}: init(x_a0, agent, params)", p.init)
-            else:
-                check_arity(f"AgentFeedbackPolicy {p.name!r}: policy(x_a, t, agent, params)", p.policy)
+            check_proposal_arity(p, isinstance(p, AgentOpenLoop), "x_a0, agent, params", "x_a, t, agent, params")
         names = [p.name for p in anc]
         if len(set(names)) != len(names) or {"plan", "gaussian", "recombined"} & set(names):
             raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian'/'recombined': {names}")

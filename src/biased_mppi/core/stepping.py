@@ -18,7 +18,8 @@ import numpy as np
 
 __all__ = ["ControllerState", "SteppingController", "is_tracer", "initial_state", "eager_state", "any_tracer",
            "Packing", "shift_plan", "perturbations", "traced_policy_output", "check_policy_output",
-           "check_policy_state", "check_arity", "check_output_dtype", "first_step_temperature"]
+           "check_policy_state", "check_arity", "check_proposal_arity", "check_output_dtype",
+           "first_step_temperature"]
 
 
 class ControllerState(NamedTuple):
@@ -160,6 +161,20 @@ def check_arity(call: str, fn) -> None:
         raise TypeError(f"{name} {getattr(fn, '__name__', type(fn).__name__)}{signature} cannot be called as "
                         f"{call} ({e}): it must take these {len(arguments)} positional arguments (ignore the ones it "
                         f"does not use)") from None
+
+
+def check_proposal_arity(proposal, open_loop: bool, start: str, step: str) -> None:
+    """``check_arity`` for an ancillary proposal named ``proposal.name``: an open loop's
+    ``sequence(<start>)``, or a feedback policy's ``policy(<step>)`` (``policy(<step>, state)`` and
+    ``init(<start>)`` when stateful). start / step: the argument lists, e.g. ``"x0, params"``."""
+    what = f"{type(proposal).__name__} {proposal.name!r}: "
+    if open_loop:
+        check_arity(f"{what}sequence({start})", proposal.sequence)
+    elif proposal.stateful:
+        check_arity(f"{what}policy({step}, state)", proposal.policy)
+        check_arity(f"{what}init({start})", proposal.init)
+    else:
+        check_arity(f"{what}policy({step})", proposal.policy)
 
 
 def check_output_dtype(call: str, out, dtype, exact: bool) -> None:
