@@ -145,7 +145,7 @@ def test_a_discard_that_is_not_boolean_is_named():
 # ------------------------------------------------------------------------------ parameters
 @pytest.mark.parametrize("make, match", [
     (lambda: coloured("pink"), "coloured: beta must be a number"),
-    (lambda: coloured(300), r"every beta must be in \[0, 20\]"),
+    (lambda: coloured(300), r"every beta must be >= 0 and <= 20"),
     (lambda: config(control_dim=2, noise_cov=1.0, lower=None, upper=None, sampler=coloured([0, 1e3])), "beta"),
     (lambda: halton_spline(seed=-1), "halton_spline: seed must be a non-negative integer"),
     (lambda: halton_spline(seed=1.5), "halton_spline: seed"),

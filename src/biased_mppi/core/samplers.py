@@ -264,8 +264,8 @@ def _check_betas(beta) -> tuple[float, ...]:
         raise ValueError(f"coloured: beta must be a number (0 white, 1 pink, 2 brown) or one number per input, "
                          f"got {beta!r}") from None
     if not betas or any(not (math.isfinite(b) and 0 <= b <= MAX_BETA) for b in betas):
-        raise ValueError(f"coloured: every beta must be in [0, {MAX_BETA:g}] (0 is white, 1 pink, 2 brown; beyond "
-                         f"{MAX_BETA:g} the noise no longer changes), got {beta!r}")
+        raise ValueError(f"coloured: every beta must be >= 0 and <= {MAX_BETA:g} (0 is white, 1 pink, 2 brown; "
+                         f"beyond {MAX_BETA:g} the noise no longer changes), got {beta!r}")
     return betas
 
 
