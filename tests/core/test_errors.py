@@ -172,16 +172,18 @@ def test_a_noise_scale_too_large_for_float32_fits_float64(x64):
 
 # ------------------------------------------------------------------------------ the fallback's info
 def test_eta_is_zero_on_a_fallback_whose_weights_were_valid():
-    # The plan near float32's largest number and perturbations that push some samples past it: those
-    # samples are excluded (cost +inf), the others keep the weights valid, but the average is not finite.
-    def model(x, u, params):
-        return jnp.stack([x[0] + u[0], x[1]])
+    # Finite costs (valid weights) but a plan filter that makes the new plan NaN: the step falls back and
+    # eta reads 0, as on a fallback without valid weights.
+    class Broken:
+        def validate(self, horizon):
+            pass
 
-    cfg = MPPIConfig(horizon=4, num_samples=8, state_dim=2, control_dim=1, noise_cov=1e64)
-    ctrl = Controller(cfg, model, lambda x, u, t, p: 0.0 * x[0])
-    state = ctrl.init(jax.random.key(0), plan=np.full((4, 1), 3e38))
-    _, _, info = ctrl.step(state, np.zeros(2))
-    assert np.isfinite(info.costs).sum() >= 2  # the weights themselves were valid
+        def apply(self, plan):
+            return plan * jnp.nan
+
+    ctrl = Controller(config(plan_filter=Broken()), dynamics, cost)
+    _, _, info = ctrl.step(ctrl.init(jax.random.key(0)), np.zeros(2))
+    assert np.all(np.isfinite(info.costs))  # the weights themselves were valid
     assert info.fallback and info.eta == 0.0 and np.all(info.weights == 0.0)
 
 
