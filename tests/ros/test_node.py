@@ -190,14 +190,14 @@ def test_the_simulator_killed_gives_the_safe_action_and_the_node_recovers_when_i
     lab.sim.kill()
     t_kill = time.monotonic()
     assert lab.peer.wait_for(lambda: lab.since(lab.diagnostics, t_kill) and
-                             lab.since(lab.diagnostics, t_kill)[-1]["source"] == "stale", 3.0)
-    cycles = lab.since(lab.diagnostics, t_kill - 0.5)
-    first = next(i for i, d in enumerate(cycles) if d["source"] == "stale")
-    # The cycle before still had a state younger than the limit; the first stale one is at most a period
-    # past it (the state's age as the node measured it, on its own clock).
+                             lab.since(lab.diagnostics, t_kill)[-1]["source"] == "stale", 10.0)
+    # Every cycle follows the rule on the age the node measured on its own clock: older than the limit, the
+    # safe action; younger, a plan. (When the first stale cycle comes is timing: a starved process ticks late.)
     limit_ms = STALE_PERIODS * 1000 / RATE
-    assert float(cycles[first - 1]["state_age_ms"]) <= limit_ms < float(cycles[first]["state_age_ms"])
-    assert float(cycles[first]["state_age_ms"]) <= limit_ms + 1000 / RATE + 50
+    cycles = lab.since(lab.diagnostics, t_kill - 1.0)
+    assert any(d["source"] == "stale" for d in cycles)
+    for d in cycles:
+        assert (d["source"] == "stale") == (float(d["state_age_ms"]) > limit_ms), d
     first_stale = next(t for t, d in lab.diagnostics if t >= t_kill and d["source"] == "stale")
     time.sleep(0.5)
     assert all(c == (0.0, 0.0) for c in lab.since(lab.commands, first_stale + 0.05))

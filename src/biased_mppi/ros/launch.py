@@ -32,10 +32,30 @@ __all__ = ["ros_environment", "random_domain_id", "node_command", "simulator_com
 TRANSITIONS = {"configure": 1, "cleanup": 2, "activate": 3, "deactivate": 4, "shutdown": 5}
 
 
+_RESERVED: dict[int, Any] = {}  # domain id -> the open lock file that reserves it for this process
+
+
 def random_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 1..100 (the range Fast DDS maps to ports without clashes), drawn at random so
-    that parallel runs on one host do not cross."""
-    return random.SystemRandom().randint(1, 100)
+    """A ROS_DOMAIN_ID in 1..100 (the range Fast DDS maps to ports without clashes), drawn at random and
+    reserved for this process (an exclusive lock on a file per id in the temp folder, released when the
+    process ends), so that runs in parallel on one host never share one."""
+    import fcntl
+    import tempfile
+
+    ids = list(range(1, 101))
+    random.SystemRandom().shuffle(ids)
+    for domain in ids:
+        if domain in _RESERVED:
+            continue
+        handle = open(Path(tempfile.gettempdir()) / f"biased-mppi-ros-domain-{domain}.lock", "a")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _RESERVED[domain] = handle
+        return domain
+    raise RuntimeError("every ROS_DOMAIN_ID in 1..100 is reserved by another process on this host")
 
 
 def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:

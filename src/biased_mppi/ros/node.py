@@ -469,7 +469,7 @@ class ControllerNode(LifecycleNode):
                                       throttle_duration_sec=1.0)
         elif cmd.source == "fallback":
             self.get_logger().warning("no valid sample: sending the safe action", throttle_duration_sec=1.0)
-        self._publish_diagnostics(cmd, latency, math.nan if reading is None else now - reading.stamp)
+        self._publish_diagnostics(cmd, latency, math.nan if age is None else age)
         if cmd.info is not None:
             self._publish_plan(cmd)
 
@@ -504,7 +504,7 @@ class ControllerNode(LifecycleNode):
         info = cmd.info
         values = {"source": cmd.source, "safe_action": self.loop.safe_action.name,
                   "compute_ms": f"{cmd.compute_s * 1e3:.3f}", "latency_ms": f"{latency:.3f}",
-                  "state_age_ms": f"{state_age * 1e3:.3f}",
+                  "state_age_ms": f"{state_age * 1e3:.3f}",  # the oldest reading planned on (state or input)
                   "missed_deadlines": str(stats.missed_deadlines), "dropped_messages": str(self.dropped),
                   "fallbacks": str(stats.fallbacks), "stale_cycles": str(stats.stale),
                   "invalid_cycles": str(stats.invalid), "cycles": str(stats.cycles),
