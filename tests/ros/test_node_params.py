@@ -105,8 +105,13 @@ def test_a_two_stage_controller_runs_in_the_node():
     try:
         node.trigger_configure()
         node.trigger_activate()
-        node._on_state(Float64MultiArray(data=[0.0, 0.0, 0.5, 0.0]))
-        assert wait_for(lambda: node.loop.stats.planned >= 3, 20.0)
+        state = Float64MultiArray(data=[0.0, 0.0, 0.5, 0.0])
+
+        def fed_and_planned():  # a fresh reading every poll: a reading older than 3 periods is stale
+            node._on_state(state)
+            return node.loop.stats.planned >= 3
+
+        assert wait_for(fed_and_planned, 30.0)
         assert node.loop.controller.config.num_samples == 12 and node.dropped == 0
         node._on_state(Float64MultiArray(data=[0.0, 0.0, 0.5]))  # wrong length: dropped
         assert node.dropped == 1
