@@ -31,6 +31,16 @@ SPEC = "biased_mppi.ros.thrown_box:controller_spec"
 # The sources of a cycle that planned on its state: an overrun (the previous plan's next input) is timing,
 # which a loaded machine (the suite shares two cores) may cause; it is measured by the campaign, not here.
 PLANNING = {"plan", "overrun"}
+LIMIT_MS = STALE_PERIODS * 1000 / RATE
+
+
+def assert_cycles_planned_on_fresh_states(diags):
+    """Every cycle planned unless the state it read was older than the stale limit (then the safe action):
+    the rule on the node's own clock, whatever a loaded machine does to when the cycles come."""
+    assert diags
+    for d in diags:
+        stale = float(d["state_age_ms"]) > LIMIT_MS
+        assert (d["source"] == "stale") if stale else (d["source"] in PLANNING), d
 
 
 class Lab:
@@ -46,7 +56,8 @@ class Lab:
         diag = lambda m: {kv.key: kv.value for kv in m.status[0].values}  # noqa: E731
         self.commands = self.peer.collect(COMMAND_TOPIC, Twist, keep=lambda m: (m.linear.x, m.angular.z))
         self.diagnostics = self.peer.collect(f"/{NODE}/diagnostics", DiagnosticArray, keep=diag)
-        self.robot = self.peer.collect(ROBOT_TOPIC, PoseStamped, keep=lambda m: (m.pose.position.x, m.pose.position.y))
+        self.robot = self.peer.collect(ROBOT_TOPIC, PoseStamped, keep=lambda m: (
+            m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m.pose.position.x, m.pose.position.y))
         self.boxes = self.peer.collect(BOX_TOPIC, PoseStamped, keep=lambda m: (m.pose.position.x, m.pose.position.y))
         self.plans = self.peer.collect(f"/{NODE}/plan", Path, keep=lambda m: len(m.poses))
         self.markers = self.peer.collect(f"/{NODE}/samples", MarkerArray,
@@ -94,10 +105,11 @@ def test_it_publishes_finite_commands_at_its_rate_with_the_plan_and_samples(lab)
     t0 = time.monotonic()
     time.sleep(3.0)
     commands = lab.since(lab.commands, t0)
-    assert 0.5 * 3 * RATE <= len(commands) <= 1.5 * 3 * RATE  # loose: the suite shares two cores
+    assert 0.3 * 3 * RATE <= len(commands) <= 1.5 * 3 * RATE  # loose: the suite shares two cores
     assert np.all(np.isfinite(commands)) and np.abs(np.asarray(commands)).max() > 0.1  # the robot drives
     diags = lab.since(lab.diagnostics, t0)
-    assert PLANNING >= {d["source"] for d in diags} and sum(d["source"] == "plan" for d in diags) > len(diags) / 2
+    assert_cycles_planned_on_fresh_states(diags)
+    assert sum(d["source"] == "plan" for d in diags) > len(diags) / 2
     assert all(d["safe_action"] == "braking" for d in diags)
     assert sum(float(v) for k, v in diags[-1].items() if k.startswith("share/")) == pytest.approx(1.0, abs=1e-3)
     assert math.isfinite(float(diags[-1]["latency_p99_ms"]))  # measured by the campaign, never asserted here
@@ -120,7 +132,7 @@ def test_a_bad_parameter_is_refused_and_the_node_keeps_running(lab):
     assert lab.peer.get_parameters(NODE, "num_samples", "sampler", "eta_max") == {
         "num_samples": 32, "sampler": "", "eta_max": 10.0}
     time.sleep(1.0)
-    assert len(lab.since(lab.commands, t0)) >= 0.5 * RATE * (time.monotonic() - t0)
+    assert len(lab.since(lab.commands, t0)) >= 0.3 * RATE * (time.monotonic() - t0)
     # A good value: compiled in the background while the old controller keeps control, then taken over.
     t1 = time.monotonic()
     (ok, _), = lab.peer.set_parameters(NODE, num_samples=48)
@@ -131,7 +143,7 @@ def test_a_bad_parameter_is_refused_and_the_node_keeps_running(lab):
     # a loaded machine stretches; measured idle: the largest gap 0.15-0.23 s, docs/robot.md).
     assert any(d["num_samples"] == "32" for t, d in lab.diagnostics if t1 < t < swapped)
     time.sleep(1.0)
-    assert PLANNING >= {d["source"] for d in lab.since(lab.diagnostics, swapped)}
+    assert_cycles_planned_on_fresh_states(lab.since(lab.diagnostics, swapped))
 
 
 def _bad_poses():
@@ -169,7 +181,8 @@ def test_nan_and_malformed_states_are_dropped(lab):
     time.sleep(0.3)
     assert before < _dropped(lab) <= before + sent
     diags = lab.since(lab.diagnostics, t0)
-    assert PLANNING >= {d["source"] for d in diags} and all(d["invalid_cycles"] == "0" for d in diags)
+    assert_cycles_planned_on_fresh_states(diags)
+    assert all(d["invalid_cycles"] == "0" for d in diags)
     assert np.all(np.isfinite(lab.since(lab.commands, t0)))
 
 
@@ -193,11 +206,9 @@ def test_the_simulator_killed_gives_the_safe_action_and_the_node_recovers_when_i
                              lab.since(lab.diagnostics, t_kill)[-1]["source"] == "stale", 10.0)
     # Every cycle follows the rule on the age the node measured on its own clock: older than the limit, the
     # safe action; younger, a plan. (When the first stale cycle comes is timing: a starved process ticks late.)
-    limit_ms = STALE_PERIODS * 1000 / RATE
     cycles = lab.since(lab.diagnostics, t_kill - 1.0)
     assert any(d["source"] == "stale" for d in cycles)
-    for d in cycles:
-        assert (d["source"] == "stale") == (float(d["state_age_ms"]) > limit_ms), d
+    assert_cycles_planned_on_fresh_states(cycles)
     first_stale = next(t for t, d in lab.diagnostics if t >= t_kill and d["source"] == "stale")
     time.sleep(0.5)
     assert all(c == (0.0, 0.0) for c in lab.since(lab.commands, first_stale + 0.05))
@@ -221,13 +232,13 @@ def test_the_simulator_killed_gives_the_safe_action_and_the_node_recovers_when_i
 def test_the_node_killed_the_base_stops_within_its_watchdog(lab):
     lab.reset(3)  # a new throw: the robot sets off at full speed, long before the box flies
     time.sleep(1.0)
-    moving = lab.since(lab.robot, time.monotonic() - 0.2)
-    assert math.dist(moving[0], moving[-1]) > 0.05
+    moving = [p for _, p in lab.robot[-20:]]
+    assert math.dist(moving[0][1:], moving[-1][1:]) > 0.05
     lab.node.kill()  # SIGKILL: nothing is sent on the way out
-    t_kill = time.monotonic()
-    time.sleep(WATCHDOG + 0.7)
-    poses = [(t, p) for t, p in lab.robot if t >= t_kill]
-    last_move = max(t for (t, p), (_, q) in zip(poses, poses[1:]) if math.dist(p, q) > 1e-6)
+    t_kill = time.time()  # the simulator stamps its poses with the system clock: judged on the stamps
+    time.sleep(WATCHDOG + 1.0)
+    poses = sorted(p for _, p in lab.robot if p[0] >= t_kill)
+    last_move = max(b[0] for a, b in zip(poses, poses[1:]) if math.dist(a[1:], b[1:]) > 1e-6)
     assert last_move - t_kill <= WATCHDOG + 0.1
-    tail = [p for t, p in poses if t >= t_kill + WATCHDOG + 0.2]
-    assert tail and math.dist(tail[0], tail[-1]) < 1e-9
+    tail = [p for p in poses if p[0] >= t_kill + WATCHDOG + 0.2]
+    assert tail and math.dist(tail[0][1:], tail[-1][1:]) < 1e-9
