@@ -92,3 +92,13 @@ def test_yaw_and_quaternion_round_trip():
         msg = PoseStamped().pose.orientation
         msg.x, msg.y, msg.z, msg.w = q
         assert adapters.yaw_of(msg) == pytest.approx(yaw, abs=1e-12)
+
+
+def test_the_simulators_box_is_the_scenarios_box():
+    # The simulator's NumPy kinematics (no JAX per 100 Hz message) agree with scenarios.thrown_box.box_state.
+    from biased_mppi.ros.thrown_box import box_at
+    from biased_mppi.scenarios.thrown_box import ThrownBoxScenario, box_state
+
+    throw = ThrownBoxScenario().throw(4)
+    for t in np.linspace(0.0, 4.0, 41):
+        np.testing.assert_allclose(box_at(throw, t), np.asarray(box_state(throw, t).position), atol=1e-5)

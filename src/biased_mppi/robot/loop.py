@@ -37,7 +37,6 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import math
-import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -180,7 +179,6 @@ class RobotLoop:
         self._overruns_in_row = 0
         self._pending: concurrent.futures.Future | None = None
         self._worker: concurrent.futures.ThreadPoolExecutor | None = None
-        self._lock = threading.Lock()
         self._sent: deque = deque(maxlen=max(1, cfg.horizon))  # the inputs sent, newest last
         self._model = jax.jit(controller.dynamics) if self.delay_compensation else None
         if warm_up:

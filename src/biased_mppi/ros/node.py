@@ -61,7 +61,7 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from biased_mppi.core import EtaBand, FixedTemperature
-from biased_mppi.robot import RobotLoop, SafeAction
+from biased_mppi.robot import LoopStats, RobotLoop, SafeAction
 from biased_mppi.ros.adapters import CommandAdapter, Reading, StateAdapter, quaternion_of_yaw
 from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
 
@@ -300,9 +300,7 @@ class ControllerNode(LifecycleNode):
         loop.max_age = s.stale_periods * s.period
         loop.overrun_hold = s.overrun_hold
         loop.period = s.period
-        loop.delay_compensation = s.delay_compensation
-        if s.delay_compensation and loop._model is None:
-            loop._model = jax.jit(loop.controller.dynamics)
+        loop.delay_compensation = s.delay_compensation  # every loop is built with its model compiled (_new_loop)
 
     def _new_loop(self, ctrl, settings: NodeSettings) -> RobotLoop:
         loop = RobotLoop(ctrl, self.spec.example_state, self.spec.example_params,
@@ -397,7 +395,7 @@ class ControllerNode(LifecycleNode):
             return
         old = self.loop
         if old.state.plan.shape == new.state.plan.shape:
-            new.state = new.state._replace(plan=old.state.plan, temperature=new.state.temperature, step=old.state.step)
+            new.state = new.state._replace(plan=old.state.plan, step=old.state.step)
         new.stats = old.stats
         self._apply_loop_settings(new)
         old.close()
@@ -483,19 +481,17 @@ class ControllerNode(LifecycleNode):
 
     def summary(self) -> dict:
         """The counters and percentiles since the last activation (what ``~/loop_summary`` carries)."""
-        stats = self.loop.stats if self.loop is not None else None
-        compute = [] if stats is None else [c * 1e3 for c in stats.compute_s]
+        stats = self.loop.stats if self.loop is not None else LoopStats()
         return {
             "activation": self._activations, "seed": self.settings.seed, "rate_hz": self.settings.rate_hz,
             "num_samples": None if self.loop is None else self.loop.controller.config.num_samples,
-            "cycles": stats.cycles if stats else 0, "planned": stats.planned if stats else 0,
-            "missed_deadlines": stats.missed_deadlines if stats else 0, "fallbacks": stats.fallbacks if stats else 0,
-            "stale_cycles": stats.stale if stats else 0, "invalid_cycles": stats.invalid if stats else 0,
-            "safe_actions": stats.safe_actions if stats else 0, "dropped_messages": self.dropped,
+            "cycles": stats.cycles, "planned": stats.planned, "missed_deadlines": stats.missed_deadlines,
+            "fallbacks": stats.fallbacks, "stale_cycles": stats.stale, "invalid_cycles": stats.invalid,
+            "safe_actions": stats.safe_actions, "dropped_messages": self.dropped,
             "latency_p50_ms": _percentile(self._latency_ms, 50), "latency_p99_ms": _percentile(self._latency_ms, 99),
             "latency_max_ms": _percentile(self._latency_ms, 100),
-            "compute_p50_ms": _percentile(compute, 50), "compute_p99_ms": _percentile(compute, 99),
-            "compute_mean_ms": float(np.mean(compute)) if compute else math.nan,
+            "compute_p50_ms": stats.percentile_ms(50), "compute_p99_ms": stats.percentile_ms(99),
+            "compute_mean_ms": float(np.mean(stats.compute_s) * 1e3) if stats.compute_s else math.nan,
             "compile_s": None if self.loop is None else self.loop.compile_s,
         }
 
