@@ -301,7 +301,8 @@ def _canal_steps(seconds: float) -> dict:
 VESSEL_OPTIONS = (
     Option("sampling", str, None, "How both methods sample (a preset of scenarios/sampling.py: white, knots, knots10, "
                                   "halton, halton-sg); default: the scenario's.", choices=_vessel_sampling),
-    Option("costs", str, None, "Cost weights and ranges of both methods: ours or authors (the authors' code's); "
+    Option("costs", str, None, "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged "
+                               "only above the reference) or authors (the authors' code's); "
                                "default: the scenario's.", choices=_cost_variants),
     Option("stages", str, None, "Sampling stages of both methods: joint (one stage over the joint state) or "
                                 "two-stage (IA-MPPI's); default: the scenario's.", choices=_stages),

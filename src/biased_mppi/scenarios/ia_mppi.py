@@ -27,6 +27,8 @@ body velocity (u, v), yaw rate r, goal g from ``PlannerParams.goals``, d = ||p -
   velocity   u^2 + v^2
   yaw_rate   r^2
   speed      (u - v_ref)^2,  v_ref = V_CRUISE min(1, d / SLOW_RADIUS)  (V_CRUISE = 1.8 m/s, 3 m)
+  overspeed  relu(u - v_ref)^2: only speed above the reference, so that waiting (u = 0) costs no more
+             than circling (the "waiting" variant's speed term in place of ``speed``)
   sway       v^2
   heading    2 (1 - cos(bearing(g - p) - psi)) if d > heading_deadband (= wrap(.)^2 to second order,
              bounded, no atan2 in the rollout)
@@ -85,8 +87,9 @@ __all__ = [
 V_CRUISE = 1.8  # m/s
 SLOW_RADIUS = 3.0  # m, the speed reference ramps down to 0 inside it
 TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "collision", "head_on", "give_way",
-         "stand_on", "obstacle")
-VESSEL_TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "obstacle")  # one vessel's own
+         "stand_on", "obstacle", "overspeed")
+VESSEL_TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "obstacle",
+                "overspeed")  # one vessel's own
 INTERACTION_TERMS = ("collision", "head_on", "give_way", "stand_on")  # between vessels (the rules)
 
 
@@ -105,6 +108,7 @@ class CostWeights(NamedTuple):
     give_way: float = 100.0
     stand_on: float = 5.0
     obstacle: float = 1000.0
+    overspeed: float = 0.0
 
 
 class RuleGeometry(NamedTuple):
@@ -244,6 +248,7 @@ def vessel_terms(s: _Vessel, goal, geometry: RuleGeometry = RuleGeometry(), obst
         "sway": s.v**2,
         "heading": jnp.where(dist > geometry.heading_deadband, 2.0 * (1.0 - cos_err), 0.0),
         "obstacle": jnp.zeros_like(dist) if obstacle is None else obstacle(jnp.stack([s.x, s.y])),
+        "overspeed": jnp.maximum(s.u - v_ref, 0.0) ** 2,
     }
 
 
@@ -447,9 +452,11 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
 # The cost settings a scenario can run with, by name, the same for both methods: ``ours`` (our re-tuned
 # weights and ranges, the defaults) and ``authors`` (the PyTorch re-implementation's: collision 100
 # within 1.0 m, head-on and right of way 20, stand-on 5, head-on range 2 m, right of way 5 m, other
-# vessels' goals clipped at 3 m; docs/vessels.md).
+# vessels' goals clipped at 3 m; docs/vessels.md) and ``waiting`` (ours with the speed charged only above the
+# reference: standing still costs no more than circling, so a vessel can wait at a junction).
 COST_VARIANTS = {
     "ours": (CostWeights(), RuleGeometry()),
+    "waiting": (CostWeights(speed=0.0, overspeed=5.0), RuleGeometry()),
     "authors": (CostWeights(collision=100.0, head_on=20.0, give_way=20.0, stand_on=5.0),
                 RuleGeometry(collision_radius=1.0, head_on_range=2.0, row_range=5.0, goal_clip=3.0)),
 }

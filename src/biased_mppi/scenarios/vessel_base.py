@@ -30,6 +30,7 @@ __all__ = ["VesselScenario", "CHUNK", "LOOKAHEAD", "ancillary_recipe", "sampling
 
 CHUNK = 50  # steps simulated per chunk (an episode stops after the chunk in which it ends)
 LOOKAHEAD = 20.0  # m, how far along its global path a vessel's local goal lies
+LATER_TERMS = ("overspeed",)  # cost terms added after the committed tables ran (0 in their settings)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,9 +129,12 @@ class VesselScenario:
         return {**settings, **({"tracker_start": self.tracker_start} if recorded else {})}
 
     def describe_costs(self) -> dict:
-        """The cost part of ``describe()``: the variant's name, its weights and its geometry."""
+        """The cost part of ``describe()``: the variant's name, its weights and its geometry. A term added
+        after runs were committed (``LATER_TERMS``) is recorded only where its weight is not 0, so the
+        settings of every earlier run read the same."""
         weights, geometry = self.cost_settings()
-        return {"costs": self.costs, "weights": weights._asdict(), "geometry": geometry._asdict()}
+        recorded = {k: v for k, v in weights._asdict().items() if k not in LATER_TERMS or v != 0.0}
+        return {"costs": self.costs, "weights": recorded, "geometry": geometry._asdict()}
 
 
 def ancillary_recipe(stages: str, num_agents: int, learned: bool = False,
