@@ -1,5 +1,5 @@
-# The documentation site: `make docs` (mkdocs build --strict into site/). The tutorials in
-# docs/tutorials/*.py run during the build (docs/_hooks/tutorials.py) and their figures go into the site.
+# The documentation site: `make docs` (mkdocs build --strict into site/). The tutorials' code in
+# docs/tutorials/*.py runs during the build (docs/_hooks/tutorials.py); their text is in the pages.
 site_name: biased-mppi
 site_description: "Biased-MPPI: sampling-based MPC that fuses ancillary controllers, in JAX"
 docs_dir: docs
@@ -80,6 +80,7 @@ nav:
       - A closed loop under lax.scan: tutorials/closed_loop.md
       - Many controllers under vmap: tutorials/vmap.md
       - A multi-agent planner: tutorials/multiagent.md
+      - Gymnasium environments (run_gym): gymnasium.md
   - Tuning guide: tuning.md
   - On a robot (ROS 2): robot.md
   - Reproduction: reproduction.md

@@ -1,26 +1,7 @@
-"""A cart-pole from scratch, with two ancillary controllers of our own: an LQR that balances the pole
-upright (synthesised with python-control's `control.lqr`) and an energy-based swing-up (Astrom &
-Furuta). Nothing here comes from the library's shipped models: the model, the cost and both
-controllers are written on this page, and Biased-MPPI fuses them.
+"""The code of the tutorial docs/tutorials/cartpole.md (its text is there), as a plain script:
+`python docs/tutorials/cartpole.py` writes its figures into the current folder."""
 
-The pole starts hanging down; it has to be swung up and balanced with the cart's force bounded to
-10 N. Plain MPPI with 32 samples swings the pole up but rarely holds it; the same controller with
-the two ancillary samples does, and the page ends by measuring which of the two does the work.
-"""
-
-# %%
-# ## The model
-#
-# State `x = [p, v, theta, omega]`: the cart's position and velocity, the pole's angle from upright
-# (so hanging down is `theta = pi`) and its rate. Input `u = [F]`, the force on the cart. A point
-# mass `m` on a massless rod of length `l` gives (Lagrange)
-#
-#     (M + m) a + m l cos(theta) alpha - m l sin(theta) omega^2 = F
-#     l alpha = g sin(theta) - a cos(theta)
-#
-# with `a` the cart's acceleration and `alpha` the pole's. The controller wants a discrete model
-# `f(x, u, params) -> x_next`; `biased_mppi.models.rk4` turns the continuous derivative into one
-# (zero-order hold on u).
+# %% model
 import control
 import jax
 import jax.numpy as jnp
@@ -52,27 +33,13 @@ def derivative(x, u, params):
 dynamics = rk4(derivative, DT)  # f(x [4], u [1], params) -> x_next [4]
 print(dynamics(jnp.array([0.0, 0.0, jnp.pi, 0.0]), jnp.array([1.0]), None))
 
-# %%
-# ## The cost
-#
-# `running_cost(x_next, u, t, params)` is charged on the state that `u` leads to. The angle is
-# wrapped so that a full turn costs nothing more than being upright.
-
-
+# %% cost
 def running_cost(x, u, t, params):
     del t, params
     return (5.0 * wrap_angle(x[2]) ** 2 + 0.5 * x[0] ** 2 + 0.1 * x[1] ** 2 + 0.1 * x[3] ** 2
             + 1e-3 * u[0] ** 2)
 
-
-# %%
-# ## Ancillary controller 1: LQR at the top
-#
-# Linearise the continuous model at the upright equilibrium with `jax.jacfwd` and ask
-# python-control for the gain. An ancillary controller is a `FeedbackPolicy(policy, name)` with
-# `policy(x, t, params) -> u`: the controller evaluates it on the state of *its own* rollout at every
-# step of the horizon, so the LQR sample is the closed-loop LQR trajectory from the current state,
-# not a fixed sequence. Its output is clipped to the bounds.
+# %% lqr
 upright = jnp.zeros(4)
 A = np.asarray(jax.jacfwd(derivative, argnums=0)(upright, jnp.zeros(1), None), np.float64)
 B = np.asarray(jax.jacfwd(derivative, argnums=1)(upright, jnp.zeros(1), None), np.float64)
@@ -86,18 +53,7 @@ def lqr(x, t, params):
     error = x.at[2].set(wrap_angle(x[2]))
     return -gain @ error  # [1]
 
-
-# %%
-# ## Ancillary controller 2: energy-based swing-up
-#
-# The pole's energy relative to resting upright, `E = 1/2 m l^2 omega^2 + m g l (cos(theta) - 1)`,
-# changes as `dE/dt = -m l a omega cos(theta)` for a cart acceleration `a`. Pushing with
-# `a = k E sign(omega cos(theta))` therefore drives `E` to 0, the upright energy; a weak spring keeps
-# the cart near the origin. The force that gives the wanted acceleration comes from inverting the
-# cart's equation of motion. Far from the top this controller makes sense and the LQR does not;
-# near the top it is the other way round. Neither has to know about the other.
-
-
+# %% swing-up
 def pole_energy(x):
     return 0.5 * POLE_MASS * LENGTH**2 * x[3] ** 2 + POLE_MASS * G * LENGTH * (jnp.cos(x[2]) - 1.0)
 
@@ -110,23 +66,11 @@ def swing_up(x, t, params, energy_gain=8.0):
     force = wanted * (CART_MASS + POLE_MASS * s**2) - POLE_MASS * s * (LENGTH * x[3] ** 2 - G * c)
     return force[None]
 
-# %%
-# ## One controller, four variants
-#
-# One configuration: 32 samples over a 1.5 s horizon, `Sigma_s = 25 N^2`, and the paper's eta
-# band [2, 5] for lambda. Of the K = 32 samples, 0 and 1 are the ancillary rollouts, 2 is the
-# shifted plan and 29 are Gaussian perturbations of the plan.
+# %% config
 config = MPPIConfig(horizon=30, num_samples=32, state_dim=4, control_dim=1, noise_cov=25.0,
                     lower=-F_MAX, upper=F_MAX, temperature=1.0, temperature_rule=EtaBand(2.0, 5.0))
 
-# %%
-# To compare with plain MPPI and with each ancillary controller alone we do not build four
-# controllers: a sample whose inputs are not finite is left out of the weighting (the never-NaN
-# rule), so a policy that returns NaN when a flag in `params` is off switches itself off.
-# `params` is traced, so the four variants are one compiled program, and plain MPPI here uses
-# exactly the Gaussian samples the others use.
-
-
+# %% variants
 def switchable(policy, index):
     def switched(x, t, params):  # params: [2] flags, 1.0 = on
         return jnp.where(params[index] > 0.0, policy(x, t, params), jnp.nan)
@@ -139,12 +83,7 @@ controller = Controller(config, dynamics, running_cost, ancillary=(
 variants = {"MPPI": [0.0, 0.0], "energy only": [1.0, 0.0], "lqr only": [0.0, 1.0], "Biased-MPPI": [1.0, 1.0]}
 print(controller.source_names)
 
-# %%
-# ## Closed loop, six seeds per variant
-#
-# `run_episode` runs the whole episode as one `lax.scan`; `vmap` over the variants' flags and over
-# the PRNG keys runs the 4 x 6 episodes together. Upright means `|theta| < 0.1 rad` during the
-# whole last second.
+# %% closed-loop
 x0 = jnp.array([0.0, 0.0, jnp.pi, 0.0])
 keys = jnp.stack([jax.random.key(seed) for seed in range(6)])
 flags = jnp.array(list(variants.values()))  # [4, 2]
@@ -167,18 +106,7 @@ for name, ep in episodes.items():
     reach = np.abs(np.asarray(ep.states[:, :, 0])).max()
     print(f"{name:12s} {upright:>6d}/6 {cost:12.0f} {reach:12.1f}")
 
-# %%
-# ## What happened
-#
-# Left and middle: the pole angle of every seed, without and with both ancillary samples. Right:
-# each proposal's share of the weight in the biased controller (`Episode.shares`, averaged over
-# the seeds). The energy sample wins the very first step; after that the Gaussian samples and the
-# plan they build do the swing, and from the moment the pole comes near the top the LQR sample
-# carries a large share: it is what catches and holds the pole, which plain MPPI with 32 samples
-# does not manage in most seeds. The table says the same from the other side (an ablation):
-# the LQR sample alone does most of the good, the energy sample adds a little on top.
-# `shares` and an ablation like this one are the two ways to find out what an ancillary
-# controller is worth.
+# %% figure
 t = np.arange(steps + 1) * DT
 fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
 for ax, name in zip(axes[:2], ("MPPI", "Biased-MPPI")):

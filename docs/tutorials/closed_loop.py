@@ -1,15 +1,7 @@
-"""A whole closed loop as one `lax.scan`: `biased_mppi.run_episode` on the gym pendulum, with a plant
-that is not the controller's model, and what the returned `Episode` lets you look at afterwards:
-eta against its band, lambda, each proposal's share, the fallback flag, and any single step replayed
-with every sample recorded.
-"""
+"""The code of the tutorial docs/tutorials/closed_loop.md (its text is there), as a plain script:
+`python docs/tutorials/closed_loop.py` writes its figures into the current folder."""
 
-# %%
-# ## The controller
-#
-# The shipped gym pendulum (`biased_mppi.models.gym_pendulum`: `x = [theta, theta_dot]`, 0 upright,
-# torque bounded to 2) and two of the shipped ancillary controllers: energy pumping, and a discrete
-# LQR at the top synthesised on the `jax.jacfwd` linearisation (`biased_mppi.ancillary`).
+# %% controller
 import time
 
 import jax
@@ -31,32 +23,17 @@ config = MPPIConfig(horizon=30, num_samples=16, state_dim=2, control_dim=1, nois
 controller = Controller(config, pendulum.dynamics, pendulum.running_cost,
                         ancillary=(pendulum_energy_pumping(), lqr))
 
-# %%
-# ## One step, eagerly
-#
-# `init` builds the state pytree (plan, lambda, key, step counter); `step` returns the input, the
-# next state and a `StepInfo`. Called eagerly it returns NumPy arrays.
+# %% one-step
 x0 = jnp.array([np.pi, 0.0])  # hanging down
 state = controller.init(jax.random.key(0))
 u, next_state, info = controller.step(state, x0)
 print("u =", u, " eta =", info.eta, " lambda =", info.temperature)
 print({name: round(float(share), 3) for name, share in zip(controller.source_names, info.shares)})
 
-# %%
-# ## A plant that is not the model
-#
-# The controller plans with the nominal pendulum; the plant it drives is 30 % heavier. Any
-# `plant(x, u, plant_params) -> x_next` will do; `plant_params` is traced, so it can be vmapped
-# (next tutorial). Here: the model's equations with the rod's mass as the plant's parameter.
-
+# %% plant
 heavier_pendulum = pendulum.dynamics_with_mass
 
-
-# %%
-# ## The episode under `jit`
-#
-# `run_episode(controller, state, x0, num_steps, params=None, plant=None, plant_params=None)` is one
-# `lax.scan` over the steps; under `jax.jit` it compiles once. The second call reuses the program.
+# %% episode
 steps = 100  # 5 s
 
 
@@ -75,24 +52,14 @@ print("final |theta| =", round(float(angle[-1]), 4), "rad;  steps that fell back
 print("fields:", ", ".join(f"{name} {tuple(getattr(ep, name).shape)}" for name in ("states", "controls", "eta",
                                                                                  "temperature", "shares")))
 
-# %%
-# ## Replaying one step with every sample
-#
-# `Episode.controller_states` holds the state *before* each step, so step k can be replayed exactly.
-# `controller.recording()` is the same controller with `record_samples=True`: its info also holds
-# every sampled input sequence `[K, T, m]` and rollout `[K, T + 1, n]`.
+# %% replay
 k = 12
 state_k = jax.tree.map(lambda leaf: leaf[k], ep.controller_states)
 u_k, _, info_k = controller.recording().step(state_k, ep.states[k])
 print("replayed input equals the episode's:", bool(np.allclose(u_k, ep.controls[k])))
 print("sources of the samples:", [controller.source_names[s] for s in info_k.sources[:4]], "...")
 
-# %%
-# ## What the episode shows
-#
-# Top left: the angle, with the input. Top right: eta each step against the band [2, 5], which
-# the rule keeps it near by moving lambda (bottom left, log scale). Bottom right: the samples of
-# step 12 coloured by cost (darker is cheaper), the two ancillary rollouts drawn over them.
+# %% figure
 t = np.arange(steps + 1) * pendulum.DT
 fig, axes = plt.subplots(2, 2, figsize=(11, 6.2))
 axes[0, 0].plot(t, np.asarray(wrap_angle(ep.states[:, 0])), label="theta [rad]")

@@ -1,19 +1,7 @@
-"""A multi-agent planner: four robots swap places across a round obstacle, planned by the two-stage
-sampler of IA-MPPI (`biased_mppi.core.TwoStageController`, see [the multi-agent notes](../multiagent.md))
-with per-agent ancillary controllers.
+"""The code of the tutorial docs/tutorials/multiagent.md (its text is there), as a plain script:
+`python docs/tutorials/multiagent.py` writes its figures into the current folder."""
 
-Stage 1 rolls out each agent's K samples alone and charges the agent's own cost; a sample that
-enters the obstacle is discarded. Stage 2 recombines K joint samples from the survivors and charges
-the interaction cost (the robots must not touch). The ancillary controllers serve every agent: one
-sample per agent in its pool, and one joint sample with every agent on it.
-"""
-
-# %%
-# ## The agents
-#
-# Each robot is a point `x_a = [p_x, p_y]` that sets its velocity `u_a = [v_x, v_y]`, at most 1 m/s
-# per axis, 10 Hz. The joint state stacks the four: `n = 4 x 2`, `m = 4 x 2`. The per-agent parts
-# get the agent's index, and find their own data (the goal) in the shared `params`.
+# %% agents
 import jax
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
@@ -46,16 +34,7 @@ def interaction_cost(x, t, params):  # on the joint state [A * 2]
     gaps = [jnp.linalg.norm(q[i] - q[j]) for i in range(AGENTS) for j in range(i + 1, AGENTS)]
     return sum(100.0 * (gap < 2 * RADIUS + 0.1) for gap in gaps)
 
-
-# %%
-# ## Ancillary controllers, per agent
-#
-# `AgentFeedbackPolicy(policy(x_a, t, agent, params), name)` runs closed loop on the agent's own
-# rollout. `to_goal` heads straight for the goal, through the obstacle, so its samples are
-# discarded whenever the straight line is blocked; `roundabout` keeps the obstacle on its left
-# (turns counter-clockwise around it); `stop` holds still (`agent_constant`).
-
-
+# %% ancillary
 def to_goal(x_a, t, agent, params):
     return jnp.clip(2.0 * (params["goals"][agent] - x_a), -SPEED, SPEED)
 
@@ -71,13 +50,7 @@ def roundabout(x_a, t, agent, params):
 ancillary = (AgentFeedbackPolicy(to_goal, "to_goal"), AgentFeedbackPolicy(roundabout, "roundabout"),
              agent_constant(jnp.zeros(2), "stop"))
 
-# %%
-# ## The planners
-#
-# The config is the joint problem's: joint bounds, Sigma_s for every input (block-diagonal by
-# agent), knots every 5 steps for smooth velocity samples, and the biased weighting (the only one
-# the two-stage sampler accepts: a recombined sample has no simple density). The same planner
-# twice, with and without the ancillary controllers.
+# %% planners
 config = MPPIConfig(horizon=30, num_samples=32, state_dim=2 * AGENTS, control_dim=2 * AGENTS, noise_cov=0.5,
                     lower=-SPEED, upper=SPEED, temperature=1.0, temperature_rule=EtaBand(5.0, 10.0),
                     sampler=knots(5))
@@ -89,12 +62,7 @@ planners = {
 }
 print(planners["Biased-IA-MPPI"].source_names)
 
-# %%
-# ## One step, and the closed loop
-#
-# `step` has `Controller`'s interface; its info is a `TwoStageInfo` with the per-agent view as well
-# (`agent_valid` [A, K]: the survivors of stage 1). `run_episode` drives the joint model
-# (`planner.dynamics`) for 12 s, one `lax.scan`.
+# %% closed-loop
 x0 = jnp.asarray(starts.reshape(-1), jnp.float32)
 planner = planners["Biased-IA-MPPI"]
 _, _, info = planner.step(planner.init(jax.random.key(0)), x0, params)
@@ -115,13 +83,7 @@ for name, ep in episodes.items():
           f"closest pair: {pair:.2f} m (touching: < {2 * RADIUS:.2f}); "
           f"closest to the obstacle's edge: {np.linalg.norm(q, axis=-1).min() - OBSTACLE:.2f} m")
 
-# %%
-# ## Trajectories
-#
-# The straight paths all meet in the obstacle. With 32 samples per agent, the planner without
-# ancillary samples finds its way round from the Gaussian samples alone, slowly and with wobbles;
-# with them, the `roundabout` sample carries much of the weight while the robots pass the obstacle
-# and `to_goal` takes over once the way is clear (right).
+# %% figure
 fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
 for ax, (name, ep) in zip(axes[:2], episodes.items()):
     q = np.asarray(ep.states).reshape(steps + 1, AGENTS, 2)

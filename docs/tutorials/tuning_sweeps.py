@@ -1,17 +1,7 @@
-"""The measurements behind the [tuning guide](../tuning.md): the gym pendulum swing-up from hanging
-down, one parameter varied at a time around a small base setting, eight seeds per point.
+"""The code of the tuning guide's sweep (docs/tuning.md, its last section, holds the text), as a plain
+script: `python docs/tutorials/tuning_sweeps.py` writes its table and figure into the current folder."""
 
-Base: Biased-MPPI with the demo's two ancillary controllers (energy pumping, LQR at the top),
-K = 16, T = 30 (1.5 s), Sigma_s = 1, lambda_0 = 1, eta band [2, 5], white noise; episodes of
-140 steps (7 s) from hanging down. Every point is also run *without* its ancillary samples, in the
-same compiled program: a policy that returns NaN is left out of the weighting (the never-NaN rule),
-so traced flags switch the ancillary samples off, and that controller has the same Gaussian samples
-and J fewer usable samples. "Swung up": |theta| < 0.1 rad during the whole last second
-(`scenarios.gym_pendulum.metrics`); "time to upright": the first time |theta| < 0.1 rad,
-median over the seeds ("-" when fewer than half got there).
-"""
-
-# %%
+# %% setup
 import time
 
 import jax
@@ -75,11 +65,7 @@ def measure(temperatures=None, **overrides):
             out[flag if temperatures is None else (flag, li)] = row
     return out
 
-
-# %%
-# ### The sweeps
-#
-# One parameter at a time; each line of `SWEEPS` is one compiled program.
+# %% sweeps
 SWEEPS = [
     ("K", "4", {"num_samples": 4}),
     ("K", "16 (base)", {}),
@@ -109,12 +95,7 @@ fixed = measure(temperatures=LAMBDAS, temperature_rule=FixedTemperature())
 for i, lam in enumerate(LAMBDAS):
     rows.append(("fixed lambda", f"{lam:g}", {flag: fixed[(flag, i)] for flag in FLAGS}))
 
-# %%
-# ### The table
-#
-# Written to `tuning_sweeps.md` (the tuning guide includes it). "Chatter" is the mean
-# |u_{t+1} - u_t| in N m; eta is its mean over the episode; lambda its median; "share" the
-# ancillary samples' total share of the weight, mean over the steps.
+# %% table
 def seconds(value):
     return f"{value:.2f}" if np.isfinite(value) else "-"
 
@@ -138,8 +119,7 @@ with open("tuning_sweeps.md", "w") as f:
     f.write(table)
 print(table)
 
-# %%
-# ### The figure
+# %% figure
 groups = list(dict.fromkeys(parameter for parameter, _, _ in rows))
 fig, axes = plt.subplots(1, len(groups), figsize=(2.6 * len(groups), 3.0), sharey=True)
 for ax, group in zip(axes, groups):

@@ -1,19 +1,7 @@
-"""Many controllers at once with `jax.vmap`: a batch of seeds, a sweep of the temperature lambda, and a
-sweep of the plant's mass, each one compiled program.
+"""The code of the tutorial docs/tutorials/vmap.md (its text is there), as a plain script:
+`python docs/tutorials/vmap.py` writes its figures into the current folder."""
 
-What can be vmapped is what is traced: the controller state (`plan`, `temperature`, `key`, `step`),
-the `params` passed to `step`, the plant's parameters and the initial state. What lives in
-`MPPIConfig` (K, T, Sigma_s, bounds, the sampler, the temperature rule) fixes shapes or branches: a
-new value is a new controller and a new compilation, so sweep those with a Python loop, as the
-[tuning guide](../tuning.md) does.
-"""
-
-# %%
-# ## Seeds
-#
-# One `ControllerState` per PRNG key: `vmap(init)` gives a batched state, and `vmap` of
-# `run_episode` runs all the episodes side by side. Classic MPPI here (the information-theoretic
-# weighting, no ancillary samples, fixed lambda), the baseline of the gym pendulum demo.
+# %% seeds
 import time
 
 import jax
@@ -49,17 +37,11 @@ def total_cost(states, controls):
 by_seed = jax.jit(jax.vmap(lambda key: run_episode(classic, classic.init(key), x0, steps)))(keys)
 print("states", by_seed.states.shape, " swung up:", int(swung_up(by_seed.states).sum()), f"/ {seeds}")
 
-# %%
-# `vmap` gives what a loop gives: the third episode run alone is the third of the batch.
+# %% vmap-equals-loop
 alone = jax.jit(lambda key: run_episode(classic, classic.init(key), x0, steps))(keys[2])
 print("vmap == loop:", bool(np.allclose(alone.states, by_seed.states[2], atol=1e-5)))
 
-# %%
-# ## A sweep of lambda in one program
-#
-# The temperature is part of the state, so a batch of states with different lambdas is a batch
-# of controllers: `init`, then replace the temperature. With `FixedTemperature` lambda stays where
-# it starts. Nine lambdas x eight seeds = 72 episodes.
+# %% lambda-sweep
 lambdas = jnp.logspace(-2, 2, 9)
 
 
@@ -78,12 +60,7 @@ lambda_cost = np.median(total_cost(by_lambda.states, by_lambda.controls), axis=1
 for lam, up, cost in zip(np.asarray(lambdas), lambda_up, lambda_cost):
     print(f"lambda = {lam:8.3f}: swung up {up:4.0%}, median cost {cost:6.0f}")
 
-# %%
-# ## A sweep of the plant
-#
-# `plant_params` is traced too: Biased-MPPI (the demo's controller, energy pumping and LQR
-# ancillaries, eta band [2, 5]) plans with the nominal 1 kg pendulum and drives plants from 0.5 to
-# 2 kg, for 8 s each (a heavier plant needs more swings).
+# %% plant-sweep
 biased = demo.make_controller("biased", num_samples=16)
 masses = jnp.linspace(0.5, 2.0, 7)
 long_steps = 160
@@ -102,12 +79,7 @@ mass_cost = np.median(total_cost(by_mass.states, by_mass.controls), axis=1)
 for mass, up, cost in zip(np.asarray(masses), mass_up, mass_cost):
     print(f"plant mass {mass:4.2f} kg: swung up {up:4.0%}, median cost {cost:6.0f}")
 
-# %%
-# ## The sweeps
-#
-# Left: with these costs the classic controller does best with a small lambda (close to taking
-# the best sample) and stops swinging up once lambda is large enough to average the swing away.
-# Right: plants lighter than the model are easy, heavier ones need more swings and cost more.
+# %% figure
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
 axes[0].semilogx(np.asarray(lambdas), lambda_cost, "o-")
 axes[0].set(xlabel="lambda", ylabel="median episode cost", title=f"classic MPPI, K = {config.num_samples}")
