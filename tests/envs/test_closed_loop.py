@@ -146,3 +146,21 @@ def test_a_custom_env_or_a_bad_seed_is_told_what_to_pass():
             run_gym(shared(), pendulum.make_env(), 5, seed=seed)
     with pytest.raises(ValueError, match="num_steps must be a non-negative integer"):
         run_gym(shared(), pendulum.make_env(), -5, seed=0)
+
+
+def test_a_state_that_is_not_finite_sends_the_safe_action_and_the_episode_goes_on():
+    # A sensor glitch: state_of reads NaN at step 3. The loop refuses the state (no step runs), sends the
+    # safe action (zero), records no weights, and plans again on the next finite state.
+    reads = []
+
+    def glitchy(env):
+        reads.append(None)
+        x = np.asarray(env.unwrapped.state, np.float64)
+        return np.full_like(x, np.nan) if len(reads) == 4 else x
+
+    ep = run_gym(shared(), pendulum.make_env(), 8, seed=0, state_of=glitchy, initial_state=scen.X0)
+    assert ep.num_steps == 8
+    np.testing.assert_array_equal(ep.fallback, [False, False, False, True, False, False, False, False])
+    np.testing.assert_array_equal(ep.actions[3], [0.0])
+    assert ep.eta[3] == 0.0 and np.isnan(ep.best_cost[3]) and np.all(ep.shares[3] == 0.0)
+    assert np.all(np.isfinite(ep.actions)) and np.all(np.isfinite(ep.temperature))

@@ -45,6 +45,47 @@ def test_collision_term_counts_pairs_closer_than_the_radius():
     assert _terms(far, _params(far))["collision"] == 0.0
 
 
+def test_contact_term_never_misses_touching_hulls_and_flags_none_far_apart():
+    # Random relative poses (shapely's exact rectangles as the reference): every overlap is flagged, and a
+    # flagged pair is less than 2 x 0.093 m apart (the two-circle cover's distance from its hull).
+    from shapely import affinity, geometry
+
+    from biased_mppi.models import roboat
+
+    rng = np.random.default_rng(0)
+    n = 3000
+    psi_a = rng.uniform(-PI, PI, n)
+    other = np.column_stack([rng.uniform(-1.3, 1.3, (n, 2)), rng.uniform(-PI, PI, n)])
+    zero = jnp.zeros(n, jnp.float32)
+
+    def vessels(x, y, psi):
+        x, y, psi = (jnp.asarray(v, jnp.float32) for v in (x, y, psi))
+        return ia_mppi._Vessel(x, y, psi, zero, zero, zero, jnp.cos(psi), jnp.sin(psi))
+
+    flagged = np.asarray(ia_mppi.hulls_touch(vessels(np.zeros(n), np.zeros(n), psi_a), vessels(*other.T)))
+    box = geometry.box(-roboat.LENGTH / 2, -roboat.WIDTH / 2, roboat.LENGTH / 2, roboat.WIDTH / 2)
+
+    def hull(x, y, psi):
+        return affinity.translate(affinity.rotate(box, psi, origin=(0, 0), use_radians=True), x, y)
+
+    gap = np.array([hull(0, 0, pa).distance(hull(*o)) for pa, o in zip(psi_a, other)])
+    margin = 2 * (ia_mppi.CONTACT_RADIUS - roboat.WIDTH / 2)
+    assert np.all(flagged[gap == 0.0])
+    assert np.all(gap[flagged] < margin + 1e-5)
+    assert 0 < np.sum(gap == 0.0) < n and np.sum(~flagged) > 0
+
+
+def test_the_waiting_variant_charges_speed_only_above_the_reference():
+    weights, _ = ia_mppi.cost_variant("waiting")
+    assert weights.speed == 0.0 and weights.overspeed > 0.0
+    still = _joint((0, 0, 0, 0.0))
+    fast = _joint((0, 0, 0, ia_mppi.V_CRUISE + 0.5))
+    goal = [[20.0, 0.0]]
+    assert _terms(still, _params(still, goal))["overspeed"] == 0.0
+    assert _terms(fast, _params(fast, goal))["overspeed"] == pytest.approx(0.25, rel=1e-5)
+    assert _terms(still, _params(still, goal))["speed"] == pytest.approx(ia_mppi.V_CRUISE**2, rel=1e-5)
+
+
 def test_head_on_term_fires_with_the_other_on_starboard_and_not_on_port():
     # Meeting head-on, j 1 m ahead and 1.5 m to i's right (starboard): both see the other on starboard.
     wrong = _joint((0, 0, 0, 1.0), (1.0, -1.5, PI, 1.0))

@@ -137,7 +137,8 @@ def run_gym(
     ``initial_state`` [n] is given, ``set_state(env, initial_state)`` then puts the env in that state
     (default: ``env.unwrapped.state = initial_state``). ``state_of(env) -> x [n]`` reads the true
     state before every step. ``safe_action`` (default ``SafeAction.zero()``) is sent on a step that falls
-    back (no valid sample). Raises ``ValueError`` before any step if the env's action space does not
+    back (no valid sample) and on a state the loop refuses (NaN or inf: no step runs; its ``eta`` is 0,
+    its ``best_cost`` NaN and its ``fallback`` flag set). Raises ``ValueError`` before any step if the env's action space does not
     match the controller (``check_action_space``), ``state_of`` returns the wrong shape, or ``num_steps`` or
     ``seed`` is not a non-negative integer."""
     for name, value in (("num_steps", num_steps), ("seed", seed)):
@@ -165,11 +166,17 @@ def run_gym(
         rewards.append(float(reward))
         terminated.append(bool(term))
         truncated.append(bool(trunc))
-        eta.append(info.eta)
-        temperature.append(info.temperature)
         fallback.append(command.source != "plan")
-        shares.append(np.asarray(info.shares))
-        best.append(np.min(info.costs))
+        if info is None:  # no step ran (a state the loop refused): nothing weighted, the temperature kept
+            eta.append(0.0)
+            temperature.append(float(np.asarray(command.state.temperature)))
+            shares.append(np.zeros(len(controller.source_names)))
+            best.append(np.nan)
+        else:
+            eta.append(info.eta)
+            temperature.append(info.temperature)
+            shares.append(np.asarray(info.shares))
+            best.append(np.min(info.costs))
         x = _checked_state(state_of, env, n)
         states.append(x)
         if term or trunc:

@@ -302,7 +302,8 @@ VESSEL_OPTIONS = (
     Option("sampling", str, None, "How both methods sample (a preset of scenarios/sampling.py: white, knots, knots10, "
                                   "halton, halton-sg); default: the scenario's.", choices=_vessel_sampling),
     Option("costs", str, None, "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged "
-                               "only above the reference) or authors (the authors' code's); "
+                               "only above the reference), hulls (waiting with a hard hull-contact term and a "
+                               "soft centre-distance margin) or authors (the authors' code's); "
                                "default: the scenario's.", choices=_cost_variants),
     Option("stages", str, None, "Sampling stages of both methods: joint (one stage over the joint state) or "
                                 "two-stage (IA-MPPI's); default: the scenario's.", choices=_stages),

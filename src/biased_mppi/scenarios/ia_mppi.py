@@ -34,6 +34,11 @@ body velocity (u, v), yaw rate r, goal g from ``PlannerParams.goals``, d = ||p -
              bounded, no atan2 in the rollout)
 Between vessels (p_ij = p_j - p_i, all with the geometry in ``RuleGeometry``):
   collision  [||p_ij|| < collision_radius], each unordered pair
+  contact    [the hulls touch], each unordered pair: every LENGTH x WIDTH hull covered by two circles
+             (centres +-LENGTH/4 along the heading, radius CONTACT_RADIUS, the smallest such cover,
+             which lies within CONTACT_RADIUS - WIDTH/2 = 0.093 m of the hull), and a pair touches when
+             two of its circles overlap: it never misses a contact and flags none whose hulls are
+             0.19 m apart or more; the collision term then serves as a soft margin
   head_on    ordered pairs (i, j): j within head_on_range in i's right-side cone (within cone of
              i's starboard beam), headings opposite within cone, both moving (> moving_speed)
              -> keep right: pass port to port
@@ -66,6 +71,7 @@ Why these terms, weights and ranges, and what they measured: ``docs/vessels.md``
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -81,16 +87,17 @@ __all__ = [
     "CostWeights", "RuleGeometry", "PlannerParams", "TERMS", "split", "estimate_goals", "right_of_way",
     "head_on_flags", "hold_right_of_way", "cost_terms", "running_cost", "noise_cov", "make_controller", "planner_params", "plan_all",
     "V_CRUISE", "SLOW_RADIUS", "VESSEL_TERMS", "INTERACTION_TERMS", "vessel_terms", "interaction_terms", "vessel_cost",
-    "interaction_cost", "land_discard", "SAMPLING", "step_back",
+    "interaction_cost", "land_discard", "SAMPLING", "step_back", "hulls_touch", "CONTACT_RADIUS",
 ]
 
 V_CRUISE = 1.8  # m/s
 SLOW_RADIUS = 3.0  # m, the speed reference ramps down to 0 inside it
 TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "collision", "head_on", "give_way",
-         "stand_on", "obstacle", "overspeed")
+         "stand_on", "obstacle", "overspeed", "contact")
 VESSEL_TERMS = ("goal", "backward", "velocity", "yaw_rate", "speed", "sway", "heading", "obstacle",
                 "overspeed")  # one vessel's own
-INTERACTION_TERMS = ("collision", "head_on", "give_way", "stand_on")  # between vessels (the rules)
+INTERACTION_TERMS = ("collision", "head_on", "give_way", "stand_on", "contact")  # between vessels (the rules)
+CONTACT_RADIUS = float(np.hypot(roboat.LENGTH / 4, roboat.WIDTH / 2))  # m, the hull's two-circle cover
 
 
 class CostWeights(NamedTuple):
@@ -109,6 +116,7 @@ class CostWeights(NamedTuple):
     stand_on: float = 5.0
     obstacle: float = 1000.0
     overspeed: float = 0.0
+    contact: float = 0.0
 
 
 class RuleGeometry(NamedTuple):
@@ -220,6 +228,17 @@ def right_of_way(x, geometry: RuleGeometry = RuleGeometry()):
     return jnp.where(jnp.eye(a, dtype=bool), 0.0, flags.astype(s.dtype))
 
 
+def hulls_touch(si: _Vessel, sj: _Vessel):
+    """Whether the hulls of i and j may touch: some circle of i's two-circle cover overlaps one of j's
+    (``contact`` in the module docstring)."""
+    q = roboat.LENGTH / 4
+    ci = [(si.x + k * q * si.cos, si.y + k * q * si.sin) for k in (-1.0, 1.0)]
+    cj = [(sj.x + k * q * sj.cos, sj.y + k * q * sj.sin) for k in (-1.0, 1.0)]
+    d2 = [(xi - xj) ** 2 + (yi - yj) ** 2 for xi, yi in ci for xj, yj in cj]
+    nearest = functools.reduce(jnp.minimum, d2)
+    return nearest < (2.0 * CONTACT_RADIUS) ** 2
+
+
 def head_on_flags(si: _Vessel, sj: _Vessel, geometry: RuleGeometry = RuleGeometry()):
     """The head-on rule's condition for (i, j): j on i's starboard side in a head-on encounter."""
     dx, dy = sj.x - si.x, sj.y - si.y
@@ -266,6 +285,7 @@ def interaction_terms(vessels: list[_Vessel], params: PlannerParams, geometry: R
             if i < j:
                 d2 = (sj.x - si.x) ** 2 + (sj.y - si.y) ** 2
                 t["collision"] = t["collision"] + (d2 < geometry.collision_radius**2).astype(dtype)
+                t["contact"] = t["contact"] + hulls_touch(si, sj).astype(dtype)
             t["head_on"] = t["head_on"] + head_on_flags(si, sj, geometry).astype(dtype)
             # i crosses j's path ahead of j (j's course at the plan's start)
             dx, dy = si.x - sj.x, si.y - sj.y
@@ -424,12 +444,16 @@ def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = Ru
 
 
 def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(),
-             priority=None, predicted=None, free: Callable | None = None):
+             priority=None, predicted=None, free: Callable | None = None, batch_size: int | None = None):
     """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
     leading [A] axis) and applies only its own first input (``priority``, ``predicted``: as in
     ``planner_params``; priority e.g. from ``hold_right_of_way``; ``predicted`` may also have a leading
     ego axis [A, A, T + 1, 2]: what each planner predicts, e.g. its own vessel along its route). ``true_goals`` [A, 2]: every
     vessel's true (local) goal; each planner knows only its own.
+
+    ``batch_size``: how many planners run batched at once (``jax.lax.map``'s; None: all A, one ``vmap``;
+    1: one after the other inside the one compiled program). Same results either way, up to float
+    rounding; which is faster depends on A and K (``benchmarks/bench_vessels.py``).
 
     Returns (applied inputs [A*4], next cstates, infos with a leading [A] axis, params [A] (each
     planner's ``PlannerParams``, e.g. its estimated goals [A, A, 2]))."""
@@ -442,8 +466,15 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
         u, cstate, info = ctrl.step(cstate, x, params)
         return u, cstate, info, params
 
-    u_all, cstates, infos, params = jax.vmap(one, in_axes=(0, 0, 0 if per_ego else None))(
-        cstates, jnp.arange(a), predicted)
+    if batch_size is None or batch_size >= a:
+        u_all, cstates, infos, params = jax.vmap(one, in_axes=(0, 0, 0 if per_ego else None))(
+            cstates, jnp.arange(a), predicted)
+    else:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be None or >= 1, got {batch_size}")
+        u_all, cstates, infos, params = jax.lax.map(
+            lambda args: one(args[0], args[1], args[2] if per_ego else predicted),
+            (cstates, jnp.arange(a), predicted if per_ego else None), batch_size=batch_size)
     u_all = u_all.reshape(a, a, roboat.INPUT_DIM)
     applied = u_all[jnp.arange(a), jnp.arange(a)].reshape(a * roboat.INPUT_DIM)
     return applied, cstates, infos, params
@@ -453,10 +484,12 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
 # weights and ranges, the defaults) and ``authors`` (the PyTorch re-implementation's: collision 100
 # within 1.0 m, head-on and right of way 20, stand-on 5, head-on range 2 m, right of way 5 m, other
 # vessels' goals clipped at 3 m; docs/vessels.md) and ``waiting`` (ours with the speed charged only above the
-# reference: standing still costs no more than circling, so a vessel can wait at a junction).
+# reference: standing still costs no more than circling, so a vessel can wait at a junction) and ``hulls``
+# (waiting, with a hard contact term on the hulls and the centre-distance collision term as a soft margin).
 COST_VARIANTS = {
     "ours": (CostWeights(), RuleGeometry()),
     "waiting": (CostWeights(speed=0.0, overspeed=5.0), RuleGeometry()),
+    "hulls": (CostWeights(speed=0.0, overspeed=5.0, collision=100.0, contact=1000.0), RuleGeometry()),
     "authors": (CostWeights(collision=100.0, head_on=20.0, give_way=20.0, stand_on=5.0),
                 RuleGeometry(collision_radius=1.0, head_on_range=2.0, row_range=5.0, goal_clip=3.0)),
 }

@@ -30,7 +30,7 @@ __all__ = ["VesselScenario", "CHUNK", "LOOKAHEAD", "ancillary_recipe", "sampling
 
 CHUNK = 50  # steps simulated per chunk (an episode stops after the chunk in which it ends)
 LOOKAHEAD = 20.0  # m, how far along its global path a vessel's local goal lies
-LATER_TERMS = ("overspeed",)  # cost terms added after the committed tables ran (0 in their settings)
+LATER_TERMS = ("overspeed", "contact")  # cost terms added after the committed tables ran (0 in their settings)
 
 
 @dataclasses.dataclass(frozen=True)
