@@ -81,3 +81,52 @@ def test_missing_ray_gives_one_clear_line(monkeypatch, tmp_path):
     assert res.exit_code == 2 and RAY_HINT in " ".join(res.output.split()) and "Traceback" not in res.output
     with pytest.raises(ValueError, match="unknown executor"):
         make_executor("dask")
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_worker_processes_end_when_the_campaign_is_killed(tmp_path):
+    # A campaign killed with SIGKILL cannot shut its pool down; its workers must not go on running
+    # episodes nobody stores (each run here sleeps 30 s).
+    import signal
+    import time
+
+    code = f"""
+import sys
+sys.path.insert(0, {str(HERE)!r})
+from biased_mppi.experiments import ResultsStore, grid, run_campaign
+from toy_scenario import ToyScenario
+specs = grid(ToyScenario(delay=30.0), ["good"], [10], range(4))
+run_campaign(ToyScenario, {{"delay": 30.0}}, specs, ResultsStore({str(tmp_path / 'r.jsonl')!r}, "toy"), jobs=2)
+"""
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.monotonic() + 60
+        workers = []
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.5)
+            workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+        assert len(workers) == 2, "the pool's two workers did not start"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+            time.sleep(0.2)
+        alive = [w for w in workers if Path(f"/proc/{w}").exists()
+                 and Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"]
+        assert not alive, f"workers {alive} outlived their campaign"
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import resource
+import threading
 import time
 from collections.abc import Callable
 
@@ -54,8 +55,29 @@ class Worker:
 _PROCESS_WORKER: Worker | None = None
 
 
+PARENT_POLL_S = 1.0  # how often a worker process checks that the campaign that started it is alive
+
+
+def _exit_with_parent(poll_s: float = PARENT_POLL_S) -> None:
+    """A daemon thread that ends this worker process once its parent is gone (a campaign killed with
+    SIGKILL or SIGTERM cannot shut its pool down: its workers would go on running episodes whose rows
+    nobody stores, holding the cores)."""
+    import multiprocessing
+
+    started_by = multiprocessing.parent_process()  # known from the start, even if it is already gone
+    parent = started_by.pid if started_by is not None else os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _init_process(factory: Callable[..., Scenario], options: dict) -> None:
     global _PROCESS_WORKER
+    _exit_with_parent()
     single_thread_xla()
     _PROCESS_WORKER = Worker(factory, options)
 
