@@ -99,7 +99,7 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 def test_worker_processes_end_when_the_campaign_is_killed(tmp_path):
     # A campaign killed with SIGKILL cannot shut its pool down; its workers must not go on running
-    # episodes nobody stores (each run here sleeps 30 s).
+    # episodes nobody stores (each run here sleeps 300 s, longer than the test waits).
     import signal
     import time
 
@@ -108,8 +108,8 @@ import sys
 sys.path.insert(0, {str(HERE)!r})
 from biased_mppi.experiments import ResultsStore, grid, run_campaign
 from toy_scenario import ToyScenario
-specs = grid(ToyScenario(delay=30.0), ["good"], [10], range(4))
-run_campaign(ToyScenario, {{"delay": 30.0}}, specs, ResultsStore({str(tmp_path / 'r.jsonl')!r}, "toy"), jobs=2)
+specs = grid(ToyScenario(delay=300.0), ["good"], [10], range(4))
+run_campaign(ToyScenario, {{"delay": 300.0}}, specs, ResultsStore({str(tmp_path / 'r.jsonl')!r}, "toy"), jobs=2)
 """
     proc = subprocess.Popen([sys.executable, "-c", code])
     try:
@@ -121,7 +121,8 @@ run_campaign(ToyScenario, {{"delay": 30.0}}, specs, ResultsStore({str(tmp_path /
         assert len(workers) == 2, "the pool's two workers did not start"
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
-        deadline = time.monotonic() + 15
+        # a worker still importing when its campaign dies ends once it has started (slow on a loaded machine)
+        deadline = time.monotonic() + 120
         while time.monotonic() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
             time.sleep(0.2)
         alive = [w for w in workers if Path(f"/proc/{w}").exists()
