@@ -256,3 +256,22 @@ def test_version_and_a_bench_with_nothing_to_time():
     assert res.exit_code == 0 and res.output.strip() == f"biased-mppi {__version__}"
     text = one_line_error(runner.invoke(app, ["bench", "--modes", "classic", "--samplers", "knots"]))
     assert "nothing to time" in text
+
+
+def test_help_and_version_import_no_heavy_library():
+    # A fresh process, as a user's shell runs it: --help and --version must not load JAX, matplotlib, the
+    # scenarios or the optional extras (they take seconds to import; the commands load them when they run).
+    import subprocess
+    import sys
+
+    heavy = ("jax", "matplotlib", "numpy", "scipy", "gymnasium", "ray", "rclpy", "biased_mppi.core",
+             "biased_mppi.scenarios", "biased_mppi.experiments", "biased_mppi.plotting")
+    report = ("import atexit, json, sys; atexit.register(lambda: sys.stderr.write('LOADED ' + json.dumps("
+              f"sorted(m for m in sys.modules if m.startswith({heavy!r}))) + '\\n')); "
+              "import runpy; sys.argv = ['biased-mppi'] + sys.argv[1:]; "
+              "runpy.run_module('biased_mppi.cli', run_name='__main__')")
+    for args in (["--help"], ["--version"], ["pendulum", "--help"], ["demo", "--help"], ["ros", "--help"]):
+        proc = subprocess.run([sys.executable, "-c", report, *args], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        line = next(x for x in proc.stderr.splitlines() if x.startswith("LOADED "))
+        assert json.loads(line.removeprefix("LOADED ")) == [], (args, line)

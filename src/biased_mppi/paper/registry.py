@@ -18,8 +18,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 __all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "register", "unregister"]
 
 PRESETS = ("tiny", "quick", "full")
@@ -126,6 +124,8 @@ def unregister(name: str) -> None:
 
 # ---------------------------------------------------------------------- pendulum
 def _median(rows, method, k, metric):
+    import numpy as np  # here, not at the top: the CLI's --help imports this module
+
     v = np.asarray([r[metric] for r in rows if r["method"] == method and r["K"] == k], float)
     v = v[np.isfinite(v)]
     return float(np.median(v)) if v.size else math.nan
