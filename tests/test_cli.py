@@ -275,3 +275,41 @@ def test_help_and_version_import_no_heavy_library():
         assert proc.returncode == 0, proc.stderr
         line = next(x for x in proc.stderr.splitlines() if x.startswith("LOADED "))
         assert json.loads(line.removeprefix("LOADED ")) == [], (args, line)
+
+
+def test_demo_and_bench_check_every_option_before_creating_or_running_anything(tmp_path):
+    out = tmp_path / "new" / "demo.png"
+    demo = ["demo", "--runs", "1", "--steps", "20", "--samples", "4", "--out", str(out)]
+    cases = [(["--runs", "0"], "--runs must be at least 1, got 0"),
+             (["--steps", "-5"], "--steps must be at least 20, got -5"),
+             (["--samples", "0"], "--samples must be at least 1, got 0"),
+             (["--samples", "2"], "--samples 2: num_samples K=2 is too small"),  # Biased-MPPI's J + 1
+             (["--horizon", "1"], "--horizon must be at least 2, got 1"),
+             (["--fan-step", "-1"], "--fan-step must be at least 0, got -1"),
+             (["--fan-step", "20"], "--fan-step must be below --steps (20), got 20"),
+             (["--out", str(tmp_path / "new" / "demo.txt")], "unknown format '.txt'"),
+             (["--out", str(tmp_path)], "is a directory"),
+             (["--out", "/proc/nope/demo.png"], "cannot create files in /proc")]
+    for extra, message in cases:
+        assert message in one_line_error(runner.invoke(app, [*demo, *extra])), extra
+        assert list(tmp_path.iterdir()) == [], extra  # no figure, not even its folder
+    a_file = tmp_path / "f.txt"
+    a_file.write_text("x")
+    assert "is a file, not a folder" in one_line_error(runner.invoke(app, [*demo, "--out", str(a_file / "d.png")]))
+
+    report = tmp_path / "bench" / "b.json"
+    bench = ["bench", "--samples", "16", "--warmup", "1", "--timed", "5", "--json-file", str(report)]
+    cases = [(["--warmup", "0"], "--warmup must be at least 1, got 0"),
+             (["--timed", "4"], "--timed must be at least 5, got 4"),
+             (["--samples", "0"], "--samples must be positive integers"),
+             (["--samples", "16,2", "--modes", "classic,biased"], "--samples 16,2: num_samples K=2 is too small"),
+             (["--modes", "classic,fancy"], "unknown mode 'fancy'"),
+             (["--samplers", "pink"], "unknown sampler 'pink'"),
+             (["--cpu", "100000"], "unknown --cpu 100000"),
+             (["--json-file", str(tmp_path)], "--json-file"),
+             (["--json-file", "/proc/nope.json"], "cannot create files in /proc")]
+    for extra, message in cases:
+        res = runner.invoke(app, [*bench, *extra])
+        text = one_line_error(res)
+        assert message in text and "K=16" not in text, extra  # refused before any row was timed (none printed)
+        assert not (tmp_path / "bench").exists(), extra

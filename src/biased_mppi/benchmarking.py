@@ -22,11 +22,15 @@ from __future__ import annotations
 import os
 import statistics
 import time
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from biased_mppi.core import Controller
+
 __all__ = ["single_thread_env", "pin_to_one_core", "backend_started", "SAMPLERS", "time_controller",
-           "run_benchmark", "peer_json"]
+           "BenchmarkCase", "benchmark_cases", "run_benchmark", "peer_json"]
 
 HORIZON = 50
 WARMUP = 30
@@ -119,24 +123,38 @@ def time_controller(controller, warmup: int = WARMUP, timed: int = TIMED, seed: 
     }
 
 
-def run_benchmark(samples=(100, 1000, 4000), modes=("classic", "biased"), warmup=WARMUP, timed=TIMED,
-                  progress=None, samplers=("white",)) -> list[dict]:
-    """One row per (mode, sampler, K); the mode of a non-white row is tagged, e.g. ``biased+knots``.
-    The classic weighting has no density for knot noise: those combinations are skipped."""
+class BenchmarkCase(NamedTuple):
+    mode: str  # the row's mode: classic, biased, or tagged with a non-white sampler (biased+knots)
+    sampler: str
+    K: int
+    controller: "Controller"
+
+
+def benchmark_cases(samples=(100, 1000, 4000), modes=("classic", "biased"), samplers=("white",)) -> list[BenchmarkCase]:
+    """One case per (mode, sampler, K), its controller built (ValueError for a K a mode cannot take, before
+    anything is timed). The classic weighting has no density for knot noise: those combinations are skipped."""
     from biased_mppi.scenarios.gym_pendulum import make_controller
 
-    rows = []
+    cases = []
     for sampler in samplers:
         for mode in modes:
             if mode == "classic" and sampler != "white":
                 continue
             for k in samples:
                 ctrl = make_controller(mode, int(k), horizon=HORIZON, sampler=_sampler(sampler))
-                tag = mode if sampler == "white" else f"{mode}+{sampler}"
-                row = {"mode": tag, "sampler": sampler, "K": int(k), **time_controller(ctrl, warmup, timed)}
-                rows.append(row)
-                if progress is not None:
-                    progress(row)
+                cases.append(BenchmarkCase(mode if sampler == "white" else f"{mode}+{sampler}", sampler, int(k), ctrl))
+    return cases
+
+
+def run_benchmark(cases: list[BenchmarkCase], warmup=WARMUP, timed=TIMED, progress=None) -> list[dict]:
+    """One row per case (``benchmark_cases``), timed in order; ``progress(row)`` after each."""
+    rows = []
+    for case in cases:
+        row = {"mode": case.mode, "sampler": case.sampler, "K": case.K,
+               **time_controller(case.controller, warmup, timed)}
+        rows.append(row)
+        if progress is not None:
+            progress(row)
     return rows
 
 

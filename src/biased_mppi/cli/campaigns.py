@@ -16,6 +16,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
+from biased_mppi.cli.options import parameters
 from biased_mppi.cli.output import console, default_jobs, duration, fail, parse_ints, parse_names, show_markdown
 from biased_mppi.paper.registry import EXPERIMENTS, Experiment
 
@@ -134,10 +135,8 @@ def campaign_command(experiment: Experiment):
                                                                 "the estimated duration, and stop: nothing is run "
                                                                 "or written.")),
     ]
-    own = [(o.name, o.type if o.default is not None else o.type | None, typer.Option(o.default, help=o.help))
-           for o in experiment.options]
     params = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=annotation)
-              for name, annotation, default in common + own]
+              for name, annotation, default in common] + parameters(experiment.options)
 
     def command(**kw):
         run_command(experiment, kw)

@@ -25,12 +25,13 @@ PRESETS = ("tiny", "quick", "full")
 
 @dataclasses.dataclass(frozen=True)
 class Option:
-    """A campaign command's own option: ``--name`` (underscores become dashes), mapped to scenario options.
+    """A command's option: ``--name`` (underscores become dashes); a campaign command's own ones map to scenario
+    options (the CLI's ``demo`` and ``bench`` declare theirs the same way).
 
     ``to_options(value) -> dict`` gives the scenario options (default: ``{name: value}``); a value of
     None (an option whose default is "the scenario's") adds nothing. ``choices`` are checked before
-    anything runs, and so is ``minimum`` (the smallest value a number may take). A bool option with default
-    True reads ``--x/--no-x``.
+    anything runs, and so is ``minimum`` (the smallest value a number may take): ``check``. A bool option
+    reads ``--x/--no-x``.
     """
 
     name: str
@@ -41,17 +42,29 @@ class Option:
     choices: tuple | Callable[[], tuple] | None = None
     minimum: float | None = None
 
+    @property
+    def flag(self) -> str:
+        """The option on the command line: ``--name`` with dashes."""
+        return "--" + self.name.replace("_", "-")
+
     def allowed(self) -> tuple | None:
         return self.choices() if callable(self.choices) else self.choices
 
-    def options(self, value) -> dict:
+    def check(self, value):
+        """``value`` if ``choices`` and ``minimum`` allow it (None always passes), else ValueError naming the flag."""
         if value is None:
-            return {}
+            return value
         allowed = self.allowed()
         if allowed is not None and value not in allowed:
-            raise ValueError(f"unknown --{self.name.replace('_', '-')} {value!r}; choose from {list(allowed)}")
+            raise ValueError(f"unknown {self.flag} {value!r}; choose from {list(allowed)}")
         if self.minimum is not None and not value >= self.minimum:  # NaN too
-            raise ValueError(f"--{self.name.replace('_', '-')} must be at least {self.minimum}, got {value!r}")
+            raise ValueError(f"{self.flag} must be at least {self.minimum}, got {value!r}")
+        return value
+
+    def options(self, value) -> dict:
+        """The scenario options of an allowed ``value`` (``check``; ValueError otherwise)."""
+        if self.check(value) is None:
+            return {}
         return self.to_options(value) if self.to_options else {self.name: value}
 
 
