@@ -69,6 +69,38 @@ def test_demo_states_and_draws_the_swing_up_criterion(tmp_path):
         assert any(label.startswith("swing-up box") for label in labels)
 
 
+def test_demo_tells_failed_runs_apart_and_counts_them(tmp_path):
+    fig, _ = _demo(tmp_path)
+    classic, biased = fig.axes[:2]
+    success, failure = biased.get_lines()  # seed order: SWING swung up, SPIN did not
+    assert _style(success)[1] == "-" and _style(failure)[1] == "--"
+    assert to_rgba(success.get_color())[:3] != to_rgba(failure.get_color())[:3]
+    assert {_style(line) for line in classic.get_lines()} == {_style(failure)}  # every failure looks the same
+    labels = [text.get_text() for text in biased.get_legend().get_texts()]
+    assert "1/2 swung up" in labels and "1/2 did not swing up" in labels
+    labels = [text.get_text() for text in classic.get_legend().get_texts()]
+    assert "2/2 did not swing up" in labels and not any(label.endswith(" swung up") for label in labels)
+
+
+def test_demo_fan_shares_the_runs_angle_axis(tmp_path):
+    # the fan's predicted angles, unwrapped around hanging down (some past pi), are folded as the runs' are
+    raw = np.pi + np.random.default_rng(0).normal(scale=0.5, size=(4, 6))
+    assert (raw > np.pi).any()
+    fan = dict(times=np.arange(6) * 0.05, angles=raw, costs=np.array([1.0, 2.0, 3.0, np.inf]), plan=raw[0],
+               highlight=[0], labels=["lqr"], step=3)
+    fig = demo_figure(tmp_path / "demo.png", 0.05, {"biased": _wrap(np.stack([SWING, SPIN]))},
+                      {"biased": np.array([True, False])}, fan, title="demo")
+    runs, fan_ax = fig.axes[0], fig.axes[2]
+    assert fan_ax.get_ylim() == runs.get_ylim()
+    assert [t.get_text() for t in fan_ax.get_yticklabels()] == [t.get_text() for t in runs.get_yticklabels()]
+    assert fan_ax.get_ylabel().endswith("|angle from upright| [rad]")
+    assert runs.get_ylabel().endswith("|angle from upright| [rad]")
+    (samples,) = [c for c in fan_ax.collections if isinstance(c, LineCollection)]
+    values = np.concatenate([seg[:, 1] for seg in samples.get_segments()])
+    assert np.allclose(np.sort(values), np.sort(np.abs(_wrap(raw)).ravel()))  # in [0, pi]
+    assert np.allclose(fan_ax.get_lines()[-1].get_ydata(), np.abs(_wrap(raw[0])))  # the plan
+
+
 # ---------------------------------------------------------------------- Fig. 6
 def test_influence_legend_shows_exactly_the_drawn_styles(tmp_path):
     rng = np.random.default_rng(1)
