@@ -122,6 +122,24 @@ def test_influence_legend_shows_exactly_the_drawn_styles(tmp_path):
     assert sum(label.startswith("t = ") for label in labels) == len(snapshots)
 
 
+@pytest.mark.parametrize("wrapped", [False, True])
+def test_influence_draws_the_pendulum_angle_without_wrap_jumps(tmp_path, wrapped):
+    # SWING: alpha wobbles around hanging down (pi; its wrapped copy jumps at +-pi), swings up to 2 pi and stays
+    n = STEPS
+    states = np.zeros((n + 1, 4))
+    states[:, 1] = _wrap(SWING) if wrapped else SWING
+    snapshots = [dict(step=5, samples=np.zeros((2, 4)), plan=np.zeros(4), shares=np.array([0.5, 0.0, 0.0]),
+                      ancillary=np.zeros((3, 4)))]
+    fig = influence_figure(tmp_path / "influence.png", 0.02, states, np.zeros((n, 1)), snapshots,
+                           ["ebc", "lqr", "lqi"])
+    (alpha,) = fig.axes[2].get_lines()
+    y = alpha.get_ydata()
+    assert np.max(np.abs(np.diff(y))) <= np.max(np.abs(np.diff(SWING))) + 1e-9  # no vertical jump line
+    assert np.allclose(y, SWING - 2 * np.pi)  # the true motion, ending upright at 0
+    ticks = [t.get_text() for t in fig.axes[2].get_yticklabels()]
+    assert "-pi" in ticks and "0" in ticks
+
+
 # ---------------------------------------------------------------------- Fig. 8
 def _panel(k, rng, method="biased"):
     horizon = 6

@@ -9,16 +9,31 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["influence_figure"]
+__all__ = ["influence_figure", "upright_unwrapped"]
 
 ANCILLARY_COLOURS = {"ebc": "tab:orange", "lqr": "tab:purple", "lqi": "tab:green"}
+
+
+def upright_unwrapped(alpha):
+    """alpha [N] (rad, wrapped or not; 0 = upright) as one continuous curve, no +-pi jumps, shifted by the
+    multiple of 2 pi that puts its last value in [-pi, pi] (a run that ends upright ends at 0)."""
+    alpha = np.unwrap(np.asarray(alpha, np.float64))
+    return alpha - 2 * np.pi * np.round(alpha[-1] / (2 * np.pi))
+
+
+def _pi_ticks(ax, values) -> None:
+    """Ticks at the multiples of pi / 2 the values span."""
+    lo, hi = np.floor(np.min(values) / (np.pi / 2)), np.ceil(np.max(values) / (np.pi / 2))
+    halves = np.arange(lo, hi + 1).astype(int)
+    names = {0: "0", 1: "pi/2", -1: "-pi/2", 2: "pi", -2: "-pi"}
+    ax.set_yticks(halves * np.pi / 2, [names.get(h, f"{h // 2}pi" if h % 2 == 0 else f"{h}pi/2") for h in halves])
 
 
 def influence_figure(path, dt, states, controls, snapshots, names, title=""):
     """states [N + 1, 4], controls [N, 1]; snapshots: list of dict(step, samples [K, T], plan [T],
     shares [J], ancillary [J, T]) for the chosen instants; names: the J ancillary names. The legend
-    entries are drawn artists themselves (the first of each kind), so they show the styles used.
-    Returns the figure."""
+    entries are drawn artists themselves (the first of each kind), so they show the styles used. The
+    pendulum angle (``states[:, 1]``) is drawn unwrapped (``upright_unwrapped``). Returns the figure."""
     fig, axes = plt.subplots(3, 1, figsize=(12, 9), sharex=True, constrained_layout=True,
                              gridspec_kw=dict(height_ratios=[2.2, 1, 1]))
     t = np.arange(len(controls)) * dt
@@ -63,9 +78,10 @@ def influence_figure(path, dt, states, controls, snapshots, names, title=""):
     axes[1].axhline(1.0, color="k", lw=0.8, ls=":", label="theta_r")
     axes[1].set_ylabel("[rad]")
     axes[1].legend(fontsize=8)
-    alpha = (states[:, 1] + np.pi) % (2 * np.pi) - np.pi
-    axes[2].plot(ts, alpha, color="tab:red", label="alpha (pendulum, 0 = upright)")
+    alpha = upright_unwrapped(states[:, 1])
+    axes[2].plot(ts, alpha, color="tab:red", label="alpha (pendulum, 0 = upright; unwrapped, ends in [-pi, pi])")
     axes[2].set_ylabel("[rad]")
+    _pi_ticks(axes[2], alpha)
     axes[2].set_xlabel("time [s]")
     axes[2].legend(fontsize=8)
     last = max(s["step"] for s in snapshots) + snapshots[0]["plan"].shape[0]
