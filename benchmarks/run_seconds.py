@@ -9,8 +9,10 @@ cells of its first run's wall seconds minus the cell's median). ``--render``: ti
 folder from a copy without its replay.npz (so the replayed runs are simulated again, as in a fresh
 reproduction); ``--renders-of DIR`` takes them from a reproduction's manifest (render seconds and
 its largest K); ``--render-seconds EXPERIMENT=S`` sets them by hand. ``--probe``: measure
-``durations.probe()`` (run it on an idle machine). Entries of experiments not named are kept from the
-existing table.
+``durations.probe()`` (run it on an idle machine). ``--start EXPERIMENT``: a worker's start-up (import,
+build the scenario) and each method's setup (its controllers, which no run's ``wall_s`` includes), in a
+fresh process, scaled to the table's probe by the probe measured in that process. Entries of
+experiments not named are kept from the existing table.
 """
 
 from __future__ import annotations
@@ -63,6 +65,44 @@ def measure(name: str, folder: Path, render: bool) -> dict:
     return entry
 
 
+# Run in a fresh process per experiment, as a pool worker starts (one XLA thread): print JSON.
+_START = """
+import json, os, sys, time
+os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+t0 = time.perf_counter()
+from biased_mppi.experiments.contract import make_runner
+from biased_mppi.paper.registry import EXPERIMENTS
+name = sys.argv[1]
+experiment = EXPERIMENTS[name]
+full = experiment.presets["full"]
+scenario = experiment.build(full.options)
+start = time.perf_counter() - t0
+setup = {}
+for method in experiment.methods:
+    k = min(full.samples) if scenario.uses_samples(method) else None
+    t = time.perf_counter()
+    make_runner(scenario, method, k)
+    setup[method] = time.perf_counter() - t
+from biased_mppi.experiments import durations
+print(json.dumps({"start": start, "setup": setup, "probe": durations.probe()}))
+"""
+
+
+def measure_start(name: str, probe_seconds: float) -> dict:
+    """A worker's start-up (import, build the scenario) and each method's setup (its controllers, built the
+    first time a worker meets the method, outside every run's ``wall_s``), measured in a fresh process and
+    expressed at the reference machine's speed (times ``probe_seconds`` over the probe measured there)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _START, name], capture_output=True, text=True, check=True)
+    m = json.loads(out.stdout.strip().splitlines()[-1])
+    to_reference = probe_seconds / m["probe"]
+    print(name, "measured", json.dumps(m))
+    return {"start_seconds": round(m["start"] * to_reference, 2),
+            "setup_seconds": {method: round(v * to_reference, 2) for method, v in m["setup"].items()}}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", nargs="*", help="EXPERIMENT=FOLDER")
@@ -74,6 +114,9 @@ def main() -> None:
     parser.add_argument("--render-seconds", action="append", default=[], metavar="EXPERIMENT=S",
                         help="set an experiment's render seconds (e.g. computed from its replay's step time when "
                              "the folder has no runs at the full preset's largest K yet)")
+    parser.add_argument("--start", action="append", default=[], metavar="EXPERIMENT",
+                        help="measure the experiment's worker start-up and per-method setup (a fresh process), "
+                             "scaled to the table's probe by the probe measured in that process")
     args = parser.parse_args()
     table = json.loads(TABLE.read_text()) if TABLE.is_file() else {"experiments": {}}
     if args.probe:
@@ -90,7 +133,7 @@ def main() -> None:
         name, folder = item.split("=", 1)
         old = table["experiments"].get(name, {})
         entry = measure(name, Path(folder), args.render)
-        for key in ("render_seconds", "render_k", "render_note"):
+        for key in ("render_seconds", "render_k", "render_note", "start_seconds", "setup_seconds", "start_note"):
             if key not in entry and key in old:
                 entry[key] = old[key]
         table["experiments"][name] = entry
@@ -103,6 +146,11 @@ def main() -> None:
                 entry = table["experiments"][name]
                 entry.update(render_seconds=float(done["render_seconds"]), render_k=max(done["samples"]),
                              render_note=f"measured rendering the {done['preset']} reproduction")
+    for name in args.start:
+        entry = table["experiments"][name]
+        entry.update(measure_start(name, table["probe_seconds"]))
+        entry["start_note"] = (f"measured in a fresh process on {time.strftime('%Y-%m-%d')}, scaled by the probe "
+                               "measured in that process")
     for item in args.render_seconds:
         name, seconds = item.split("=", 1)
         table["experiments"][name]["render_seconds"] = float(seconds)  # the figures alone: no replay in it

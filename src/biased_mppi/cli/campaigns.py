@@ -51,14 +51,18 @@ def _print_estimate(experiment: Experiment, options: dict, specs, store, executo
     jobs = executor.jobs if isinstance(executor, LocalExecutor) else default_jobs()
     try:
         with console.status("timing a few closed-loop steps to scale the measured run times to this machine..."):
-            guess = durations.estimate({experiment.name: pending}, {experiment.name: jobs})
+            guess = durations.estimate({experiment.name: pending}, {experiment.name: jobs},
+                                       options={experiment.name: options})
     except KeyError:  # a method never measured
         guess = {experiment.name: float("nan")}
     seconds = guess[experiment.name]
     if seconds != seconds:
         console.print(f"no run times measured for some of these {experiment.name} runs: no estimate")
         return
-    settings = " at the default settings" if options else ""
+    measured = durations.load_table()["experiments"].get(experiment.name, {}).get("options", {})
+    scaled = {"num_steps"} & set(measured)  # durations.steps_factor; other settings are not scaled for
+    other = sorted(k for k, v in options.items() if k not in scaled and measured.get(k) != v)
+    settings = f" at the default {', '.join(other)}" if other else ""
     console.print(f"estimated duration: about {duration(seconds)} on {executor.describe()} (runs measured{settings} on "
                   f"the reference machine, scaled by this machine's probe: x{guess.scale:.2f}; the progress bar's "
                   "remaining time is the better figure once runs finish)")

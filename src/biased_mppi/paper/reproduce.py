@@ -144,14 +144,15 @@ def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = Non
 
     jobs = getattr(executor, "jobs", None) if isinstance(executor, LocalExecutor) else (os.cpu_count() or 1)
     jobs = jobs or 1
-    pending, workers = {}, {}
+    pending, workers, options = {}, {}, {}
     for item in items:
         pending[item.name] = durations.pending_runs(item.specs, item.store)
+        options[item.name] = item.preset.options
         cap = item.experiment.local_jobs if isinstance(executor, LocalExecutor) else None
         workers[item.name] = min(jobs, cap) if cap else jobs
     if scale is None and not any(pending.values()):
         scale = 1.0  # nothing to run: no probe
-    return durations.estimate(pending, workers, scale=scale)
+    return durations.estimate(pending, workers, scale=scale, options=options)
 
 
 def plan(out: Path, preset: str = "quick", names: Sequence[str] | None = None,
