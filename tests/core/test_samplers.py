@@ -163,6 +163,21 @@ def test_coloured_noise_correlation_grows_with_beta():
     assert 0.0 < lag1[0] < lag1[1] < lag1[2]
 
 
+@pytest.mark.parametrize("beta, m", [(1.0, 1), ([0.5, 2.0], 2)])
+def test_coloured_noise_is_the_symmetric_root_times_the_white_draw_of_the_same_key(beta, m):
+    # z = C^(1/2) w, with w the white sampler's draw for the key: checked in float64 against float32 rounding
+    T, N = 50, 1024
+    sampler = coloured(beta)
+    w = draw(white(), key=3, T=T, m=m, N=N)
+    roots = []
+    for c in sampler.temporal_covariance(T, m):  # the symmetric square root of each input's C
+        vals, vecs = np.linalg.eigh(c)
+        roots.append(vecs @ np.diag(np.sqrt(np.clip(vals, 0.0, None))) @ vecs.T)
+    roots = np.stack(roots)
+    np.testing.assert_allclose(draw(sampler, key=3, T=T, m=m, N=N), np.einsum("its,sin->tin", roots, w),
+                               rtol=0, atol=1e-5)
+
+
 def test_coloured_per_input_exponents_apply_to_their_own_input():
     C = coloured([0.5, 2.0]).temporal_covariance(T_COV, 2)
     np.testing.assert_allclose(C[0], coloured(0.5).temporal_covariance(T_COV, 1)[0], rtol=1e-12)

@@ -306,8 +306,12 @@ class Coloured:
         w = standard_normal(key, (horizon, control_dim, num), self.generator)
         if all(b == 0 for b in self.beta):
             return w
-        roots = jnp.asarray(self._roots(horizon, control_dim), w.dtype)
-        return jnp.einsum("its,sin->tin", roots, w)
+        roots = jnp.asarray(self._roots(horizon, control_dim), w.dtype)  # [m, T, T], symmetric
+        # z[t, i, n] = sum_s roots[i, t, s] w[s, i, n], contracted with the samples leading and s last in
+        # both operands: inside the controller's lax.scan XLA's CPU dot runs several times faster in this
+        # layout than in [T, m, N] (benchmarks/bench_samplers.py); the same numbers up to float rounding.
+        z = jnp.einsum("nis,its->nit", jnp.transpose(w, (2, 1, 0)), roots)
+        return jnp.transpose(z, (2, 1, 0))
 
     def temporal_precision(self, horizon, control_dim):
         cov = self.temporal_covariance(horizon, control_dim)
