@@ -16,6 +16,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
+from biased_mppi.cli.options import parameters
 from biased_mppi.cli.output import console, default_jobs, duration, fail, parse_ints, parse_names, show_markdown
 from biased_mppi.paper.registry import EXPERIMENTS, Experiment
 
@@ -50,14 +51,18 @@ def _print_estimate(experiment: Experiment, options: dict, specs, store, executo
     jobs = executor.jobs if isinstance(executor, LocalExecutor) else default_jobs()
     try:
         with console.status("timing a few closed-loop steps to scale the measured run times to this machine..."):
-            guess = durations.estimate({experiment.name: pending}, {experiment.name: jobs})
+            guess = durations.estimate({experiment.name: pending}, {experiment.name: jobs},
+                                       options={experiment.name: options})
     except KeyError:  # a method never measured
         guess = {experiment.name: float("nan")}
     seconds = guess[experiment.name]
     if seconds != seconds:
         console.print(f"no run times measured for some of these {experiment.name} runs: no estimate")
         return
-    settings = " at the default settings" if options else ""
+    measured = durations.load_table()["experiments"].get(experiment.name, {}).get("options", {})
+    scaled = {"num_steps"} & set(measured)  # durations.steps_factor; other settings are not scaled for
+    other = sorted(k for k, v in options.items() if k not in scaled and measured.get(k) != v)
+    settings = f" at the default {', '.join(other)}" if other else ""
     console.print(f"estimated duration: about {duration(seconds)} on {executor.describe()} (runs measured{settings} on "
                   f"the reference machine, scaled by this machine's probe: x{guess.scale:.2f}; the progress bar's "
                   "remaining time is the better figure once runs finish)")
@@ -134,10 +139,8 @@ def campaign_command(experiment: Experiment):
                                                                 "the estimated duration, and stop: nothing is run "
                                                                 "or written.")),
     ]
-    own = [(o.name, o.type if o.default is not None else o.type | None, typer.Option(o.default, help=o.help))
-           for o in experiment.options]
     params = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=annotation)
-              for name, annotation, default in common + own]
+              for name, annotation, default in common] + parameters(experiment.options)
 
     def command(**kw):
         run_command(experiment, kw)
