@@ -123,7 +123,7 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     scenario = scenario or CrossingScenario()
     written = {}
     sampler, plan_filter = scenario.sampler_and_filter()
-    weights, geometry = scenario.cost_settings()
+    costs = scenario.describe_costs()  # the weights as the runs record them
     header = (
         "# Crossing (paper Sec. V-A, Table I), two simulated quarter-scale Roboats\n\n"
         "Collision: the 0.90 m x 0.45 m hulls overlap (checked 10 times per control period). Rule violation: "
@@ -134,7 +134,7 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
         "numbers are from 50 runs per K with its own vessel simulator.\n\n"
         f"Both methods ran with: sampling stages `{scenario.stages}`, noise `{scenario.sampling}` "
         f"({sampler!r}, plan filter {plan_filter!r}), costs `{scenario.costs}` "
-        f"({weights._asdict()}; {geometry._asdict()}). "
+        f"({costs['weights']}; {costs['geometry']}). "
         "Where this differs from the paper and the authors' code, and why: `docs/deviations.md`; how the "
         "sampling was chosen: `docs/vessels.md`.\n\n"
     )
