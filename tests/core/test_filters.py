@@ -87,7 +87,7 @@ def test_controller_plan_is_the_clipped_filtered_weighted_average():
         (SavitzkyGolay(5, 2.0), "order"),
         (SavitzkyGolay(5, True), "order"),  # a bool is no order
         (SavitzkyGolay(11, 2), "longer than the horizon T = 10"),
-        (object(), "plan_filter must have apply"),
+        (object(), r"plan_filter .* lacks the PlanFilter method\(s\) \['validate', 'apply'\]: it needs validate\(horizon\)"),
     ],
 )
 def test_bad_filter_raises_when_the_config_is_built(plan_filter, match):

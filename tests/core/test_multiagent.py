@@ -370,8 +370,6 @@ def test_errors():
         TwoStageController(MPPIConfig(horizon=T, num_samples=16, state_dim=7, control_dim=6), A, dynamics, own_cost)
     with pytest.raises(ValueError, match="divide evenly"):
         TwoStageController(MPPIConfig(horizon=T, num_samples=16, state_dim=6, control_dim=4), A, dynamics, own_cost)
-    with pytest.raises(ValueError, match="weighting='biased'"):
-        make(weighting="classic")
     with pytest.raises(ValueError, match="include_plan"):
         make(include_plan=False)
     cov = np.eye(A * M_A) * 0.5

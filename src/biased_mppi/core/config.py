@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Literal
+from typing import Literal
 
 import jax
 import numpy as np
 
+from biased_mppi.core.filters import PlanFilter
 from biased_mppi.core.samplers import Sampler, White
+from biased_mppi.core.stepping import check_conforms
 from biased_mppi.core.temperature import FixedTemperature, TemperatureRule
 from biased_mppi.core.weighting import WEIGHTINGS, ControlCost, Weighting
 
@@ -98,8 +100,9 @@ class MPPIConfig:
       sampler: how the Gaussian perturbations are drawn (``core.samplers``): ``white()`` (default,
         ``white("jax")`` for ``jax.random.normal``), ``knots(5)``, ``coloured(beta)``,
         ``halton_spline()``, or any object with the ``Sampler`` methods.
-      plan_filter: optional smoothing of each new plan (``core.filters.SavitzkyGolay(9, 2)``), applied
-        before the first input is taken; the filtered plan is clipped to the bounds again.
+      plan_filter: optional smoothing of each new plan (``core.filters.SavitzkyGolay(9, 2)``, or any object
+        with the ``PlanFilter`` methods), applied before the first input is taken; the filtered plan is
+        clipped to the bounds again.
       dtype: ``"float32"`` (default) or ``"float64"`` (needs ``jax_enable_x64``).
       record_samples: also return every sampled input sequence and state rollout in the step info
         ([K, T, m] and [K, T + 1, n]); off by default, they are large.
@@ -120,7 +123,7 @@ class MPPIConfig:
     shift_fill: ShiftFill | tuple | np.ndarray = "repeat"
     include_plan: bool = True
     sampler: Sampler = dataclasses.field(default_factory=White)
-    plan_filter: Any = None
+    plan_filter: PlanFilter | None = None
     dtype: Literal["float32", "float64"] = "float32"
     record_samples: bool = False
     plan_states: bool = True
@@ -142,13 +145,8 @@ class MPPIConfig:
                 and self.temperature > 0):
             raise ValueError(f"temperature (lambda) must be a finite number > 0, got {self.temperature!r}")
         rule = self.temperature_rule
-        missing = [name for name in ("update", "validate") if not callable(getattr(rule, name, None))]
-        if missing:
-            raise ValueError(
-                f"temperature_rule {rule!r} lacks the TemperatureRule method(s) {missing}: it needs "
-                "update(temperature, eta) -> temperature (traceable) and validate(), e.g. FixedTemperature() or "
-                "EtaBand(eta_min, eta_max) (see biased_mppi.core.temperature)"
-            )
+        check_conforms(rule, TemperatureRule, "temperature_rule",
+                       "e.g. FixedTemperature() or EtaBand(eta_min, eta_max)")
         rule.validate()
         weighting = self.weighting
         if isinstance(weighting, str):
@@ -157,13 +155,7 @@ class MPPIConfig:
                                  f"(name, bind(config)), got {weighting!r}")
             weighting = WEIGHTINGS[weighting]
         else:
-            missing = [what for what, ok in (("name", isinstance(getattr(weighting, "name", None), str)),
-                                             ("bind", callable(getattr(weighting, "bind", None)))) if not ok]
-            if missing:
-                raise ValueError(
-                    f"weighting {weighting!r} lacks the Weighting attribute(s) {missing}: it needs a str name and "
-                    "bind(config) -> control_cost or None; use 'biased', 'classic' or see biased_mppi.core.weighting"
-                )
+            check_conforms(weighting, Weighting, "weighting", "or use 'biased' or 'classic'")
         object.__setattr__(self, "weighting", weighting)
         if isinstance(self.shift_fill, str):
             if self.shift_fill not in ("repeat", "zero"):
@@ -179,15 +171,10 @@ class MPPIConfig:
                 f"sampler must be a sampler object, got the string {sampler!r}: use biased_mppi.core.samplers, "
                 "e.g. sampler=white('jax') or sampler=knots(5)"
             )
-        missing = [name for name in ("sample", "temporal_covariance", "temporal_precision", "validate")
-                   if not callable(getattr(sampler, name, None))]
-        if missing:
-            raise ValueError(f"sampler {sampler!r} lacks the Sampler method(s) {missing} (see biased_mppi.core.samplers)")
+        check_conforms(sampler, Sampler, "sampler", "e.g. white(), knots(5) or coloured(1.0)")
         sampler.validate(int(self.horizon), m)
         if self.plan_filter is not None:
-            if not (callable(getattr(self.plan_filter, "apply", None))
-                    and callable(getattr(self.plan_filter, "validate", None))):
-                raise ValueError("plan_filter must have apply(plan) and validate(horizon), e.g. SavitzkyGolay(9, 2)")
+            check_conforms(self.plan_filter, PlanFilter, "plan_filter", "e.g. SavitzkyGolay(9, 2)")
             self.plan_filter.validate(int(self.horizon))
         low, high = getattr(rule, "min_temperature", None), getattr(rule, "max_temperature", None)
         if low is not None and high is not None and not (low <= self.temperature <= high):

@@ -1,8 +1,9 @@
 """Filters on the new plan: smoothing applied after the weighted average, before the plan is used.
 
-A plan filter is any object with ``validate(horizon)`` and ``apply(plan [T, m]) -> [T, m]`` (pure,
-traceable). The controller clips the filtered plan to the input bounds again, applies its first input
-and shifts it for the next step; ``StepInfo.plan`` is the filtered plan.
+A plan filter is any object with the methods of ``PlanFilter``: ``validate(horizon)`` and
+``apply(plan [T, m]) -> [T, m]`` (pure, traceable). The controller clips the filtered plan to the
+input bounds again, applies its first input and shifts it for the next step; ``StepInfo.plan`` is
+the filtered plan.
 
 ``SavitzkyGolay(window, order)``: the least-squares polynomial smoother of Savitzky and Golay along the
 horizon, per input, exactly as ``scipy.signal.savgol_filter(plan, window, order, axis=0,
@@ -14,11 +15,27 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import Protocol, runtime_checkable
 
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["SavitzkyGolay"]
+__all__ = ["PlanFilter", "SavitzkyGolay"]
+
+
+@runtime_checkable
+class PlanFilter(Protocol):
+    """What the controller needs from a plan filter.
+
+    ``validate(horizon)``: raise ``ValueError`` with a fix if the filter cannot serve plans of this
+    horizon (called when the config is built).
+    ``apply(plan) -> plan``: the filtered plan [T, m] of the new plan [T, m]; pure and traceable (called
+    inside the jitted step, before the plan is clipped to the bounds again).
+    """
+
+    def validate(self, horizon: int) -> None: ...
+
+    def apply(self, plan): ...
 
 
 @functools.lru_cache(maxsize=32)

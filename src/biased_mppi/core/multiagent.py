@@ -25,10 +25,10 @@ One step of ``TwoStageController`` (K = ``config.num_samples``, J ancillary cont
   4. S_k = sum_a S_{a, k_a} + sum_t interaction_cost(x_{t+1}, t, params)
      + interaction_terminal_cost(x_T, params), x the stacked joint state [n]. A fixed sample
      (0..J) with a discarded part costs +inf (weight 0); NaN counts as +inf.
-  5. Biased weights (``normalized_weights``), lambda by the temperature rule, U* = sum_k w_k V_k with
-     V_k the chosen (clipped, actually applied) per-agent sequences, optional ``plan_filter``; U*[0]
-     is applied. A weighting with a control-cost term (the classic one) is refused: a recombined
-     sample has no simple density.
+  5. The shared stages (``core.stages``, as in ``Controller``): weights from S_k plus the weighting's
+     control-cost term on the K joint sequences V_k (the chosen, clipped, actually applied per-agent
+     sequences, stacked), lambda by the temperature rule, U* = sum_k w_k V_k, optional
+     ``plan_filter``; U*[0] is applied.
 
 No survivor: if every pool sample of agent a is discarded, agent a is *pinned* to its un-perturbed
 plan slice (pool index J) in every joint sample that can still be valid (sample J and all
@@ -44,6 +44,7 @@ u_a, t, agent, params) -> []`` (agent: int32 [], which agent; t: 0..T-1);
 ``interaction_cost(x_next [n], t, params) -> []``; ``interaction_terminal_cost(x_T [n], params)``.
 Per-agent outputs are [A, K] (agents leading, samples last); inside, the stage-1 rollout batches the
 (agent, sample) pairs as the columns a K + k of [n_a, A K], the layout of ``Controller``'s rollout.
+The ancillary controllers are per-agent proposals (``core.proposals``, ``per_agent = True``).
 
 ``step`` behaves like ``Controller.step``: pure, jit / vmap / scan-able, and called eagerly it returns
 NumPy arrays read from two packed buffers.
@@ -61,73 +62,34 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi.core.config import MPPIConfig
-from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_arity,
-                                       check_output_dtype, check_policy_output, check_proposal_arity,
-                                       first_step_temperature, perturbations, shift_plan, traced_policy_output)
 from biased_mppi.core.noise import step_key
-from biased_mppi.core.samplers import sample_noise
-from biased_mppi.core.weighting import normalized_weights, sanitize_costs
+from biased_mppi.core.proposals import (AgentAncillary, AgentFeedbackPolicy, AgentOpenLoop, Proposal, agent_constant,
+                                        is_open_loop)
+from biased_mppi.core.stages import (StepInfo, ancillary_ok, feedback_inputs, gaussian_samples, mppi_step,
+                                     open_loop_sequence)
+from biased_mppi.core.stepping import (ControllerState, Packing, SteppingController, check_arity,
+                                       check_output_dtype, check_policy_output, check_proposals,
+                                       traced_policy_output)
+from biased_mppi.core.weighting import sanitize_costs
 
-__all__ = ["TwoStageController", "TwoStageInfo", "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant",
-           "AgentAncillary"]
-
-
-# ---------------------------------------------------------------------------------------------- proposals
-@dataclasses.dataclass(frozen=True)
-class AgentFeedbackPolicy:
-    """A closed-loop ancillary controller for one agent, evaluated on that agent's own rollout.
-
-    Stateless: ``policy(x_a, t, agent, params) -> u_a``.
-    Stateful (``init`` given): ``policy(x_a, t, agent, params, state) -> (u_a, state)`` and
-    ``init(x_a0, agent, params) -> state``, called at every plan's start with the agent's state.
-
-    x_a: [n_a] the agent's state at horizon step t (int32 [], 0..T-1); agent: int32 [], the agent served
-    (index into the params' per-agent data, e.g. its goal); u_a: [m_a], clipped to the agent's bounds.
-    """
-
-    policy: Callable[..., Any]
-    name: str = "feedback"
-    init: Callable[[Any, Any, Any], Any] | None = None
-
-    @property
-    def stateful(self) -> bool:
-        return self.init is not None
-
-
-@dataclasses.dataclass(frozen=True)
-class AgentOpenLoop:
-    """An open-loop ancillary controller for one agent: ``sequence(x_a0, agent, params) -> [T, m_a]``
-    (or [m_a], held constant)."""
-
-    sequence: Callable[[Any, Any, Any], Any]
-    name: str = "open_loop"
-
-
-def agent_constant(u, name: str = "constant") -> AgentOpenLoop:
-    """Every agent holds the input u [m_a] over the whole horizon."""
-    u = jnp.asarray(u)
-
-    def sequence(x0, agent, params):
-        del x0, agent, params
-        return u
-
-    return AgentOpenLoop(sequence=sequence, name=name)
-
-
-AgentAncillary = AgentFeedbackPolicy | AgentOpenLoop
+__all__ = ["TwoStageController", "TwoStageInfo", "TwoStageSamples", "AgentFeedbackPolicy", "AgentOpenLoop",
+           "agent_constant", "AgentAncillary"]
 
 
 # ---------------------------------------------------------------------------------------------- info
-class TwoStageInfo(NamedTuple):
-    """What one two-stage step saw and decided. The first fields are ``StepInfo``'s, with the same
-    meaning for the K joint samples; the rest describe the two stages.
+_TWO_STAGE_FIELDS = [
+    ("agent_costs", jax.Array), ("agent_valid", jax.Array), ("survivors", jax.Array), ("agent_fallback", jax.Array),
+    ("choices", jax.Array), ("interaction_costs", jax.Array), ("agent_shares", jax.Array),
+    ("agent_controls", jax.Array | None), ("agent_states", jax.Array | None),
+]
 
-    costs: [K] joint costs S_k (+inf: invalid).   control_costs: [K] zeros (biased weighting only).
-    weights: [K]; eta: []; temperature: []; best_index: [] int32 (as ``StepInfo``).
-    sources: [K] int32 into ``source_names``: ancillary j (sample j), 'plan' (sample J), 'recombined'.
-    shares: [P] total weight of each source.
-    plan: [T, m] the new joint plan.   planned_states: [T + 1, n] or None.   fallback: [] bool.
-    sampled_controls: [K, T, m], sampled_states: [K, T + 1, n] the joint samples (record_samples).
+
+class TwoStageInfo(NamedTuple("_TwoStageFields", [*StepInfo.__annotations__.items(), *_TWO_STAGE_FIELDS])):
+    """What one two-stage step saw and decided: ``StepInfo``'s fields first, with their meaning for the
+    K joint samples (``sources`` index ``source_names``: ancillary j for sample j, 'plan' for sample J,
+    then 'recombined'; ``control_costs``: the weighting's term on the joint sequences;
+    ``sampled_controls`` / ``sampled_states``: the joint samples), then the two stages':
+
     agent_costs: [A, K] S_{a,k} of every pool sample (NaN -> +inf; discarded ones too).
     agent_valid: [A, K] bool, the survivors of stage 1.
     survivors: [A] int32, survivors per agent.
@@ -140,28 +102,88 @@ class TwoStageInfo(NamedTuple):
     agent_controls: [A, K, T, m_a], agent_states: [A, K, T + 1, n_a] the stage-1 pools (record_samples).
     """
 
+    __slots__ = ()
+
+
+class TwoStageSamples(NamedTuple):
+    """``TwoStageController``'s K joint samples of one step (a ``stages.Samples``), with the stage-1
+    pools they are stacked from.
+
+    costs: [K] the joint costs S_k (+inf: invalid).
+    fixed: [T, A, m_a, J + 1] the pools' fixed columns as applied (ancillary, then the plan).
+    noisy: [T, A m_a, K - J - 1] the pools' perturbed columns, clipped (None if K = J + 1).
+    choices: [A, K] int32, the pool index of each agent's part of each joint sample.
+    rows: the n_a stage-1 trajectory rows [T, A K] of x_1..x_T (column a K + k: agent a, pool sample k).
+    xa: [A, n_a] the agents' states now.
+    own: [A, K] S_{a,k}; valid: [A, K] the survivors; survivors: [A]; agent_fallback: [A] (pinned);
+    interaction: [K] the interaction part of S_k.
+    """
+
     costs: jax.Array
-    control_costs: jax.Array
-    weights: jax.Array
-    eta: jax.Array
-    temperature: jax.Array
-    best_index: jax.Array
-    sources: jax.Array
-    shares: jax.Array
-    plan: jax.Array
-    planned_states: jax.Array | None
-    fallback: jax.Array
-    sampled_controls: jax.Array | None
-    sampled_states: jax.Array | None
-    agent_costs: jax.Array
-    agent_valid: jax.Array
+    fixed: jax.Array
+    noisy: jax.Array | None
+    choices: jax.Array
+    rows: tuple
+    xa: jax.Array
+    own: jax.Array
+    valid: jax.Array
     survivors: jax.Array
     agent_fallback: jax.Array
-    choices: jax.Array
-    interaction_costs: jax.Array
-    agent_shares: jax.Array
-    agent_controls: jax.Array | None
-    agent_states: jax.Array | None
+    interaction: jax.Array
+
+    def agent_weights(self, weights):
+        """[A, K]: each pool sample's total weight over the joint samples that chose it (weights [K])."""
+        A, K = self.choices.shape
+        return jnp.zeros((A, K), weights.dtype).at[jnp.arange(A)[:, None], self.choices].add(weights[None, :])
+
+    def average(self, weights):
+        """sum_k w_k V_k [T, A m_a]: per agent, its pool columns weighted by ``agent_weights``."""
+        T, A, m, fixed_width = self.fixed.shape
+        agent_weights = self.agent_weights(weights)
+        # The fixed columns, then the perturbed ones as one [A m, K - J - 1] x [K - J - 1, A] product per step
+        # (in a scan, the pool read in place) and its diagonal in the agents: see docs/multiagent.md.
+        average = jnp.einsum("tamj,aj->tam", self.fixed, agent_weights[:, :fixed_width])
+        if self.noisy is not None:
+            w_noise = agent_weights[:, fixed_width:].T  # [K - J - 1, A]
+
+            def weighted(carry, t):
+                return carry, jax.lax.dynamic_index_in_dim(self.noisy, t, 0, keepdims=False) @ w_noise
+
+            _, product = jax.lax.scan(weighted, None, jnp.arange(T))  # [T, A m, A]
+            product = product.reshape(T, A, m, A)
+            average = average + jnp.transpose(jnp.diagonal(product, axis1=1, axis2=3), (0, 2, 1))
+        return average.reshape(T, A * m)
+
+    def _pool(self):
+        """Every agent's K pool sequences [T, A, m_a, K]."""
+        T, A, m, _ = self.fixed.shape
+        return self.fixed if self.noisy is None else jnp.concatenate([self.fixed, self.noisy.reshape(T, A, m, -1)], -1)
+
+    def control_costs(self, term, plan, temperature):
+        """The term [K] of the joint sequences, each agent's chosen pool sequence stacked ([T, A m_a, K])."""
+        pool = self._pool()
+        T, A, m, K = pool.shape
+        joint = jnp.take_along_axis(pool, jnp.broadcast_to(self.choices[None, :, None, :], pool.shape), axis=3)
+        return term(plan, joint.reshape(T, A * m, K), temperature)
+
+    def pools(self):
+        """(agent_controls [A, K, T, m_a], agent_states [A, K, T + 1, n_a]): the stage-1 pools."""
+        pool = self._pool()
+        T, A, m, K = pool.shape
+        n = len(self.rows)
+        traj = jnp.transpose(jnp.stack(self.rows, axis=-1).reshape(T, A, K, n), (1, 2, 0, 3))  # [A, K, T, n]
+        states = jnp.concatenate([jnp.broadcast_to(self.xa[:, None, None, :], (A, K, 1, n)), traj], axis=2)
+        return jnp.transpose(pool, (1, 3, 0, 2)), states
+
+    def recorded(self):
+        """(sampled_controls [K, T, A m_a], sampled_states [K, T + 1, A n_a]): the joint samples."""
+        agent_controls, agent_states = self.pools()
+        A, K, T, m = agent_controls.shape
+        n = agent_states.shape[-1]
+        pick = jax.vmap(lambda arr, idx: arr[idx])  # per agent: [K, ...] gathered by choices [K]
+        controls = jnp.transpose(pick(agent_controls, self.choices), (1, 2, 0, 3)).reshape(K, T, A * m)
+        states = jnp.transpose(pick(agent_states, self.choices), (1, 2, 0, 3)).reshape(K, T + 1, A * n)
+        return controls, states
 
 
 _CALLS = ("agent_dynamics(x_a, u_a, params)", "agent_cost(x_a, u_a, t, agent, params)",
@@ -180,7 +202,8 @@ class TwoStageController(SteppingController):
 
     Args:
       config: the joint problem (state_dim = A n_a, control_dim = A m_a, Sigma_s block-diagonal by
-        agent, joint bounds); weighting must be 'biased' and include_plan True.
+        agent, joint bounds, include_plan True); any weighting, its control-cost term charged on the
+        joint sequences.
       num_agents: A.
       agent_dynamics: ``f(x_a [n_a], u_a [m_a], params) -> [n_a]``, the same for every agent.
       agent_cost: ``c(x_a_next, u_a, t, agent, params) -> []``.
@@ -191,8 +214,9 @@ class TwoStageController(SteppingController):
         agent's sample (a hard constraint, e.g. a vessel on land).
       discard_threshold: a pool sample with S_{a,k} >= this is discarded (IA-MPPI: the map collision
         cost); default +inf (only non-finite costs).
-      ancillary: the J ``AgentFeedbackPolicy`` / ``AgentOpenLoop`` controllers, one per-agent sample
-        each for every agent, and one joint sample each (every agent on it).
+      ancillary: the J per-agent proposals (``AgentFeedbackPolicy`` / ``AgentOpenLoop``, or any
+        ``core.proposals`` protocol object with ``per_agent = True``), one per-agent sample each for
+        every agent, and one joint sample each (every agent on it).
 
     Use: ``state = ctrl.init(key)``; ``u, state, info = ctrl.step(state, x, params)`` (u [m], info a
     ``TwoStageInfo``). ``dynamics`` is the joint model ``f(x [n], u [m], params)`` (for closed loops).
@@ -207,7 +231,7 @@ class TwoStageController(SteppingController):
     interaction_terminal_cost: Callable[..., Any] | None = None
     discard: Callable[..., Any] | None = None
     discard_threshold: float = math.inf
-    ancillary: Sequence[AgentAncillary] = ()
+    ancillary: Sequence[Proposal] = ()
 
     def __post_init__(self):
         cfg = self.config
@@ -233,11 +257,6 @@ class TwoStageController(SteppingController):
             fn = getattr(self, call[: call.index("(")])
             if fn is not None:
                 check_arity(call, fn)
-        if cfg.control_cost is not None:
-            raise ValueError(
-                f"TwoStageController needs weighting='biased' (got {cfg.weighting_name!r}): a recombined joint sample "
-                "stacks parts chosen among each agent's survivors, so it has no simple density for a control-cost term"
-            )
         if not cfg.include_plan:
             raise ValueError("TwoStageController needs include_plan=True: the plan sample is what an agent without "
                              "survivors is pinned to")
@@ -257,17 +276,10 @@ class TwoStageController(SteppingController):
                 "noise_cov (Sigma_s) must be block-diagonal by agent (agents are perturbed independently in "
                 f"stage 1): it has non-zero entries between agents' {m_a}-input blocks"
             )
-        anc = tuple(self.ancillary)
-        for p in anc:
-            if not isinstance(p, (AgentFeedbackPolicy, AgentOpenLoop)):
-                hint = " (a joint FeedbackPolicy / OpenLoop serves the single joint stage, Controller)" \
-                    if type(p).__name__ in ("FeedbackPolicy", "OpenLoop") else ""
-                raise TypeError(f"ancillary controllers must be AgentFeedbackPolicy or AgentOpenLoop, got "
-                                f"{type(p).__name__}{hint}")
-            check_proposal_arity(p, isinstance(p, AgentOpenLoop), "x_a0, agent, params", "x_a, t, agent, params")
+        anc, feedback_index = check_proposals(self.ancillary, "TwoStageController", per_agent=True,
+                                              reserved=("plan", "gaussian", "recombined"), start="x_a0, agent, params",
+                                              step="x_a, t, agent, params")
         names = [p.name for p in anc]
-        if len(set(names)) != len(names) or {"plan", "gaussian", "recombined"} & set(names):
-            raise ValueError(f"ancillary names must be unique and not 'plan'/'gaussian'/'recombined': {names}")
         j = len(anc)
         if cfg.num_samples < j + 1:
             raise ValueError(
@@ -280,8 +292,7 @@ class TwoStageController(SteppingController):
         sources = np.full(cfg.num_samples, j + 1, np.int32)
         sources[: j + 1] = np.arange(j + 1)
         object.__setattr__(self, "_sources", sources)
-        object.__setattr__(self, "_feedback_index", np.asarray(
-            [i for i, p in enumerate(anc) if isinstance(p, AgentFeedbackPolicy)], np.int32))
+        object.__setattr__(self, "_feedback_index", feedback_index)
         self._setup_stepping()
 
     # ------------------------------------------------------------------ public API
@@ -339,10 +350,9 @@ class TwoStageController(SteppingController):
                                      "return a comparison, e.g. jnp.linalg.norm(x_a[:2] - obstacle) < radius")
             else:
                 check_output_dtype(call, c, xa.dtype, exact=False)
-        for p in self.ancillary:
-            if not isinstance(p, AgentFeedbackPolicy):
-                continue
-            what = f"AgentFeedbackPolicy {p.name!r}"
+        for i in self._feedback_index:
+            p = self.ancillary[i]
+            what = f"{type(p).__name__} {p.name!r}"
             u = traced_policy_output(what, p.policy, p.init, (xa, t, agent, params), (xa, agent, params),
                                      "policy(x_a, t, agent, params, state)", "init(x_a0, agent, params)")
             check_policy_output(what, u, m, "one agent's input")
@@ -353,7 +363,7 @@ class TwoStageController(SteppingController):
         (ancillary, feedback columns holding placeholders, then the plan) and the K - J - 1 perturbed ones
         [T, A, m_a, K - J - 1] (None if K = J + 1); and whether each open-loop column is finite [A, J]
         (feedback columns: True here). The parts stay apart: the rollout joins them one step at a time,
-        where the join costs nothing; joining [T, A m, K] up front was a 13 MB copy at 4 vessels."""
+        where the join costs nothing, instead of copying the whole pool up front."""
         cfg = self.config
         T, K, J, A = cfg.horizon, cfg.num_samples, self.num_ancillary, self.num_agents
         m = self.agent_control_dim
@@ -362,15 +372,14 @@ class TwoStageController(SteppingController):
         lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
         columns, finite = [], []
         for p in self.ancillary:
-            if isinstance(p, AgentOpenLoop):
-                seq = jnp.asarray(jax.vmap(p.sequence, in_axes=(0, 0, None))(xa, agents, params), dtype)
-                shapes = ((A, m), (A, T, m), (A,)) if m == 1 else ((A, m), (A, T, m))
-                if seq.shape not in shapes:
-                    raise ValueError(f"AgentOpenLoop {p.name!r} must return [m_a] or [T, m_a] = {(T, m)} per agent, "
-                                     f"got {seq.shape[1:]}")
-                seq = jnp.broadcast_to(jnp.transpose(seq.reshape(A, -1, m), (1, 0, 2)), (T, A, m))
-                ok = jnp.all(jnp.isfinite(seq), axis=(0, 2))
-                columns.append(jnp.where(ok[None, :, None], seq, 0.0).reshape(T, A * m))
+            if is_open_loop(p):
+                what = f"{type(p).__name__} {p.name!r}, per agent,"
+
+                def sequence(x0, agent, p=p, what=what):
+                    return open_loop_sequence(jnp.asarray(p.sequence(x0, agent, params), dtype), T, m, what)
+
+                seq, ok = jax.vmap(sequence)(xa, agents)  # [A, T, m_a], [A]
+                columns.append(jnp.transpose(seq, (1, 0, 2)).reshape(T, A * m))
                 finite.append(ok)
             else:
                 columns.append(jnp.zeros((T, A * m), dtype))
@@ -379,13 +388,10 @@ class TwoStageController(SteppingController):
         fixed = jnp.clip(jnp.stack(columns, axis=-1), lo[None, :, None], hi[None, :, None])  # [T, A m, J + 1]
         noisy = None
         if K > J + 1:
-            # One draw for the joint input (the config validated the sampler for m = A m_a), split by agent:
-            # the same perturbations the single joint stage draws from this key. The layout [T, A m, K] is the
-            # sampler's: writing the noise in any other order (e.g. [T, m, A, K]) made XLA evaluate the
-            # generator in that order, 2x slower (measured at 4 vessels, K = 2000).
-            z = sample_noise(cfg.sampler, key, T, cfg.control_dim, K - J - 1).astype(dtype)
-            eps = perturbations(cfg, z)  # Sigma_s block-diagonal: so is its Cholesky factor, per agent
-            noisy = jnp.clip(plan[:, :, None] + eps, lo[None, :, None], hi[None, :, None])  # [T, A m, K - J - 1]
+            # One draw for the joint input, split by agent: the perturbations the single joint stage draws from
+            # this key (Sigma_s block-diagonal: so is its factor). Kept in the sampler's layout [T, A m, K]: any
+            # other order makes XLA run the generator in that order (docs/multiagent.md).
+            noisy = jnp.clip(gaussian_samples(cfg, key, plan, K - J - 1), lo[None, :, None], hi[None, :, None])
         open_ok = jnp.stack(finite, axis=1) if finite else jnp.zeros((A, 0), bool)
         return fixed.reshape(T, A, m, J + 1), noisy, open_ok
 
@@ -399,14 +405,13 @@ class TwoStageController(SteppingController):
         n, m = self.agent_state_dim, self.agent_control_dim
         dtype = fixed.dtype
         lo, hi = (jnp.asarray(b, dtype).reshape(A, m) for b in cfg.bounds)
-        zero = jnp.clip(jnp.zeros_like(lo), lo, hi)  # [A, m]
         agents = jnp.arange(A, dtype=jnp.int32)
         fb_index = self._feedback_index
-        feedback = [(int(i), self.ancillary[i]) for i in fb_index]
+        feedback = [self.ancillary[i] for i in fb_index]
+        columns = [int(i) for i in fb_index]
         # The model sees every (agent, sample) pair as one column of [n, A K], exactly the layout of
-        # ``Controller._rollout``; costs see [n, A, K], vmapped over samples and agents with the agent
-        # index. Vmapping the model over two axes instead made XLA transpose and copy the [A, n, K] state
-        # at every RK stage (measured: ~15 % of the 4-vessel step).
+        # ``Controller._rollout`` (vmapped over two axes, XLA copied the state at every RK stage); costs see
+        # [n, A, K], vmapped over samples and agents with the agent index.
         f = jax.vmap(self.agent_dynamics, in_axes=(1, 1, None), out_axes=1)
 
         def per_agent(fn):
@@ -414,8 +419,8 @@ class TwoStageController(SteppingController):
 
         c = per_agent(self.agent_cost)
         d = None if self.discard is None else per_agent(self.discard)
-        pstates0 = tuple(jax.vmap(p.init, in_axes=(0, 0, None))(xa, agents, params) if p.stateful else None
-                         for _, p in feedback)
+        pstates0 = tuple(None if p.init is None else jax.vmap(p.init, in_axes=(0, 0, None))(xa, agents, params)
+                         for p in feedback)
         # The n state components as separate [A K] rows in the carry (see ``Controller._rollout``).
         rows0 = tuple(jnp.repeat(xa[:, i], K) for i in range(n))
 
@@ -426,38 +431,29 @@ class TwoStageController(SteppingController):
             # Read in place rather than scanned over: batched, the pool is ego-major and scanning over T
             # first copied all of it into T-major order.
             noisy_t = None if noisy is None else jax.lax.dynamic_index_in_dim(noisy, t, 0, keepdims=False)  # [A m, N]
-            fb_u, new_pstates, state_ok = [], [], []
-            for (i, p), ps in zip(feedback, pstates):
-                xs = states.reshape(n, A, K)[:, :, i].T  # [A, n]
-                if p.stateful:
-                    ui, ps = jax.vmap(lambda x_, a_, s_, p=p: p.policy(x_, t, a_, params, s_))(xs, agents, ps)
-                    leaves = [jnp.all(jnp.isfinite(leaf.reshape(A, -1)), axis=1) for leaf in jax.tree.leaves(ps)
-                              if jnp.issubdtype(jnp.result_type(leaf), jnp.inexact)]
-                    state_ok.append(jnp.all(jnp.stack(leaves), axis=0) if leaves else jnp.ones((A,), bool))
-                else:
-                    ui = jax.vmap(lambda x_, a_, p=p: p.policy(x_, t, a_, params))(xs, agents)
-                    state_ok.append(jnp.ones((A,), bool))
-                fb_u.append(jnp.asarray(ui, dtype).reshape(A, m))
-                new_pstates.append(ps)
             if feedback:
-                fb_u = jnp.stack(fb_u, axis=-1)  # [A, m, Jfb], before clipping: an inf must not become a bound
-                finite = jnp.isfinite(fb_u)
-                fb_ok = fb_ok & jnp.all(finite, axis=1) & jnp.stack(state_ok, axis=1)
-                fb_u = jnp.where(finite, jnp.clip(fb_u, lo[:, :, None], hi[:, :, None]), zero[:, :, None])
+                def call(p, xs, ps):  # xs [A, n_a]: the agents' states on this policy's pool column
+                    if p.init is None:
+                        return jax.vmap(lambda x_, a_: p.policy(x_, t, a_, params))(xs, agents)
+                    return jax.vmap(lambda x_, a_, s_: p.policy(x_, t, a_, params, s_))(xs, agents, ps)
+
+                by_agent = states.reshape(n, A, K)
+                fb_u, pstates, ok = feedback_inputs(feedback, [by_agent[:, :, i].T for i in columns], pstates, call,
+                                                    lo, hi)  # [A, m, Jfb]
+                fb_ok = fb_ok & ok
                 fixed_t = fixed_t.at[:, :, fb_index].set(fb_u)
             u = fixed_t if noisy_t is None else jnp.concatenate([fixed_t, noisy_t.reshape(A, m, -1)], axis=-1)
             u_rows = [u[:, j].reshape(A * K) for j in range(m)]
             nxt = f(states, jnp.stack(u_rows), params)  # [n, A K]
             new_rows = tuple(nxt[i] for i in range(n))
             # The costs see [n, A, K] and [m, A, K] stacked from the rows (not reshaped from nxt): XLA then
-            # cancels every slice against its stack and never materialises the state; a reshape of nxt made
-            # it write nxt and slice the rows out again at every step (measured: ~15 % of the 4-vessel step).
+            # cancels every slice against its stack and never materialises the state (docs/multiagent.md).
             x3 = jnp.stack([r.reshape(A, K) for r in new_rows])
             u3 = jnp.stack([r.reshape(A, K) for r in u_rows])
             cost = cost + c(x3, u3, t, agents, params)
             if d is not None:
                 flagged = flagged | d(x3, u3, t, agents, params)
-            return (new_rows, tuple(new_pstates), cost, flagged, fb_ok), (fixed_t, new_rows)
+            return (new_rows, pstates, cost, flagged, fb_ok), (fixed_t, new_rows)
 
         carry0 = (rows0, pstates0, jnp.zeros((A, K), dtype), jnp.zeros((A, K), bool),
                   jnp.ones((A, len(feedback)), bool))
@@ -494,7 +490,7 @@ class TwoStageController(SteppingController):
         dtype = x.dtype
         if self.interaction_cost is None and self.interaction_terminal_cost is None:
             return jnp.zeros((K,), dtype)
-        # A 1-D gather per state row and step (flat index a K + k_a): measured 30 % cheaper than
+        # A 1-D gather per state row and step (flat index a K + k_a), cheaper than take_along_axis on [A, K];
         # take_along_axis on [A, K]; rows the cost never reads are dropped with their stage-1 outputs.
         flat = (choices + K * jnp.arange(A, dtype=jnp.int32)[:, None]).reshape(A * K)
 
@@ -508,7 +504,7 @@ class TwoStageController(SteppingController):
         if self.interaction_cost is not None:
             ic = jax.vmap(self.interaction_cost, in_axes=(1, None, None))
 
-            # One step at a time, like the stage-1 rollout: the whole [T, n, K] at once measured slower.
+            # One step at a time, like the stage-1 rollout (the whole [T, n, K] at once was slower).
             def body(acc, inputs):
                 step_rows, t = inputs
                 return acc + ic(joint_at(step_rows), t, params), None
@@ -531,28 +527,35 @@ class TwoStageController(SteppingController):
         return jnp.concatenate([x[None], xs], axis=0)
 
     def _step(self, state: ControllerState, x, params):
+        u, next_state, info, samples = mppi_step(self.config, state, x, params, self._simulate, self._plan_rollout,
+                                                 self._sources, len(self.source_names))
+        fixed = self.num_ancillary + 1
+        agent_weights = samples.agent_weights(info.weights)  # zero on fallback, as the weights are
+        agent_shares = jnp.concatenate([agent_weights[:, :fixed], jnp.sum(agent_weights[:, fixed:], axis=1,
+                                                                         keepdims=True)], axis=1)
+        agent_controls, agent_states = samples.pools() if self.config.record_samples else (None, None)
+        info = TwoStageInfo(
+            *info, agent_costs=samples.own, agent_valid=samples.valid, survivors=samples.survivors,
+            agent_fallback=samples.agent_fallback, choices=samples.choices.T, interaction_costs=samples.interaction,
+            agent_shares=agent_shares, agent_controls=agent_controls, agent_states=agent_states,
+        )
+        return u, next_state, info
+
+    def _simulate(self, key, plan, x, params) -> TwoStageSamples:
+        """The sample and rollout stages: stage 1 (pools, every agent alone, discards) and stage 2 (the
+        recombined joint samples and their joint costs)."""
         cfg = self.config
-        T, K, J, A = cfg.horizon, cfg.num_samples, self.num_ancillary, self.num_agents
+        K, J, A = cfg.num_samples, self.num_ancillary, self.num_agents
         n, m = self.agent_state_dim, self.agent_control_dim
-        dtype = jnp.dtype(cfg.dtype)
-        x = jnp.asarray(x, dtype)
-        plan = jnp.asarray(state.plan, dtype)
-        if plan.shape != (T, cfg.control_dim):
-            raise ValueError(f"state.plan must have shape {(T, cfg.control_dim)}, got {plan.shape}")
-        temperature = jnp.asarray(state.temperature, dtype)
         xa = x.reshape(A, n)
         self._check_model(xa[0], plan[0, :m], params)
-
-        noise_key = step_key(state.key, state.step)
-        choice_key = step_key(noise_key, jnp.asarray(-1, jnp.int32))
-        fixed, noisy, open_ok = self._pools(noise_key, plan, xa, params)
+        choice_key = step_key(key, jnp.asarray(-1, jnp.int32))
+        fixed, noisy, open_ok = self._pools(key, plan, xa, params)
         own, fixed_seq, rows, flagged, fb_ok = self._stage1(xa, fixed, noisy, params)
         own = sanitize_costs(own)
-        fb_index = self._feedback_index
         inputs_ok = jnp.ones((A, K), bool)
         if J:
-            anc_ok = open_ok.at[:, fb_index].set(fb_ok) if fb_index.size else open_ok
-            inputs_ok = inputs_ok.at[:, :J].set(anc_ok)
+            inputs_ok = inputs_ok.at[:, :J].set(ancillary_ok(open_ok, fb_ok, self._feedback_index))
         valid = inputs_ok & ~flagged & (own < self.discard_threshold)  # own < inf also drops +inf (and NaN)
         survivors = jnp.sum(valid, axis=1, dtype=jnp.int32)
         agent_fallback = survivors == 0
@@ -561,67 +564,12 @@ class TwoStageController(SteppingController):
         charged = jnp.where(valid, own, jnp.where(pinned, jnp.where(jnp.isfinite(own), own, 0.0), jnp.inf))
 
         choices = self._choose(choice_key, usable)  # [A, K]
-        # Batched (``plan_all`` vmaps the planner over the egos), stage 2 runs one planner at a time: batched
-        # gathers were fused into the interaction cost and repeated for every use of a row (measured: 2 egos
-        # at 2 vessels, 64 -> 57 ms with the next comment's change).
+        # One planner at a time when batched (``plan_all``): with batch dimensions XLA fused the gathers into
+        # the interaction cost and repeated them for every use of a row (docs/multiagent.md).
         interaction = sanitize_costs(jax.custom_batching.sequential_vmap(self._interaction)(rows, choices, x, params))
         costs = sanitize_costs(jnp.sum(jnp.take_along_axis(charged, choices, axis=1), axis=0) + interaction)
-
-        temperature = first_step_temperature(cfg.temperature_rule, state.step, temperature, costs)
-        weights, eta, ok = normalized_weights(costs, temperature)
-        # Each pool sample's total weight over the joint samples that chose it: [A, K].
-        agent_weights = jnp.zeros((A, K), dtype).at[jnp.arange(A)[:, None], choices].add(weights[None, :])
-        # The fixed columns (their applied inputs), then the perturbed ones as matrix products [A m, K - J - 1]
-        # x [K - J - 1, A], one per step, and their diagonal in the agents (the A - 1 unused columns cost
-        # little). Per step, in a scan: a whole-array product made XLA fuse a second copy of the clip into
-        # its operand (the rollout, a loop, cannot take it in), 9 ms at 4 vessels, K = 2000; a batched einsum
-        # ("tamk,ak->tam") transposed the whole pool first, and a multiply-reduce was slower still.
-        average = jnp.einsum("tamj,aj->tam", fixed_seq, agent_weights[:, : J + 1])
-        if noisy is not None:
-            w_noise = agent_weights[:, J + 1:].T  # [K - J - 1, A]
-
-            def weighted(carry, t):  # the pool read in place, as in the rollout
-                return carry, jax.lax.dynamic_index_in_dim(noisy, t, 0, keepdims=False) @ w_noise
-
-            _, product = jax.lax.scan(weighted, None, jnp.arange(T))  # [T, A m, A]
-            product = product.reshape(T, A, m, A)
-            average = average + jnp.transpose(jnp.diagonal(product, axis1=1, axis2=3), (0, 2, 1))
-        lo, hi = (jnp.asarray(b, dtype) for b in cfg.bounds)
-        average = average.reshape(T, cfg.control_dim)
-        if cfg.plan_filter is not None:
-            average = jnp.clip(cfg.plan_filter.apply(average), lo, hi)
-        ok = ok & jnp.all(jnp.isfinite(average))
-        weights = jnp.where(ok, weights, 0.0)
-        agent_weights = jnp.where(ok, agent_weights, 0.0)
-        eta = jnp.where(ok, eta, 0.0)  # as documented: 0 on fallback (the weights may have been valid)
-        new_plan = jnp.where(ok, average, plan)
-        next_temperature = jnp.where(ok, cfg.temperature_rule.update(temperature, eta), temperature)
-
-        shares = jnp.concatenate([weights[: J + 1], jnp.sum(weights[J + 1:], keepdims=True)])
-        agent_shares = jnp.concatenate([agent_weights[:, : J + 1], jnp.sum(agent_weights[:, J + 1:], axis=1,
-                                                                           keepdims=True)], axis=1)
-        planned = self._plan_rollout(x, new_plan, params) if cfg.plan_states else None
-        if cfg.record_samples:
-            controls = fixed_seq if noisy is None else jnp.concatenate([fixed_seq, noisy.reshape(T, A, m, -1)], -1)
-            agent_controls = jnp.transpose(controls, (1, 3, 0, 2))  # [A, K, T, m]
-            traj = jnp.transpose(jnp.stack(rows, axis=-1).reshape(T, A, K, n), (1, 2, 0, 3))  # [A, K, T, n]
-            agent_states = jnp.concatenate([jnp.broadcast_to(xa[:, None, None, :], (A, K, 1, n)), traj], axis=2)
-            pick = jax.vmap(lambda arr, idx: arr[idx])  # per agent: [K, ...] gathered by choices [K]
-            sampled_controls = jnp.transpose(pick(agent_controls, choices), (1, 2, 0, 3)).reshape(K, T, A * m)
-            sampled_states = jnp.transpose(pick(agent_states, choices), (1, 2, 0, 3)).reshape(K, T + 1, A * n)
-        else:
-            agent_controls = agent_states = sampled_controls = sampled_states = None
-        info = TwoStageInfo(
-            costs=costs, control_costs=jnp.zeros_like(costs), weights=weights, eta=eta, temperature=temperature,
-            best_index=jnp.argmin(costs).astype(jnp.int32), sources=jnp.asarray(self._sources), shares=shares,
-            plan=new_plan, planned_states=planned, fallback=~ok, sampled_controls=sampled_controls,
-            sampled_states=sampled_states, agent_costs=own, agent_valid=valid, survivors=survivors,
-            agent_fallback=agent_fallback, choices=choices.T, interaction_costs=interaction,
-            agent_shares=agent_shares, agent_controls=agent_controls, agent_states=agent_states,
-        )
-        next_state = ControllerState(plan=shift_plan(cfg, new_plan), temperature=next_temperature, key=state.key,
-                                     step=state.step + 1)
-        return new_plan[0], next_state, info
+        return TwoStageSamples(costs=costs, fixed=fixed_seq, noisy=noisy, choices=choices, rows=rows, xa=xa, own=own,
+                               valid=valid, survivors=survivors, agent_fallback=agent_fallback, interaction=interaction)
 
     # ------------------------------------------------------------------ eager fast path
     def _make_packing(self) -> Packing:

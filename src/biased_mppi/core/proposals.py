@@ -1,30 +1,84 @@
 """Ancillary controllers: the proposals that bias the sampling distribution.
 
 Each ancillary controller contributes exactly one of the K input sequences per control step (paper
-Sec. III-B); the other K - J are Gaussian perturbations of the shifted previous plan. Two kinds:
+Sec. III-B); the other K - J are Gaussian perturbations of the shifted previous plan. A controller
+reads a proposal through one of two small protocols, never through its class:
 
-* ``FeedbackPolicy``: a closed-loop policy evaluated at every horizon step on the state of *its own*
-  rollout, inside the same batched rollout as the Gaussian samples (LQR, energy-based swing-up, a
-  tracker). It may carry internal state (an integrator, a dynamic H-infinity controller) that
-  advances along its rollout.
-* ``OpenLoop``: a whole input sequence computed once from the current state (braking, go-slow, a
-  sequence from a planner or a learned predictor). ``constant`` builds the common special case.
+* ``FeedbackProposal`` (``name``, ``policy``, ``init``): a closed-loop policy evaluated at every
+  horizon step on the state of *its own* rollout, inside the same batched rollout as the Gaussian
+  samples (LQR, energy-based swing-up, a tracker). It may carry internal state (an integrator, a
+  dynamic H-infinity controller) that advances along its rollout: ``init`` is then not None.
+* ``OpenLoopProposal`` (``name``, ``sequence``): a whole input sequence computed once from the current
+  state (braking, go-slow, a sequence from a planner or a learned predictor).
 
-Shapes: x [n] one state, u [m] one input, sequence [T, m]. ``params`` is whatever the user passes to
-``Controller.step`` (a pytree, or None).
+A proposal serves either the joint problem (``Controller``; calls without an agent argument) or one
+agent of a ``TwoStageController`` (calls with the agent index after t or x0); a per-agent one says so
+with ``per_agent = True`` (absent: joint). Built-ins: ``FeedbackPolicy`` / ``OpenLoop`` (joint),
+``AgentFeedbackPolicy`` / ``AgentOpenLoop`` (per agent), and the constants ``constant`` /
+``agent_constant``.
+
+Shapes: x [n] one state, u [m] one input, sequence [T, m] (per agent: x_a [n_a], u_a [m_a], [T, m_a]).
+``params`` is whatever the user passes to ``step`` (a pytree, or None).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import jax.numpy as jnp
 
-__all__ = ["FeedbackPolicy", "OpenLoop", "constant", "Ancillary"]
+__all__ = ["FeedbackProposal", "OpenLoopProposal", "Proposal", "FeedbackPolicy", "OpenLoop", "constant",
+           "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant", "Ancillary", "AgentAncillary",
+           "is_open_loop", "is_per_agent"]
 
 
+@runtime_checkable
+class FeedbackProposal(Protocol):
+    """What a controller needs from a closed-loop ancillary controller.
+
+    ``name``: a short identifier, unique among a controller's proposals (``source_names``).
+    ``policy``: joint, ``policy(x, t, params) -> u`` (stateless) or ``policy(x, t, params, state) ->
+    (u, state)`` (stateful); per agent, the same with ``agent`` after t. Traceable; u is clipped to
+    the bounds before it is applied, and a non-finite u (or policy state) excludes the sample.
+    ``init``: None (stateless) or ``init(x0, params) -> state`` (per agent ``init(x_a0, agent,
+    params)``), called at every plan's start with the current state.
+    """
+
+    name: str
+    policy: Callable[..., Any]
+    init: Callable[..., Any] | None
+
+
+@runtime_checkable
+class OpenLoopProposal(Protocol):
+    """What a controller needs from an open-loop ancillary controller.
+
+    ``name``: as ``FeedbackProposal.name``.
+    ``sequence``: joint, ``sequence(x0, params) -> [T, m]`` (or [m], held constant; a scalar when
+    m = 1); per agent ``sequence(x_a0, agent, params) -> [T, m_a]`` (or [m_a]). Traceable, called once
+    per step; a non-finite sequence excludes the sample.
+    """
+
+    name: str
+    sequence: Callable[..., Any]
+
+
+Proposal = FeedbackProposal | OpenLoopProposal
+
+
+def is_open_loop(proposal) -> bool:
+    """Whether a proposal is read as an ``OpenLoopProposal`` (it has a callable ``sequence``)."""
+    return callable(getattr(proposal, "sequence", None))
+
+
+def is_per_agent(proposal) -> bool:
+    """Whether a proposal serves one agent of a ``TwoStageController`` (``per_agent``, default False)."""
+    return bool(getattr(proposal, "per_agent", False))
+
+
+# ---------------------------------------------------------------------------------------------- joint
 @dataclasses.dataclass(frozen=True)
 class FeedbackPolicy:
     """A closed-loop ancillary controller.
@@ -40,6 +94,7 @@ class FeedbackPolicy:
     policy: Callable[..., Any]
     name: str = "feedback"
     init: Callable[[Any, Any], Any] | None = None
+    per_agent: ClassVar[bool] = False
 
     @property
     def stateful(self) -> bool:
@@ -52,6 +107,7 @@ class OpenLoop:
 
     sequence: Callable[[Any, Any], Any]
     name: str = "open_loop"
+    per_agent: ClassVar[bool] = False
 
 
 def constant(u, name: str = "constant") -> OpenLoop:
@@ -66,3 +122,50 @@ def constant(u, name: str = "constant") -> OpenLoop:
 
 
 Ancillary = FeedbackPolicy | OpenLoop
+
+
+# ---------------------------------------------------------------------------------------------- per agent
+@dataclasses.dataclass(frozen=True)
+class AgentFeedbackPolicy:
+    """A closed-loop ancillary controller for one agent, evaluated on that agent's own rollout.
+
+    Stateless: ``policy(x_a, t, agent, params) -> u_a``.
+    Stateful (``init`` given): ``policy(x_a, t, agent, params, state) -> (u_a, state)`` and
+    ``init(x_a0, agent, params) -> state``, called at every plan's start with the agent's state.
+
+    x_a: [n_a] the agent's state at horizon step t (int32 [], 0..T-1); agent: int32 [], the agent served
+    (index into the params' per-agent data, e.g. its goal); u_a: [m_a], clipped to the agent's bounds.
+    """
+
+    policy: Callable[..., Any]
+    name: str = "feedback"
+    init: Callable[[Any, Any, Any], Any] | None = None
+    per_agent: ClassVar[bool] = True
+
+    @property
+    def stateful(self) -> bool:
+        return self.init is not None
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentOpenLoop:
+    """An open-loop ancillary controller for one agent: ``sequence(x_a0, agent, params) -> [T, m_a]``
+    (or [m_a], held constant)."""
+
+    sequence: Callable[[Any, Any, Any], Any]
+    name: str = "open_loop"
+    per_agent: ClassVar[bool] = True
+
+
+def agent_constant(u, name: str = "constant") -> AgentOpenLoop:
+    """Every agent holds the input u [m_a] over the whole horizon."""
+    u = jnp.asarray(u)
+
+    def sequence(x0, agent, params):
+        del x0, agent, params
+        return u
+
+    return AgentOpenLoop(sequence=sequence, name=name)
+
+
+AgentAncillary = AgentFeedbackPolicy | AgentOpenLoop

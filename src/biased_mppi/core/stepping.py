@@ -1,5 +1,6 @@
 """What every controller of the core shares around its pure step: the initial state, the checks of an
-eager call, the packed eager fast path, and the trace-time checks of a policy's output.
+eager call, the packed eager fast path, the checks of what a user plugs in (a protocol's members,
+a function's arity, a policy's traced output). The step itself: ``core.stages``.
 
 The packed fast path: eagerly, a step returns its info packed in two buffers (floats; ints and bools
 as int32), and ``Packing.unpack`` cuts them into NumPy views on the host. Under ``jit``, ``vmap`` or
@@ -8,18 +9,23 @@ as int32), and ``Packing.unpack`` cuts them into NumPy views on the host. Under 
 
 from __future__ import annotations
 
+import collections.abc
 import inspect
 import math
+import types
+import typing
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from biased_mppi.core.proposals import FeedbackProposal, OpenLoopProposal, is_open_loop, is_per_agent
+
 __all__ = ["ControllerState", "SteppingController", "is_tracer", "initial_state", "eager_state", "any_tracer",
-           "Packing", "shift_plan", "perturbations", "traced_policy_output", "check_policy_output",
-           "check_policy_state", "check_arity", "check_proposal_arity", "check_output_dtype",
-           "first_step_temperature"]
+           "Packing", "shift_plan", "traced_policy_output", "check_policy_output", "check_policy_state",
+           "check_arity", "check_proposal_arity", "check_proposals", "check_output_dtype", "check_conforms",
+           "protocol_members"]
 
 
 class ControllerState(NamedTuple):
@@ -170,11 +176,114 @@ def check_proposal_arity(proposal, open_loop: bool, start: str, step: str) -> No
     what = f"{type(proposal).__name__} {proposal.name!r}: "
     if open_loop:
         check_arity(f"{what}sequence({start})", proposal.sequence)
-    elif proposal.stateful:
+    elif proposal.init is not None:
         check_arity(f"{what}policy({step}, state)", proposal.policy)
         check_arity(f"{what}init({start})", proposal.init)
     else:
         check_arity(f"{what}policy({step})", proposal.policy)
+
+
+def check_proposals(proposals, controller: str, per_agent: bool, reserved: tuple[str, ...], start: str,
+                    step: str) -> tuple[tuple, np.ndarray]:
+    """The ancillary proposals of ``controller`` checked at construction: each an ``OpenLoopProposal``
+    or a ``FeedbackProposal`` (``core.proposals``) serving the joint problem (``per_agent`` False) or one
+    agent (True), with the arities ``check_proposal_arity`` reads from ``start`` / ``step``; names
+    unique and none of ``reserved``. Returns (the proposals as a tuple, the feedback ones' indices [Jfb]
+    int32). Raises ``TypeError`` for a proposal of the wrong kind or scope, ``ValueError`` for names."""
+    proposals = tuple(proposals)
+    feedback = []
+    for i, p in enumerate(proposals):
+        open_loop = is_open_loop(p)
+        if open_loop and callable(getattr(p, "policy", None)):
+            raise TypeError(f"ancillary controller {p!r} has both sequence and policy: a proposal is either open "
+                            "loop (sequence) or feedback (policy, init), see biased_mppi.core.proposals")
+        check_conforms(p, OpenLoopProposal if open_loop else FeedbackProposal, "ancillary controller",
+                       example="or an OpenLoopProposal (name, sequence)" if not open_loop else None, error=TypeError)
+        if is_per_agent(p) != per_agent:
+            if per_agent:
+                raise TypeError(f"ancillary controllers of a {controller} serve one agent (per_agent = True, e.g. "
+                                f"AgentFeedbackPolicy or AgentOpenLoop), got the joint {type(p).__name__} {p.name!r}: "
+                                "a joint proposal serves the single joint stage, Controller")
+            raise TypeError(f"ancillary controllers of a {controller} serve the joint problem (e.g. FeedbackPolicy or "
+                            f"OpenLoop), got the per-agent {type(p).__name__} {p.name!r}: per-agent proposals serve "
+                            "a TwoStageController")
+        check_proposal_arity(p, open_loop, start, step)
+        if not open_loop:
+            feedback.append(i)
+    names = [p.name for p in proposals]
+    if len(set(names)) != len(names) or set(reserved) & set(names):
+        raise ValueError(f"ancillary names must be unique and not {'/'.join(repr(r) for r in reserved)}: {names}")
+    return proposals, np.asarray(feedback, np.int32)
+
+
+def protocol_members(protocol) -> list[str]:
+    """The members a ``typing.Protocol`` declares (its own and its bases'), in the order written:
+    annotated attributes, methods and properties; names starting with ``_`` are left out."""
+    members = []
+    for cls in reversed(protocol.__mro__):
+        if cls in (object, typing.Protocol, typing.Generic) or not getattr(cls, "_is_protocol", False):
+            continue
+        names = list(cls.__dict__.get("__annotations__", {}))
+        names += [k for k, v in cls.__dict__.items() if callable(v) or isinstance(v, property)]
+        members += [k for k in names if not k.startswith("_") and k not in members]
+    return members
+
+
+def _fits(value, hint) -> bool:
+    """Whether an attribute's value fits its annotation, as far as it can be checked at run time: a
+    class, a callable, None, or a union of them (anything else passes)."""
+    origin = typing.get_origin(hint)
+    if hint is type(None):
+        return value is None
+    if origin in (typing.Union, types.UnionType):
+        return any(_fits(value, arm) for arm in typing.get_args(hint))
+    if hint is collections.abc.Callable or origin is collections.abc.Callable:
+        return callable(value)
+    if isinstance(hint, type) and hint is not typing.Any:
+        return isinstance(value, hint)
+    return True
+
+
+def check_conforms(obj, protocol, what: str, example: str | None = None, error: type[Exception] = ValueError) -> None:
+    """Raise ``error`` naming ``what`` (e.g. ``"sampler"``), the object and each member of ``protocol``
+    it lacks: a method that is missing or not callable, an attribute that is missing or does not fit
+    its annotation (a ``str`` name, a callable). The message lists what the protocol needs, then
+    ``example`` (e.g. the built-ins to use) and the protocol's module."""
+    hints = typing.get_type_hints(protocol)
+    missing, methods = [], []
+    for name in protocol_members(protocol):
+        declared = inspect.getattr_static(protocol, name, None)
+        if name in hints and not isinstance(declared, property):
+            ok = hasattr(obj, name) and _fits(getattr(obj, name), hints[name])
+        elif isinstance(declared, property):
+            ok = hasattr(obj, name)
+        else:
+            methods.append(name)
+            ok = callable(getattr(obj, name, None))
+        if not ok:
+            missing.append(name)
+    if not missing:
+        return
+    needs = [f"{name}({', '.join(list(inspect.signature(getattr(protocol, name)).parameters)[1:])})"
+             if name in methods else f"{name}: {_describe(hints.get(name))}" for name in protocol_members(protocol)]
+    needs = needs[0] if len(needs) == 1 else ", ".join(needs[:-1]) + " and " + needs[-1]
+    kind = "method" if all(name in methods for name in missing) else "attribute"
+    example = f"; {example}" if example else ""
+    raise error(f"{what} {obj!r} lacks the {protocol.__name__} {kind}(s) {missing}: it needs {needs}{example} "
+                f"(see {protocol.__module__})")
+
+
+def _describe(hint) -> str:
+    """An annotation as it reads in a message (``str``, ``Callable``, ``Callable or None``)."""
+    if hint is None:
+        return "?"
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " or ".join(_describe(arm) for arm in typing.get_args(hint))
+    if hint is type(None):
+        return "None"
+    if hint is collections.abc.Callable or typing.get_origin(hint) is collections.abc.Callable:
+        return "a callable"
+    return getattr(hint, "__name__", str(hint))
 
 
 def check_output_dtype(call: str, out, dtype, exact: bool) -> None:
@@ -196,16 +305,6 @@ def check_output_dtype(call: str, out, dtype, exact: bool) -> None:
                      f"it, e.g. a NumPy float64 under jax_enable_x64?): {fix}")
 
 
-def first_step_temperature(rule, step, temperature, costs):
-    """The lambda [] a step's weights use: ``temperature``, or at step 0 (``step`` int32 []) the rule's
-    ``initial_temperature(temperature, costs)`` for a rule whose ``initial`` is ``"auto"``
-    (``core.temperature``). costs [K], NaN already +inf. Other rules add nothing to the step."""
-    if getattr(rule, "initial", None) != "auto":
-        return temperature
-    return jax.lax.cond(step == 0, lambda: jnp.asarray(rule.initial_temperature(temperature, costs), temperature.dtype),
-                        lambda: temperature)
-
-
 def shift_plan(config, plan):
     """The plan [T, m] shifted one step, its last input filled as ``config.shift_fill`` says."""
     if config.fill_value is not None:
@@ -216,15 +315,6 @@ def shift_plan(config, plan):
     else:
         last = plan[-1]
     return jnp.concatenate([plan[1:], last[None]], axis=0)
-
-
-def perturbations(config, z):
-    """eps = L z for unit-scale noise z [T, m, N] and Sigma_s = L L' (the square roots of the diagonal
-    when Sigma_s is diagonal: no matmul). L is the config's ``noise_factor``, computed once."""
-    factor = config.noise_factor
-    if factor.ndim == 1:
-        return jnp.asarray(factor, z.dtype)[None, :, None] * z
-    return jnp.einsum("ij,tjk->tik", jnp.asarray(factor, z.dtype), z)
 
 
 def traced_policy_output(what: str, policy, init, args: tuple, init_args: tuple, signature: str, init_signature: str):

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Literal, Protocol, runtime_checkable
+from typing import ClassVar, Literal, Protocol, runtime_checkable
 
 import jax
 import jax.numpy as jnp
@@ -40,7 +40,9 @@ class TemperatureRule(Protocol):
     ``max_temperature``; the config then refuses an initial temperature outside it. A rule whose
     ``initial`` is ``"auto"`` chooses the first step's lambda itself: the controller calls its
     ``initial_temperature(temperature, costs) -> temperature`` (traced; costs [K], NaN already +inf)
-    at step 0 only (``state.step == 0``), and that step's weights use the result.
+    at step 0 only (``state.step == 0``), and that step's weights use the result. A rule that moves
+    lambda to hold eta at a target says so with ``steers_eta = True`` (absent: False); the classic
+    weighting warns against such rules (``core.weighting``).
     """
 
     def update(self, temperature, eta): ...
@@ -82,6 +84,7 @@ class EtaBand:
     min_temperature: float = 1e-6
     max_temperature: float = 1e6
     initial: Literal["given", "auto"] = "given"
+    steers_eta: ClassVar[bool] = True
 
     def validate(self) -> None:
         if self.initial not in ("given", "auto"):
@@ -107,7 +110,6 @@ class EtaBand:
     def update(self, temperature, eta):
         factor = jnp.where(eta > self.eta_max, self.decrease, jnp.where(eta < self.eta_min, self.increase, 1.0))
         return jnp.clip(temperature * factor, self.min_temperature, self.max_temperature)
-
 
     def initial_temperature(self, temperature, costs):
         """The first step's lambda [] for its costs [K] (``initial="auto"``; the class docstring)."""

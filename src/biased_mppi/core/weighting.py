@@ -47,8 +47,6 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import jax.numpy as jnp
 import numpy as np
 
-from biased_mppi.core.temperature import EtaBand
-
 __all__ = ["Weighting", "ControlCost", "BiasedWeighting", "ClassicWeighting", "ClassicControlCost",
            "WEIGHTINGS", "sanitize_costs", "normalized_weights", "classic_control_cost",
            "classic_control_cost_of_samples"]
@@ -66,9 +64,10 @@ class Weighting(Protocol):
     config's derived arrays, ``sampling_cov``, ``natural_cov_matrix``, ``bounds``, and its sampler are
     usable). Raise ``ValueError`` with a fix if the weighting cannot serve this config. Return the
     control-cost term with its constants computed here, not in the term, or None when the weights
-    use S_k alone. The controller calls the term on the K clipped samples it rolled out (and again
-    on the feedback policies' actual inputs, so the term must treat samples independently); samples
-    with an infinite cost get term 0.
+    use S_k alone. Both controllers call the term in their shared weigh stage (``core.stages``) on
+    the K sequences as applied (a ``TwoStageController`` on its joint samples; a ``Controller`` on
+    its rolled-out samples and again on the feedback policies' actual inputs, so the term must treat
+    samples independently); samples with an infinite cost get term 0.
     """
 
     name: str
@@ -146,11 +145,12 @@ class ClassicWeighting(_Named):
         temporal = np.asarray(temporal, dtype=np.float64)
         if np.allclose(temporal, np.eye(horizon)[None]):
             temporal = None  # white: the per-step formula, no [T, T] quadratic form
-        if isinstance(config.temperature_rule, EtaBand):
+        rule = config.temperature_rule
+        if getattr(rule, "steers_eta", False):
             warnings.warn(
-                "weighting='classic' with EtaBand: the classic control-cost term scales with lambda, so keeping eta "
-                "in a band drives lambda to its upper clip and the task cost stops mattering (measured). Use "
-                "FixedTemperature() with the classic weighting.",
+                f"weighting='classic' with {type(rule).__name__}, a rule that steers eta: the classic control-cost "
+                "term scales with lambda, so holding eta at a target drives lambda to its upper clip and the task cost "
+                "stops mattering (docs/core.md). Use FixedTemperature() with the classic weighting.",
                 UserWarning,
                 stacklevel=4,  # bind <- MPPIConfig.__post_init__ <- __init__ <- the caller
             )

@@ -73,6 +73,7 @@ import numpy as np
 
 from biased_mppi import numerics
 from biased_mppi.core import Controller, EtaBand, MPPIConfig, TwoStageController
+from biased_mppi.core.proposals import is_per_agent
 from biased_mppi.models import roboat
 
 __all__ = [
@@ -370,7 +371,7 @@ def make_controller(num_agents: int, num_samples: int, ancillary=(), horizon: in
     if sampling == "joint":
         cost = running_cost(num_agents, weights, geometry, obstacle)
         return Controller(cfg, roboat.joint_dynamics(num_agents, model), cost, ancillary=tuple(ancillary))
-    joint = [a.name for a in ancillary if type(a).__name__ in ("FeedbackPolicy", "OpenLoop")]
+    joint = [a.name for a in ancillary if not is_per_agent(a)]
     if joint:
         raise TypeError(f"sampling='two-stage' needs per-vessel ancillary controllers (ancillary.vessels."
                         f"agent_ancillaries()), got the joint ones {joint}")
