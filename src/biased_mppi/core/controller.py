@@ -175,8 +175,8 @@ class Controller(SteppingController):
 
     # ------------------------------------------------------------------ the step: stages.mppi_step
     def _step(self, state: ControllerState, x, params):
-        u, next_state, info, _ = mppi_step(self.config, state, x, params, self._simulate, self._plan_rollout,
-                                           self._sources, len(self.source_names))
+        u, next_state, info, _, _ = mppi_step(self.config, state, x, params, self._simulate, self._plan_rollout,
+                                              self._sources, len(self.source_names))
         return u, next_state, info
 
     def _simulate(self, key, plan, x, params) -> JointSamples:

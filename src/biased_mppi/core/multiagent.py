@@ -527,10 +527,11 @@ class TwoStageController(SteppingController):
         return jnp.concatenate([x[None], xs], axis=0)
 
     def _step(self, state: ControllerState, x, params):
-        u, next_state, info, samples = mppi_step(self.config, state, x, params, self._simulate, self._plan_rollout,
-                                                 self._sources, len(self.source_names))
+        u, next_state, info, samples, weights = mppi_step(self.config, state, x, params, self._simulate,
+                                                          self._plan_rollout, self._sources, len(self.source_names))
         fixed = self.num_ancillary + 1
-        agent_weights = samples.agent_weights(info.weights)  # zero on fallback, as the weights are
+        # The average's own agent weights (XLA computes them once), zero on fallback as the weights are.
+        agent_weights = jnp.where(info.fallback, 0.0, samples.agent_weights(weights))
         agent_shares = jnp.concatenate([agent_weights[:, :fixed], jnp.sum(agent_weights[:, fixed:], axis=1,
                                                                          keepdims=True)], axis=1)
         agent_controls, agent_states = samples.pools() if self.config.record_samples else (None, None)

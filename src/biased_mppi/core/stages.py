@@ -119,12 +119,15 @@ def mppi_step(config, state: ControllerState, x, params, simulate: Callable[...,
     sources: [K] int32, the source of each sample; num_sources: P, the number of sources: samples
       0..P-2 are one source each, the rest share the last (``StepInfo.shares``).
 
-    Returns (u [m], next state, ``StepInfo``, the ``Samples``).
+    Returns (u [m], next state, ``StepInfo``, the ``Samples``, the weights [K] the average used): a
+    controller that derives more from the weights (``TwoStageController``'s per-agent shares) starts
+    from these, as its average did, and zeroes the result where ``info.fallback``.
     """
     x, plan, temperature = prepare(config, state, x)
     samples = simulate(step_key(state.key, state.step), plan, x, params)  # counter-based: the key never changes
     weighed = weigh(config, state.step, temperature, plan, samples)
-    new_plan, next_state, weighed = update(config, state, plan, samples.average(weighed.weights), weighed)
+    averaged = weighed.weights
+    new_plan, next_state, weighed = update(config, state, plan, samples.average(averaged), weighed)
     weights, leading = weighed.weights, num_sources - 1
     sampled_controls, sampled_states = samples.recorded() if config.record_samples else (None, None)
     info = StepInfo(
@@ -142,7 +145,7 @@ def mppi_step(config, state: ControllerState, x, params, simulate: Callable[...,
         sampled_controls=sampled_controls,
         sampled_states=sampled_states,
     )
-    return new_plan[0], next_state, info, samples
+    return new_plan[0], next_state, info, samples, averaged
 
 
 def prepare(config, state: ControllerState, x):
