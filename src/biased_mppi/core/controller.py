@@ -139,13 +139,10 @@ class Controller(SteppingController):
         if self.terminal_cost is not None:
             check_arity("terminal_cost(x_T, params)", self.terminal_cost)
         anc, feedback_index = check_proposals(self.ancillary, "Controller", per_agent=False,
-                                              reserved=("plan", "gaussian"), start="x0, params", step="x, t, params")
+                                              reserved=("plan", "gaussian"), start="x0, params", step="x, t, params",
+                                              num_samples=cfg.num_samples,
+                                              room="one sample each, plus at least one around the plan")
         j = len(anc)
-        if cfg.num_samples < j + 1:
-            raise ValueError(
-                f"num_samples K={cfg.num_samples} is too small for {j} ancillary controllers: "
-                f"K must be at least J + 1 = {j + 1} (one sample each, plus at least one around the plan)"
-            )
         object.__setattr__(self, "ancillary", anc)
         sources = list(range(j))
         source_names = [a.name for a in anc]
@@ -160,11 +157,6 @@ class Controller(SteppingController):
         self._setup_stepping()
 
     # ------------------------------------------------------------------ public API
-    @property
-    def num_ancillary(self) -> int:
-        """J."""
-        return len(self.ancillary)
-
     def recording(self) -> Controller:
         """The same controller with ``record_samples=True``: its steps also return every sampled input
         sequence and rollout (``StepInfo.sampled_controls`` / ``sampled_states``). Same model, costs,

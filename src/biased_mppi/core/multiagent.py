@@ -278,14 +278,10 @@ class TwoStageController(SteppingController):
             )
         anc, feedback_index = check_proposals(self.ancillary, "TwoStageController", per_agent=True,
                                               reserved=("plan", "gaussian", "recombined"), start="x_a0, agent, params",
-                                              step="x_a, t, agent, params")
+                                              step="x_a, t, agent, params", num_samples=cfg.num_samples,
+                                              room="one joint sample each, plus the plan sample")
         names = [p.name for p in anc]
         j = len(anc)
-        if cfg.num_samples < j + 1:
-            raise ValueError(
-                f"num_samples K={cfg.num_samples} is too small for {j} ancillary controllers: K must be at least "
-                f"J + 1 = {j + 1} (one joint sample each, plus the plan sample)"
-            )
         object.__setattr__(self, "ancillary", anc)
         object.__setattr__(self, "source_names", (*names, "plan", "recombined"))
         object.__setattr__(self, "agent_source_names", (*names, "plan", "gaussian"))
@@ -296,11 +292,6 @@ class TwoStageController(SteppingController):
         self._setup_stepping()
 
     # ------------------------------------------------------------------ public API
-    @property
-    def num_ancillary(self) -> int:
-        """J."""
-        return len(self.ancillary)
-
     @property
     def agent_state_dim(self) -> int:
         """n_a."""

@@ -184,12 +184,13 @@ def check_proposal_arity(proposal, open_loop: bool, start: str, step: str) -> No
 
 
 def check_proposals(proposals, controller: str, per_agent: bool, reserved: tuple[str, ...], start: str,
-                    step: str) -> tuple[tuple, np.ndarray]:
-    """The ancillary proposals of ``controller`` checked at construction: each an ``OpenLoopProposal``
+                    step: str, num_samples: int, room: str) -> tuple[tuple, np.ndarray]:
+    """The J ancillary proposals of ``controller`` checked at construction: each an ``OpenLoopProposal``
     or a ``FeedbackProposal`` (``core.proposals``) serving the joint problem (``per_agent`` False) or one
     agent (True), with the arities ``check_proposal_arity`` reads from ``start`` / ``step``; names
-    unique and none of ``reserved``. Returns (the proposals as a tuple, the feedback ones' indices [Jfb]
-    int32). Raises ``TypeError`` for a proposal of the wrong kind or scope, ``ValueError`` for names."""
+    unique and none of ``reserved``; K = ``num_samples`` >= J + 1 (``room`` says what the other
+    samples are). Returns (the proposals as a tuple, the feedback ones' indices [Jfb] int32). Raises
+    ``TypeError`` for a proposal of the wrong kind or scope, ``ValueError`` for names and K."""
     proposals = tuple(proposals)
     feedback = []
     for i, p in enumerate(proposals):
@@ -213,6 +214,10 @@ def check_proposals(proposals, controller: str, per_agent: bool, reserved: tuple
     names = [p.name for p in proposals]
     if len(set(names)) != len(names) or set(reserved) & set(names):
         raise ValueError(f"ancillary names must be unique and not {'/'.join(repr(r) for r in reserved)}: {names}")
+    j = len(proposals)
+    if num_samples < j + 1:
+        raise ValueError(f"num_samples K={num_samples} is too small for {j} ancillary controllers: K must be at least "
+                         f"J + 1 = {j + 1} ({room})")
     return proposals, np.asarray(feedback, np.int32)
 
 
@@ -341,14 +346,20 @@ def traced_policy_output(what: str, policy, init, args: tuple, init_args: tuple,
 
 class SteppingController:
     """What a controller of the core shares around its pure ``_step(state, x, params) -> (u, next state,
-    info)``: ``init``, and a ``step`` that runs the jitted step, packed when called eagerly. A subclass
-    calls ``_setup_stepping()`` once its other fields are set, and defines ``_make_packing()``."""
+    info)``: ``init``, a ``step`` that runs the jitted step, packed when called eagerly, and J
+    (``num_ancillary``, from its ``ancillary`` tuple). A subclass calls ``_setup_stepping()`` once its
+    other fields are set, and defines ``_make_packing()``."""
 
     def _setup_stepping(self) -> None:
         object.__setattr__(self, "_jit_step", jax.jit(self._step))
         object.__setattr__(self, "_packing", self._make_packing())
         object.__setattr__(self, "_np_dtype", np.dtype(self.config.dtype))
         object.__setattr__(self, "_jit_packed", jax.jit(self._step_packed))
+
+    @property
+    def num_ancillary(self) -> int:
+        """J."""
+        return len(self.ancillary)
 
     def init(self, key, plan=None) -> ControllerState:
         """The initial state. key: a PRNG key; plan: optional [T, m] warm start (default zeros,
