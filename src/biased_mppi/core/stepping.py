@@ -70,7 +70,7 @@ def initial_state(config, key, plan=None) -> ControllerState:
 
 def eager_state(x, state_dim: int, dtype: np.dtype):
     """An eager call's state x in the config's dtype, checked: shape (n,), finite. A NumPy x stays NumPy
-    (``jnp.asarray`` would cost ~30 us per call, more than a small step); one dtype for every call, so
+    (``jnp.asarray`` would cost more than a small step, docs/core.md); one dtype for every call, so
     that a float64 NumPy state never compiles a second version."""
     if isinstance(x, jax.Array):
         host = np.asarray(x)
