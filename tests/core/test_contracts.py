@@ -26,6 +26,7 @@ from biased_mppi.core import (AgentFeedbackPolicy, AgentOpenLoop, Controller, Et
                               constant)
 from biased_mppi.core.proposals import is_open_loop
 from biased_mppi.core.stepping import check_conforms
+from test_extension_points import Halving, SquaredInputs  # a custom rule and weighting, from the protocols alone
 
 DT = 0.1
 T, K = 8, 16  # the joint problem: a double integrator, x = [position, velocity], u = [acceleration]
@@ -83,23 +84,6 @@ def applied(info):
 
 # ---------------------------------------------------------------------------------------------- weightings
 @dataclasses.dataclass(frozen=True)
-class SquaredInputs:
-    """A weighting that is no importance term: S_k + scale * sum_t |v_t|^2 / Sigma_s[0, 0]."""
-
-    scale: float = 2.0
-    name = "squared-inputs"
-
-    def bind(self, config):
-        scale = self.scale / float(config.sampling_cov[0, 0])
-
-        def control_cost(plan, samples, temperature):
-            del plan, temperature
-            return scale * jnp.sum(samples**2, axis=(0, 1))
-
-        return control_cost
-
-
-@dataclasses.dataclass(frozen=True)
 class NoTerm:
     name = "no-term"
 
@@ -153,20 +137,6 @@ def test_a_weighting_term_treats_every_sample_on_its_own(name):
 
 
 # ---------------------------------------------------------------------------------------------- temperature rules
-@dataclasses.dataclass(frozen=True)
-class Halving:
-    """A rule written from the protocol alone: lambda halves after every step, never below ``floor``."""
-
-    floor: float = 1e-3
-
-    def update(self, temperature, eta):
-        del eta
-        return jnp.maximum(0.5 * temperature, self.floor)
-
-    def validate(self):
-        pass
-
-
 RULES = {"fixed": FixedTemperature(), "eta-band": EtaBand(2.0, 5.0), "eta-band-auto": EtaBand(2.0, 5.0, initial="auto"),
          "eta-band-tight-clip": EtaBand(2.0, 3.0, min_temperature=0.05, max_temperature=0.6), "halving": Halving()}
 
