@@ -263,6 +263,7 @@ class Controller(SteppingController):
         # The state rides in the carry as n separate [K] rows, so that XLA cancels the model's stack
         # against them instead of recomputing shared terms per row (docs/core.md).
         rows0 = tuple(jnp.broadcast_to(x[i], (K,)) for i in range(n))
+        zero = jnp.clip(jnp.zeros_like(lo), lo, hi)
 
         def body(carry, inputs):
             rows, pstates, cost, fb_ok = carry
@@ -273,7 +274,8 @@ class Controller(SteppingController):
                 def call(a, state, ps):
                     return a.policy(state, t, params) if a.init is None else a.policy(state, t, params, ps)
 
-                fb_u, pstates, ok = feedback_inputs(feedback, [states[:, i] for i in columns], pstates, call, lo, hi)
+                fb_u, pstates, ok = feedback_inputs(feedback, [states[:, i] for i in columns], pstates, call, lo, hi,
+                                                    zero)
                 fb_ok = fb_ok & ok
                 u = u.at[:, fb_index].set(fb_u)
             nxt = f(states, u, params)

@@ -396,6 +396,7 @@ class TwoStageController(SteppingController):
         n, m = self.agent_state_dim, self.agent_control_dim
         dtype = fixed.dtype
         lo, hi = (jnp.asarray(b, dtype).reshape(A, m) for b in cfg.bounds)
+        zero = jnp.clip(jnp.zeros_like(lo), lo, hi)  # [A, m]
         agents = jnp.arange(A, dtype=jnp.int32)
         fb_index = self._feedback_index
         feedback = [self.ancillary[i] for i in fb_index]
@@ -430,7 +431,7 @@ class TwoStageController(SteppingController):
 
                 by_agent = states.reshape(n, A, K)
                 fb_u, pstates, ok = feedback_inputs(feedback, [by_agent[:, :, i].T for i in columns], pstates, call,
-                                                    lo, hi)  # [A, m, Jfb]
+                                                    lo, hi, zero)  # [A, m, Jfb]
                 fb_ok = fb_ok & ok
                 fixed_t = fixed_t.at[:, :, fb_index].set(fb_u)
             u = fixed_t if noisy_t is None else jnp.concatenate([fixed_t, noisy_t.reshape(A, m, -1)], axis=-1)

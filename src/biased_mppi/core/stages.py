@@ -233,16 +233,16 @@ def open_loop_sequence(sequence, horizon: int, control_dim: int, what: str):
     return jnp.where(ok, sequence, 0.0), ok
 
 
-def feedback_inputs(policies: Sequence, states: Sequence, policy_states: tuple, call: Callable, lo, hi):
+def feedback_inputs(policies: Sequence, states: Sequence, policy_states: tuple, call: Callable, lo, hi, zero):
     """One horizon step of the feedback proposals, each on its own rollout's state.
 
     policies: the Jfb feedback proposals; states: each one's state(s) now; policy_states: each one's
     policy state (None when stateless); call: ``call(policy, state, policy_state) -> u`` (stateless) or
     ``(u, policy_state)`` (stateful); lo, hi: [*B, m] the bounds, B the batch of the call (() joint,
-    (A,) per agent).
+    (A,) per agent); zero: [*B, m] zeros clipped to the bounds (computed once, outside the rollout).
 
-    Returns (u [*B, m, Jfb] clipped to the bounds, a non-finite entry replaced by the clipped zero, the
-    new policy states, ok [*B, Jfb]: the inputs were all finite and so was a stateful policy's state).
+    Returns (u [*B, m, Jfb] clipped to the bounds, a non-finite entry replaced by ``zero``, the new
+    policy states, ok [*B, Jfb]: the inputs were all finite and so was a stateful policy's state).
     The finite check comes before the clip: an inf must not become a bound.
     """
     batch, m = lo.shape[:-1], lo.shape[-1]
@@ -261,7 +261,6 @@ def feedback_inputs(policies: Sequence, states: Sequence, policy_states: tuple, 
     u = jnp.stack(inputs, axis=-1)
     finite = jnp.isfinite(u)
     ok = jnp.all(finite, axis=-2) & jnp.stack(state_ok, axis=-1)
-    zero = jnp.clip(jnp.zeros_like(lo), lo, hi)
     return jnp.where(finite, jnp.clip(u, lo[..., None], hi[..., None]), zero[..., None]), tuple(new_states), ok
 
 
