@@ -8,7 +8,9 @@ One IA-MPPI planner step over the joint state of A vessels, T = 100, one XLA thr
   all:     every vessel's planner at once (``ia_mppi.plan_all``, vmapped over the A egos, biased),
            i.e. one closed-loop control period of the whole decentralised system on one core;
   map:     the same period with the planners one after the other (``plan_all(batch_size=1)``,
-           ``jax.lax.map`` inside the one compiled program).
+           ``jax.lax.map`` inside the one compiled program);
+  unrolled: the same period with the planners traced one by one into the program
+           (``plan_all(unroll=True)``: no loop, no batching).
 Sampling (``--sampling``): ``joint`` (the single joint stage, ``Controller``) and/or ``two-stage``
 (IA-MPPI's per-vessel stage 1 and recombined stage 2, ``core.multiagent.TwoStageController``, with the
 per-vessel ancillary controllers ``vessels.agent_ancillaries``).
@@ -75,7 +77,7 @@ def _time(fn, warmup: int, timed: int):
 
 
 def bench(num_agents: int, num_samples: int, mode: str, warmup: int, timed: int, sampling: str = "joint") -> dict:
-    if mode not in ("biased", "all", "map"):
+    if mode not in ("biased", "all", "map", "unrolled"):
         anc = ()
     elif sampling == "two-stage":
         anc = vessels.agent_ancillaries()
@@ -84,10 +86,11 @@ def bench(num_agents: int, num_samples: int, mode: str, warmup: int, timed: int,
     ctrl = ia_mppi.make_controller(num_agents, num_samples, anc, sampling=sampling)
     x, goals = _encounter(num_agents)
     xj = jnp.asarray(x)
-    if mode in ("all", "map"):
+    if mode in ("all", "map", "unrolled"):
         cstates = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(jax.random.key(0), a)))(jnp.arange(num_agents))
         batch = 1 if mode == "map" else None
-        step = jax.jit(lambda cs: ia_mppi.plan_all(ctrl, cs, xj, jnp.asarray(goals), batch_size=batch)[:2])
+        unroll = mode == "unrolled"
+        step = jax.jit(lambda cs: ia_mppi.plan_all(ctrl, cs, xj, jnp.asarray(goals), batch_size=batch, unroll=unroll)[:2])
         holder = {"cs": cstates}
 
         def call():
@@ -129,7 +132,7 @@ def main(argv=None):
                     r = bench(a, k, mode, args.warmup, args.timed, sampling)
                     rows.append(r)
                     targets = TARGET_TWO_STAGE_MS if sampling == "two-stage" else TARGET_MS
-                    target = targets.get(a) if mode not in ("all", "map") else None
+                    target = targets.get(a) if mode not in ("all", "map", "unrolled") else None
                     tgt = f"{target:.0f} ms" if target else "-"
                     print(f"{a:>2} {k:>6} {sampling:>9} {mode:>8} {r['wall']:>10.1f} {r['cpu']:>8.1f} "
                           f"{r['p10']:>6.1f}-{r['p90']:<7.1f} {tgt:>8} {r['compile']:>10.1f}", flush=True)

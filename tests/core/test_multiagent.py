@@ -466,11 +466,14 @@ def test_vessel_two_stage_planner_closed_loop_step():
     survivors = np.asarray(infos.survivors)  # [ego, vessel]
     assert survivors[:, 0].max() < 64 and survivors.min() > 0
     np.testing.assert_array_equal(survivors[:, 1], 64)
-    # The planners one after the other (lax.map) plan what the vmapped ones plan, up to float rounding.
-    u_map, cs_map, infos_map, _ = jax.jit(lambda cs: ia_mppi.plan_all(ctrl, cs, x, goals, batch_size=1))(
-        jax.vmap(lambda a: ctrl.init(jax.random.fold_in(jax.random.key(0), a)))(jnp.arange(num)))
-    np.testing.assert_allclose(np.asarray(u_map), np.asarray(u), rtol=1e-4, atol=1e-4)
-    np.testing.assert_array_equal(np.asarray(infos_map.survivors), survivors)
+    # The planners one after the other (lax.map) or traced one by one (unroll) plan what the vmapped
+    # ones plan, up to float rounding.
+    fresh = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(jax.random.key(0), a)))(jnp.arange(num))
+    for form in ({"batch_size": 1}, {"unroll": True}):
+        u_b, cs_b, infos_b, _ = jax.jit(lambda cs, form=form: ia_mppi.plan_all(ctrl, cs, x, goals, **form))(fresh)
+        np.testing.assert_allclose(np.asarray(u_b), np.asarray(u), rtol=1e-4, atol=1e-4)
+        np.testing.assert_array_equal(np.asarray(infos_b.survivors), survivors)
+        assert jax.tree.structure(cs_b) == jax.tree.structure(cstates)
     with pytest.raises(ValueError, match="batch_size"):
         ia_mppi.plan_all(ctrl, cstates, x, goals, batch_size=0)
     with pytest.raises(TypeError, match="agent_ancillaries"):

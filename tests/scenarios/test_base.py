@@ -43,7 +43,7 @@ def test_the_shared_bases_keep_every_options_name_and_default():
         "sampling": "white", "loop": "in-process", "rate_hz": 10.0, "mocap_hz": 100.0, "pose_noise": 0.0,
         "watchdog_s": 0.3, "name": "thrown-box", "methods": ["biased", "classic"]}
     vessel = {"horizon": 100, "eta_min": 5.0, "eta_max": 10.0, "temperature": 10.0, "chunk": 50, "lookahead": 20.0,
-              "sampling": "knots10", "costs": "ours", "stages": "two-stage", "tracker_start": "rest"}
+              "sampling": "knots10", "costs": "ours", "stages": "two-stage", "tracker_start": "rest", "planners": "vmap"}
     assert option_defaults(CrossingScenario) == {**vessel, "num_steps": 300, "coriolis": False, "name": "crossing",
                                                  "methods": ["biased", "classic"]}
     assert option_defaults(CanalScenario) == {**vessel, "num_steps": 1200, "learned": True,

@@ -100,12 +100,13 @@ def braking(num_agents: int, start: str = STARTS[0]) -> FeedbackPolicy:
     return velocity_tracking_policy(reference, count, "braking", start=start)
 
 
-def goal_reference(x, goals, speed: float = V_GOAL, k_heading: float = K_HEADING, r_max: float = R_MAX):
+def goal_reference(x, goals, speed: float = V_GOAL, k_heading: float = K_HEADING, r_max: float = R_MAX,
+                   slow_radius: float = SLOW_RADIUS):
     """The go-to-goal velocity reference [A, 3] for the joint state x [A*6] and goals [A, 2]."""
     s = x.reshape(-1, roboat.STATE_DIM)
     delta = goals - s[:, :2]
     dist = jnp.sqrt(jnp.sum(delta**2, axis=1))
-    v_world = speed * delta / jnp.maximum(dist, SLOW_RADIUS)[:, None]
+    v_world = speed * delta / jnp.maximum(dist, slow_radius)[:, None]
     psi = s[:, 2]
     c, sn = numerics.cos(psi), numerics.sin(psi)
     u_ref = c * v_world[:, 0] + sn * v_world[:, 1]
@@ -115,14 +116,15 @@ def goal_reference(x, goals, speed: float = V_GOAL, k_heading: float = K_HEADING
     return jnp.stack([u_ref, v_ref, r_ref], axis=1)
 
 
-def go_to_goal(num_agents: int, goals_of: Callable | None = None, start: str = STARTS[0]) -> FeedbackPolicy:
-    """Every vessel: towards its goal, re-aimed at every horizon step. ``goals_of(params) -> [A, 2]``
-    (default ``params.goals``); the tracker starts as ``start`` says."""
+def go_to_goal(num_agents: int, goals_of: Callable | None = None, start: str = STARTS[0],
+               slow_radius: float = SLOW_RADIUS) -> FeedbackPolicy:
+    """Every vessel: towards its goal, re-aimed at every horizon step, slowing down inside ``slow_radius``.
+    ``goals_of(params) -> [A, 2]`` (default ``params.goals``); the tracker starts as ``start`` says."""
     goals_of = goals_of or (lambda params: params.goals)
 
     def reference(x, t, params):
         del t
-        return goal_reference(x, jnp.asarray(goals_of(params), x.dtype))
+        return goal_reference(x, jnp.asarray(goals_of(params), x.dtype), slow_radius=slow_radius)
 
     return velocity_tracking_policy(reference, int(num_agents), "go_to_goal", start=start)
 
@@ -207,15 +209,16 @@ def agent_braking(start: str = STARTS[0]) -> AgentFeedbackPolicy:
     return agent_velocity_tracking(reference, "braking", start=start)
 
 
-def agent_go_to_goal(goals_of: Callable | None = None, start: str = STARTS[0]) -> AgentFeedbackPolicy:
+def agent_go_to_goal(goals_of: Callable | None = None, start: str = STARTS[0],
+                     slow_radius: float = SLOW_RADIUS) -> AgentFeedbackPolicy:
     """One vessel: towards its goal ``goals_of(params)[agent]`` (default ``params.goals``), re-aimed at every
-    horizon step; the tracker starts as ``start`` says."""
+    horizon step, slowing down inside ``slow_radius``; the tracker starts as ``start`` says."""
     goals_of = goals_of or (lambda params: params.goals)
 
     def reference(s, t, agent, params):
         del t
         goal = jnp.asarray(goals_of(params), s.dtype)[agent]
-        return goal_reference(s, goal[None])[0]
+        return goal_reference(s, goal[None], slow_radius=slow_radius)[0]
 
     return agent_velocity_tracking(reference, "go_to_goal", start=start)
 

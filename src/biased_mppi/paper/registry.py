@@ -304,6 +304,12 @@ def _tracker_starts():
     return STARTS
 
 
+def _planner_forms():
+    from biased_mppi.scenarios.vessel_base import PLANNER_FORMS
+
+    return PLANNER_FORMS
+
+
 def _canal_steps(seconds: float) -> dict:
     from biased_mppi.scenarios.canal import CHUNK, CanalScenario
 
@@ -315,8 +321,8 @@ VESSEL_OPTIONS = (
     Option("sampling", str, None, "How both methods sample (a preset of scenarios/sampling.py: white, knots, knots10, "
                                   "halton, halton-sg); default: the scenario's.", choices=_vessel_sampling),
     Option("costs", str, None, "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged "
-                               "only above the reference), hulls (waiting with a hard hull-contact term and a "
-                               "soft centre-distance margin) or authors (the authors' code's); "
+                               "only above the reference), hulls (waiting with a hard hull-contact term, a "
+                               "soft centre-distance margin and the paper's 1 m slow-down ramp) or authors (the authors' code's); "
                                "default: the scenario's.", choices=_cost_variants),
     Option("stages", str, None, "Sampling stages of both methods: joint (one stage over the joint state) or "
                                 "two-stage (IA-MPPI's); default: the scenario's.", choices=_stages),
@@ -324,6 +330,9 @@ VESSEL_OPTIONS = (
                                        "one) start every plan: motion (bumpless, from the thrust that holds the "
                                        "vessel's velocity) or rest (from zero, the old start); default: the "
                                        "scenario's.", choices=_tracker_starts),
+    Option("planners", str, None, "How the vessels' planners of one control period run: vmap (batched over the "
+                                  "vessels) or unrolled (one by one in the compiled period: the same plans up to "
+                                  "float rounding, less CPU time); default: the scenario's.", choices=_planner_forms),
 )
 
 

@@ -292,7 +292,8 @@ class CanalScenario(VesselScenario):
         per-vessel for the two-stage sampler, joint for one joint stage (``vessel_base.ancillary_recipe``)."""
         if method not in ("biased", ABLATION):
             return ()
-        return ancillary_recipe(self.stages, NUM_AGENTS, learned=self.uses_predictor(method), start=self.tracker_start)
+        return ancillary_recipe(self.stages, NUM_AGENTS, learned=self.uses_predictor(method), start=self.tracker_start,
+                                slow_radius=self.cost_settings()[1].slow_radius)
 
     def free(self):
         """The goal step-back's test: p [2] -> True at least WALL_CLEARANCE m from land."""
@@ -339,6 +340,7 @@ class CanalScenario(VesselScenario):
         horizon = self.horizon
         lookahead = self.lookahead
         geometry = self.cost_settings()[1]
+        unroll = self.plans_unrolled()
         free = self.free()
         if self.uses_predictor(method):
             from biased_mppi.predictors import trajectory
@@ -366,7 +368,7 @@ class CanalScenario(VesselScenario):
             held = ia_mppi.hold_right_of_way(held, x, geometry)
             predicted = None if predict is None else predict(history, x, paths)
             u, cstates, infos, _ = ia_mppi.plan_all(ctrl, cstates, x, goals, geometry, priority=held,
-                                                    predicted=predicted, free=free)
+                                                    predicted=predicted, free=free, unroll=unroll)
             x_next = dyn(x, u, None)
             history = jnp.concatenate([history[1:], x_next[None]])
             out = _ChunkOutputs(x_next, u, goals, infos.planned_states if record_plans else None,

@@ -178,7 +178,8 @@ class CrossingScenario(VesselScenario):
     def _ancillary_recipe(self, method: str) -> tuple:
         """The four of ``vessel_base.ancillary_recipe`` for biased (per vessel for the two-stage sampler,
         joint for one joint stage), none for classic."""
-        return ancillary_recipe(self.stages, NUM_AGENTS, start=self.tracker_start) if method == "biased" else ()
+        return ancillary_recipe(self.stages, NUM_AGENTS, start=self.tracker_start,
+                                slow_radius=self.cost_settings()[1].slow_radius) if method == "biased" else ()
 
     def describe(self, method: str, num_samples: int | None) -> dict:
         """The settings (method, K) runs with, read from its planner and the scenario's cost objects."""
@@ -222,6 +223,7 @@ class CrossingScenario(VesselScenario):
         carry = (controller states [A], joint state [A*6], held right-of-way flags [A, A])."""
         dyn = roboat.joint_dynamics(NUM_AGENTS, self.model)
         geometry = self.cost_settings()[1]
+        unroll = self.plans_unrolled()
         lookahead = self.lookahead
 
         def body(carry, _, paths):
@@ -229,7 +231,8 @@ class CrossingScenario(VesselScenario):
             positions = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
             goals = jax.vmap(local_goal, (0, 0, None))(paths, positions, lookahead)
             held = ia_mppi.hold_right_of_way(held, x, geometry)
-            u, cstates, infos, params = ia_mppi.plan_all(ctrl, cstates, x, goals, geometry, priority=held)
+            u, cstates, infos, params = ia_mppi.plan_all(ctrl, cstates, x, goals, geometry, priority=held,
+                                                         unroll=unroll)
             x_next = dyn(x, u, None)
             out = _ChunkOutputs(x_next, u, infos.planned_states if record_plans else None, params.goals, held,
                                 infos.shares, infos.eta, infos.fallback)

@@ -131,6 +131,7 @@ class RuleGeometry(NamedTuple):
     cone: float = float(np.pi / 4)
     goal_clip: float = 10.0
     heading_deadband: float = 0.5
+    slow_radius: float = 3.0  # the speed reference (and Go-to-Goal's) ramps down to 0 inside it
 
 
 class PlannerParams(NamedTuple):
@@ -257,7 +258,7 @@ def vessel_terms(s: _Vessel, goal, geometry: RuleGeometry = RuleGeometry(), obst
     """The unweighted per-vessel terms (``VESSEL_TERMS``) of one vessel s with goal [2]."""
     gx, gy = goal[0] - s.x, goal[1] - s.y
     dist = jnp.sqrt(gx**2 + gy**2 + 1e-12)
-    v_ref = V_CRUISE * jnp.minimum(1.0, dist / SLOW_RADIUS)
+    v_ref = V_CRUISE * jnp.minimum(1.0, dist / geometry.slow_radius)
     cos_err = (s.cos * gx + s.sin * gy) / dist
     return {
         "goal": dist,
@@ -445,7 +446,8 @@ def planner_params(x, true_goals, ego, horizon: int, geometry: RuleGeometry = Ru
 
 
 def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geometry: RuleGeometry = RuleGeometry(),
-             priority=None, predicted=None, free: Callable | None = None, batch_size: int | None = None):
+             priority=None, predicted=None, free: Callable | None = None, batch_size: int | None = None,
+             unroll: bool = False):
     """Every vessel plans over the joint state x [A*6] with its own controller state (cstates has a
     leading [A] axis) and applies only its own first input (``priority``, ``predicted``: as in
     ``planner_params``; priority e.g. from ``hold_right_of_way``; ``predicted`` may also have a leading
@@ -453,8 +455,9 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
     vessel's true (local) goal; each planner knows only its own.
 
     ``batch_size``: how many planners run batched at once (``jax.lax.map``'s; None: all A, one ``vmap``;
-    1: one after the other inside the one compiled program). Same results either way, up to float
-    rounding; which is faster depends on A and K (``benchmarks/bench_vessels.py``).
+    1: one after the other inside the one compiled program, in a loop). ``unroll``: the A planners traced
+    one by one into the program (no loop, no batching; ``batch_size`` is then ignored). Same results
+    every way, up to float rounding; which is fastest depends on A and K (``benchmarks/bench_vessels.py``).
 
     Returns (applied inputs [A*4], next cstates, infos with a leading [A] axis, params [A] (each
     planner's ``PlannerParams``, e.g. its estimated goals [A, A, 2]))."""
@@ -467,7 +470,11 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
         u, cstate, info = ctrl.step(cstate, x, params)
         return u, cstate, info, params
 
-    if batch_size is None or batch_size >= a:
+    if unroll:
+        outs = [one(jax.tree.map(lambda leaf: leaf[i], cstates), jnp.asarray(i), predicted[i] if per_ego else predicted)
+                for i in range(a)]
+        u_all, cstates, infos, params = jax.tree.map(lambda *leaves: jnp.stack(leaves), *outs)
+    elif batch_size is None or batch_size >= a:
         u_all, cstates, infos, params = jax.vmap(one, in_axes=(0, 0, 0 if per_ego else None))(
             cstates, jnp.arange(a), predicted)
     else:
@@ -486,11 +493,12 @@ def plan_all(ctrl: Controller | TwoStageController, cstates, x, true_goals, geom
 # within 1.0 m, head-on and right of way 20, stand-on 5, head-on range 2 m, right of way 5 m, other
 # vessels' goals clipped at 3 m; docs/vessels.md) and ``waiting`` (ours with the speed charged only above the
 # reference: standing still costs no more than circling, so a vessel can wait at a junction) and ``hulls``
-# (waiting, with a hard contact term on the hulls and the centre-distance collision term as a soft margin).
+# (waiting, with a hard contact term on the hulls, the centre-distance collision term as a soft margin and
+# the paper's Go-to-Goal slow-down ramp, 1 m, in the speed reference and in Go-to-Goal).
 COST_VARIANTS = {
     "ours": (CostWeights(), RuleGeometry()),
     "waiting": (CostWeights(speed=0.0, overspeed=5.0), RuleGeometry()),
-    "hulls": (CostWeights(speed=0.0, overspeed=5.0, collision=100.0, contact=1000.0), RuleGeometry()),
+    "hulls": (CostWeights(speed=0.0, overspeed=5.0, collision=100.0, contact=1000.0), RuleGeometry(slow_radius=1.0)),
     "authors": (CostWeights(collision=100.0, head_on=20.0, give_way=20.0, stand_on=5.0),
                 RuleGeometry(collision_radius=1.0, head_on_range=2.0, row_range=5.0, goal_clip=3.0)),
 }

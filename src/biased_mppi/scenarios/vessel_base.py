@@ -31,6 +31,8 @@ __all__ = ["VesselScenario", "CHUNK", "LOOKAHEAD", "ancillary_recipe", "sampling
 CHUNK = 50  # steps simulated per chunk (an episode stops after the chunk in which it ends)
 LOOKAHEAD = 20.0  # m, how far along its global path a vessel's local goal lies
 LATER_TERMS = ("overspeed", "contact")  # cost terms added after the committed tables ran (0 in their settings)
+LATER_RANGES = {"slow_radius": 3.0}
+PLANNER_FORMS = ("vmap", "unrolled")  # how ``ia_mppi.plan_all`` runs the planners of one period  # geometry added after the committed tables ran, with the value they ran at
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +60,10 @@ class VesselScenario:
     # experiments keep "rest" until Tables I and II are rerun with "motion" (the committed folders ran with rest,
     # and a folder never mixes the two): ``--tracker-start motion`` asks for it now (docs/vessels.md).
     tracker_start: str = "rest"
+    # How the vessels' planners of one control period run in the compiled episode (PLANNER_FORMS): "vmap"
+    # (batched over the egos, what the committed folders ran) or "unrolled" (traced one by one: the same
+    # plans up to float rounding, cheaper in CPU time; docs/vessels.md)
+    planners: str = "vmap"
     _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -66,6 +72,8 @@ class VesselScenario:
         if self.stages not in ia_mppi.SAMPLING:
             raise ValueError(f"stages must be one of {list(ia_mppi.SAMPLING)}, got {self.stages!r}")
         hinf.check_start(self.tracker_start)
+        if self.planners not in PLANNER_FORMS:
+            raise ValueError(f"planners must be one of {list(PLANNER_FORMS)}, got {self.planners!r}")
         object.__setattr__(self, "_setup", (sampling_preset(self.sampling), ia_mppi.cost_variant(self.costs)))
 
     def sampler_and_filter(self):
@@ -120,29 +128,36 @@ class VesselScenario:
         """The planner part of ``describe()``, read from the planner ``ctrl``: ``base.planner_settings``
         (Sigma_s per vessel) with the sampling stages and the noise (preset, sampler, plan filter), then,
         for a planner with ancillary controllers whose trackers start from the motion, ``tracker_start``
-        (absent for "rest", what every run before the option did)."""
+        (absent for "rest", what every run before the option did), and ``planners`` where it is not "vmap"."""
         cfg = ctrl.config
         noise = {"preset": self.sampling, "sampler": repr(cfg.sampler), "plan_filter": repr(cfg.plan_filter)}
         settings = planner_settings(ctrl, roboat.INPUT_DIM, sampling=sampling_stages(ctrl), noise=noise)
         # recorded when it is not "rest", the start of every run made before the option existed
         recorded = settings["ancillary"] and self.tracker_start != "rest"
-        return {**settings, **({"tracker_start": self.tracker_start} if recorded else {})}
+        return {**settings, **({"tracker_start": self.tracker_start} if recorded else {}),
+                **({"planners": self.planners} if self.planners != "vmap" else {})}
+
+    def plans_unrolled(self) -> bool:
+        """Whether ``ia_mppi.plan_all`` traces the planners one by one (``planners="unrolled"``)."""
+        return self.planners == "unrolled"
 
     def describe_costs(self) -> dict:
         """The cost part of ``describe()``: the variant's name, its weights and its geometry. A term added
         after runs were committed (``LATER_TERMS``) is recorded only where its weight is not 0, so the
-        settings of every earlier run read the same."""
+        settings of every earlier run read the same; so is a range added later (``LATER_RANGES``) only where it
+        differs from the value those runs had."""
         weights, geometry = self.cost_settings()
         recorded = {k: v for k, v in weights._asdict().items() if k not in LATER_TERMS or v != 0.0}
-        return {"costs": self.costs, "weights": recorded, "geometry": geometry._asdict()}
+        ranges = {k: v for k, v in geometry._asdict().items() if k not in LATER_RANGES or v != LATER_RANGES[k]}
+        return {"costs": self.costs, "weights": recorded, "geometry": ranges}
 
 
 def ancillary_recipe(stages: str, num_agents: int, learned: bool = False,
-                     start: str = hinf.STARTS[0]) -> tuple[Callable, ...]:
+                     start: str = hinf.STARTS[0], slow_radius: float = vessels.SLOW_RADIUS) -> tuple[Callable, ...]:
     """Factories (no arguments) of Biased-IA-MPPI's ancillary controllers (``ancillary.vessels``): the
     paper's four, Go-Slow, Go-Fast, Braking and Go-to-Goal, then with ``learned`` the learned one (the
     predicted trajectory tracked by H-infinity); the trackers start every plan as ``start`` says
-    (``hinf.STARTS``). Per vessel (``agent_*``) for ``stages="two-stage"``, joint ones (every vessel on
+    (``hinf.STARTS``) and Go-to-Goal slows down inside ``slow_radius`` (the cost's ``RuleGeometry``). Per vessel (``agent_*``) for ``stages="two-stage"``, joint ones (every vessel on
     one controller) for one joint stage. Their number is known without building them (building designs
     the trackers)."""
 
@@ -151,9 +166,10 @@ def ancillary_recipe(stages: str, num_agents: int, learned: bool = False,
 
     if stages == "two-stage":
         makers = (vessels.agent_go_slow, vessels.agent_go_fast, tracked(vessels.agent_braking),
-                  tracked(vessels.agent_go_to_goal))
+                  functools.partial(vessels.agent_go_to_goal, start=start, slow_radius=slow_radius))
         return makers + ((tracked(vessels.agent_track_prediction),) if learned else ())
-    joint = (vessels.go_slow, vessels.go_fast, tracked(vessels.braking), tracked(vessels.go_to_goal))
+    joint = (vessels.go_slow, vessels.go_fast, tracked(vessels.braking),
+             functools.partial(vessels.go_to_goal, start=start, slow_radius=slow_radius))
     joint += (tracked(vessels.track_prediction),) if learned else ()
     return tuple(functools.partial(make, num_agents) for make in joint)
 
