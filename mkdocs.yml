@@ -95,10 +95,10 @@ nav:
       - biased_mppi.robot and .ros: api/robot.md
       - biased_mppi.models: api/models.md
       - biased_mppi.ancillary: api/ancillary.md
-      - biased_mppi.scenarios: api/scenarios.md
+      - biased_mppi.paper.scenarios: api/scenarios.md
       - biased_mppi.experiments: api/experiments.md
       - biased_mppi.paper.registry: api/paper.md
-      - biased_mppi.reports: api/reports.md
+      - biased_mppi.paper.reports: api/reports.md
   - Notes:
       - The controller core: core.md
       - Sampling: sampling.md

@@ -15,7 +15,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from biased_mppi.models import qube  # noqa: E402
-from biased_mppi.scenarios.qube import X0, QubeScenario  # noqa: E402
+from biased_mppi.paper.scenarios.qube import X0, QubeScenario  # noqa: E402
 
 
 def main():

@@ -20,7 +20,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from biased_mppi.core.samplers import coloured, knots, white  # noqa: E402
 from biased_mppi.loop import run_episode  # noqa: E402
-from biased_mppi.scenarios.gym_pendulum import X0, make_controller  # noqa: E402
+from biased_mppi.demos.gym_pendulum import X0, make_controller  # noqa: E402
 
 SAMPLERS = {"white": white(), "coloured(1)": coloured(1.0), "coloured(2)": coloured(2.0), "knots(5)": knots(5)}
 MODES = ("classic", "biased")

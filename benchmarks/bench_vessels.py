@@ -45,7 +45,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from biased_mppi.ancillary import vessels  # noqa: E402
-from biased_mppi.scenarios import ia_mppi  # noqa: E402
+from biased_mppi.paper.scenarios import ia_mppi  # noqa: E402
 
 TARGET_MS = {2: 100.0, 4: 50.0}
 TARGET_TWO_STAGE_MS = {2: 25.0, 4: 50.0}

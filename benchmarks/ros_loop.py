@@ -23,8 +23,8 @@ import numpy as np
 def in_process(method: str, num_samples: int, steps: int, rate_hz: float) -> np.ndarray:
     from biased_mppi.robot import RobotLoop
     from biased_mppi.ros.node import NodeSettings, reconfigured
-    from biased_mppi.ros.thrown_box import controller_spec
-    from biased_mppi.scenarios.thrown_box import X0, BoxEstimate
+    from biased_mppi.paper.ros.thrown_box import controller_spec
+    from biased_mppi.paper.scenarios.thrown_box import X0, BoxEstimate
 
     spec = controller_spec(method, num_samples)
     settings = NodeSettings.of(spec.controller, rate_hz=rate_hz)

@@ -1,4 +1,4 @@
-"""Build ``src/biased_mppi/experiments/data/run_seconds.json`` (``experiments.durations``) from campaign
+"""Build ``src/biased_mppi/paper/data/run_seconds.json`` (``paper.durations``) from campaign
 results folders measured on this machine.
 
     python benchmarks/run_seconds.py [--probe] [--render] EXPERIMENT=FOLDER ...
@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from biased_mppi.experiments import durations
+from biased_mppi.paper import durations
 from biased_mppi.experiments.store import loads_line
 from biased_mppi.paper.registry import EXPERIMENTS
 
@@ -83,7 +83,7 @@ for method in experiment.methods:
     t = time.perf_counter()
     make_runner(scenario, method, k)
     setup[method] = time.perf_counter() - t
-from biased_mppi.experiments import durations
+from biased_mppi.paper import durations
 print(json.dumps({"start": start, "setup": setup, "probe": durations.probe()}))
 """
 
@@ -124,7 +124,7 @@ def main() -> None:
         import subprocess
         import sys
 
-        code = "from biased_mppi.experiments import durations; print(durations.probe())"
+        code = "from biased_mppi.paper import durations; print(durations.probe())"
         runs = [float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                      check=True).stdout.split()[-1]) for _ in range(5)]
         print("probe", runs)

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi import EtaBand, run_episode
-from biased_mppi.scenarios import gym_pendulum, thrown_box
+from biased_mppi.demos import gym_pendulum, thrown_box
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

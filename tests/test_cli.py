@@ -265,7 +265,7 @@ def test_help_and_version_import_no_heavy_library():
     import sys
 
     heavy = ("jax", "matplotlib", "numpy", "scipy", "gymnasium", "ray", "rclpy", "biased_mppi.core",
-             "biased_mppi.scenarios", "biased_mppi.experiments", "biased_mppi.plotting")
+             "biased_mppi.paper.scenarios", "biased_mppi.experiments", "biased_mppi.plotting")
     report = ("import atexit, json, sys; atexit.register(lambda: sys.stderr.write('LOADED ' + json.dumps("
               f"sorted(m for m in sys.modules if m.startswith({heavy!r}))) + '\\n')); "
               "import runpy; sys.argv = ['biased-mppi'] + sys.argv[1:]; "

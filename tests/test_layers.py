@@ -10,20 +10,32 @@ ROOT = Path(biased_mppi.__file__).parent
 
 # Bottom first. A module belongs to the first entry that is a prefix of its dotted name (after biased_mppi).
 LAYERS = [
-    ["_version", "numerics"],
-    ["core"],
+    # the library
+    ["_version", "numerics", "options"],  # options: command options as data (stdlib only)
+    ["core"],  # core.presets: named sampling settings (sampler + plan filter)
     ["loop", "models", "maps", "robot"],  # robot: the control cycle on a robot (no ROS)
     ["ancillary"],
-    ["predictors.trajectory"],
-    ["scenarios"],
+    ["predictors"],  # trajectory: the learned predictor's model and loading (its training is the paper's)
+    ["demos"],  # gym_pendulum: the README demo's problem
     ["envs"],  # closed loops against gymnasium environments
-    ["predictors", "experiments", "benchmarking"],  # predictors.training builds data from the canal scenario
-    ["ros"],  # the ROS 2 node, simulator and campaign (the [ros] extra): scenarios and experiments below it
-    ["plotting"],
-    ["reports"],
-    ["paper"],
-    ["cli", ""],  # "" is the package itself (biased_mppi/__init__.py re-exports the core), and only it
+    ["experiments", "benchmarking"],  # the campaign engine; the peer benchmark's step timing
+    ["ros"],  # the ROS 2 node and adapters (the [ros] extra)
+    ["plotting"],  # generic figures and the demo's
+    # the paper's reproduction, on top of the library
+    ["paper.scenarios"],
+    ["paper.predictor_training", "paper.durations"],  # canal episodes as data; the crossing as the speed probe
+    ["paper.ros"],  # the thrown-box simulator and campaign on the library's node
+    ["paper.plotting"],
+    ["paper.reports"],
+    ["paper.registry", "paper.reproduce", "paper"],
+    # the command line: the library's commands (they import paper lazily: ros, its render), the paper's, the entry
+    ["cli.options", "cli.output", "cli.tools", "cli.ros"],
+    ["paper.cli"],  # campaign commands, train-predictor, reproduce, report, merge (on cli.options and cli.output)
+    ["cli", ""],  # cli: the entry point (biased_mppi.cli and __main__); "": the package itself (lazy re-exports)
 ]
+
+# The library: every module outside these imports nothing of biased_mppi.paper.
+NOT_LIBRARY = ("paper", "cli")
 
 
 def module_name(path: Path) -> str:
@@ -104,3 +116,42 @@ def test_no_import_cycle():
 def test_every_module_has_a_layer():
     for module in graph():
         layer_of(module)
+
+
+def is_library(name: str) -> bool:
+    return name != "" and not any(name == p or name.startswith(p + ".") for p in NOT_LIBRARY)
+
+
+def test_library_imports_nothing_of_the_paper():
+    found = [f"{module} imports {target}" for module, targets in graph().items() if is_library(module)
+             for target in targets if target == "paper" or target.startswith("paper.")]
+    assert not found, "library modules importing the paper:\n" + "\n".join(sorted(found))
+
+
+def test_the_package_root_imports_nothing_of_the_paper():
+    assert not {t for t in imports(ROOT / "__init__.py") if t == "paper" or t.startswith("paper.")}
+    assert not [n for n in biased_mppi.__all__ if "paper" in n]
+
+
+LIBRARY_PACKAGES = ["core", "models", "ancillary", "maps", "loop", "numerics", "options", "robot", "demos", "envs",
+                    "predictors", "plotting", "experiments", "benchmarking", "ros"]
+
+
+def test_importing_the_library_loads_no_paper_module():
+    # A fresh process: import biased_mppi, touch its lazy re-exports, then every library package (ros only if
+    # ROS 2's packages are installed), and look for biased_mppi.paper in sys.modules.
+    import subprocess
+    import sys
+
+    code = ("import importlib, sys, biased_mppi\n"
+            "[getattr(biased_mppi, n) for n in biased_mppi.__all__]\n"
+            f"for name in {LIBRARY_PACKAGES!r}:\n"
+            "    try:\n"
+            "        importlib.import_module('biased_mppi.' + name)\n"
+            "    except ImportError as e:\n"
+            "        if name != 'ros' or 'rclpy' not in str(e) and 'ROS 2' not in str(e):\n"
+            "            raise\n"
+            "print(sorted(m for m in sys.modules if m == 'biased_mppi.paper' or m.startswith('biased_mppi.paper.')))\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]", res.stdout

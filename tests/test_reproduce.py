@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from biased_mppi.cli import app
 from biased_mppi.experiments.store import loads_line
-from biased_mppi.reports.html import markdown_to_html
+from biased_mppi.paper.reports.html import markdown_to_html
 from biased_mppi.paper.registry import EXPERIMENTS
 
 runner = CliRunner()
@@ -42,10 +42,10 @@ def rows_of(path):
 def forbid_simulation(monkeypatch):
     """Any episode or campaign run raises."""
     from biased_mppi.experiments import worker
-    from biased_mppi.scenarios.canal import CanalScenario
-    from biased_mppi.scenarios.crossing import CrossingScenario
-    from biased_mppi.scenarios.qube import QubeScenario
-    from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+    from biased_mppi.paper.scenarios.canal import CanalScenario
+    from biased_mppi.paper.scenarios.crossing import CrossingScenario
+    from biased_mppi.paper.scenarios.qube import QubeScenario
+    from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 
     def boom(*args, **kwargs):
         raise AssertionError("an episode was run")

@@ -10,7 +10,7 @@ import numpy as np
 from biased_mppi.envs import run_gym, stack_episodes, unwrapped_state
 from biased_mppi.numerics import wrap_angle
 from biased_mppi.robot import SafeAction
-from biased_mppi.scenarios import gym_pendulum as scenario
+from biased_mppi.demos import gym_pendulum as scenario
 
 K, T = 8, 30  # the demo's: 8 samples, a 1.5 s horizon
 controllers = {method: scenario.make_controller(method, K, T) for method in scenario.METHODS}

@@ -14,7 +14,7 @@ from biased_mppi import (Controller, EtaBand, FeedbackPolicy, FixedTemperature, 
 from biased_mppi.ancillary import pendulum_energy_pumping
 from biased_mppi.models import gym_pendulum as pendulum
 from biased_mppi.numerics import wrap_angle
-from biased_mppi.scenarios import gym_pendulum as demo
+from biased_mppi.demos import gym_pendulum as demo
 
 SEEDS, STEPS = 8, 140
 BASE = {"horizon": 30, "num_samples": 16, "state_dim": 2, "control_dim": 1, "noise_cov": 1.0, "lower": -pendulum.MAX_TORQUE,

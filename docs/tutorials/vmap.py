@@ -12,7 +12,7 @@ import numpy as np
 from biased_mppi import Controller, FixedTemperature, MPPIConfig, run_episode
 from biased_mppi.models import gym_pendulum as pendulum
 from biased_mppi.numerics import wrap_angle
-from biased_mppi.scenarios import gym_pendulum as demo
+from biased_mppi.demos import gym_pendulum as demo
 
 config = MPPIConfig(horizon=30, num_samples=32, state_dim=2, control_dim=1, noise_cov=1.0,
                     lower=-pendulum.MAX_TORQUE, upper=pendulum.MAX_TORQUE, temperature=1.0,

@@ -133,7 +133,7 @@ class BenchmarkCase(NamedTuple):
 def benchmark_cases(samples=(100, 1000, 4000), modes=("classic", "biased"), samplers=("white",)) -> list[BenchmarkCase]:
     """One case per (mode, sampler, K), its controller built (ValueError for a K a mode cannot take, before
     anything is timed). The classic weighting has no density for knot noise: those combinations are skipped."""
-    from biased_mppi.scenarios.gym_pendulum import make_controller
+    from biased_mppi.demos.gym_pendulum import make_controller
 
     cases = []
     for sampler in samplers:

@@ -11,7 +11,7 @@ def test_float64_controller_matches_float32():
         import jax
         jax.config.update("jax_enable_x64", True)
         import jax.numpy as jnp, numpy as np
-        from biased_mppi.scenarios.gym_pendulum import make_controller
+        from biased_mppi.demos.gym_pendulum import make_controller
         out = {}
         for dtype in ("float32", "float64"):
             ctrl = make_controller("biased", 64, 20, dtype=dtype, record_samples=True)

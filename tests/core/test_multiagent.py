@@ -396,7 +396,7 @@ def test_errors():
 
 # ---------------------------------------------------------------------------------------------- vessels
 def test_vessel_cost_split_equals_the_joint_cost():
-    from biased_mppi.scenarios import ia_mppi
+    from biased_mppi.paper.scenarios import ia_mppi
 
     num = 3
     rng = np.random.default_rng(0)
@@ -419,7 +419,7 @@ def test_vessel_cost_split_equals_the_joint_cost():
 
 def test_per_vessel_ancillaries_match_the_joint_ones():
     from biased_mppi.ancillary import vessels
-    from biased_mppi.scenarios import ia_mppi
+    from biased_mppi.paper.scenarios import ia_mppi
 
     num = 2
     x = jnp.asarray([0.0, 0.0, 0.3, 1.0, 0.1, 0.05, 5.0, -3.0, 2.0, 0.5, 0.0, -0.1], jnp.float32)
@@ -441,7 +441,7 @@ def test_per_vessel_ancillaries_match_the_joint_ones():
 def test_vessel_two_stage_planner_closed_loop_step():
     from biased_mppi.ancillary import vessels
     from biased_mppi.models import roboat
-    from biased_mppi.scenarios import ia_mppi
+    from biased_mppi.paper.scenarios import ia_mppi
 
     num = 2
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
-from biased_mppi.experiments.stats import markdown_table, mann_whitney_less
+from biased_mppi.paper.reports.stats import markdown_table, mann_whitney_less
 
 HERE = Path(__file__).resolve().parent
 from toy_scenario import ToyScenario  # noqa: E402  (tests/experiments is on sys.path)

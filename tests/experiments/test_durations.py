@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from biased_mppi.experiments import durations
+from biased_mppi.paper import durations
 from biased_mppi.paper.registry import EXPERIMENTS
 
 TABLE = {

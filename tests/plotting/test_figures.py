@@ -6,9 +6,9 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import to_rgba
 
 from biased_mppi.plotting.demo import demo_figure
-from biased_mppi.plotting.pendulum import influence_figure
-from biased_mppi.plotting.thrown_box import fig8, samples_shown
-from biased_mppi.scenarios.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW
+from biased_mppi.paper.plotting.pendulum import influence_figure
+from biased_mppi.paper.plotting.thrown_box import fig8, samples_shown
+from biased_mppi.demos.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW
 
 
 def _style(line):

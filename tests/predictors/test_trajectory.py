@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from biased_mppi.cli import app
 from biased_mppi.maps import load_canal
 from biased_mppi.models import roboat
-from biased_mppi.predictors import training
+from biased_mppi.paper import predictor_training as training
 from biased_mppi.predictors import trajectory as tp
 
 TINY = 12  # trajectories of the tiny runs (one compiled simulation shape for all of them)

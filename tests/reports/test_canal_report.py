@@ -2,8 +2,8 @@
 
 import math
 
-from biased_mppi.reports.canal import ablation_table, paired_rows, predictor_table, table_two
-from biased_mppi.scenarios.canal import ABLATION
+from biased_mppi.paper.reports.canal import ablation_table, paired_rows, predictor_table, table_two
+from biased_mppi.paper.scenarios.canal import ABLATION
 
 
 def _row(method, k, seed, outcome, time=math.nan, distance=math.nan, violation=False, wall=False):

@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from biased_mppi.cli import app
-from biased_mppi.scenarios.crossing import CrossingScenario
+from biased_mppi.paper.scenarios.crossing import CrossingScenario
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 
@@ -44,7 +44,7 @@ def test_committed_results_rerender_without_simulating(experiment, tmp_path, mon
 
 
 def test_committed_canal_results_rerender_without_simulating(tmp_path, monkeypatch):
-    from biased_mppi.scenarios.canal import CanalScenario
+    from biased_mppi.paper.scenarios.canal import CanalScenario
 
     folder, table = _rerender("canal", CanalScenario, tmp_path, monkeypatch)
     assert "Biased-IA-MPPI" in table and "ablation" in table
@@ -52,7 +52,7 @@ def test_committed_canal_results_rerender_without_simulating(tmp_path, monkeypat
 
 
 def test_committed_pendulum_results_rerender_without_simulating(tmp_path, monkeypatch):
-    from biased_mppi.scenarios.qube import QubeScenario
+    from biased_mppi.paper.scenarios.qube import QubeScenario
 
     folder, table = _rerender("pendulum", QubeScenario, tmp_path, monkeypatch)
     assert "| 1000 | 50 |" in table and "Mann-Whitney" in table  # every K of the paper, 50 runs each

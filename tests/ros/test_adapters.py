@@ -96,8 +96,8 @@ def test_yaw_and_quaternion_round_trip():
 
 def test_the_simulators_box_is_the_scenarios_box():
     # The simulator's NumPy kinematics (no JAX per 100 Hz message) agree with scenarios.thrown_box.box_state.
-    from biased_mppi.ros.thrown_box import box_at
-    from biased_mppi.scenarios.thrown_box import ThrownBoxScenario, box_state
+    from biased_mppi.paper.ros.thrown_box import box_at
+    from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario, box_state
 
     throw = ThrownBoxScenario().throw(4)
     for t in np.linspace(0.0, 4.0, 41):

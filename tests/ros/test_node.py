@@ -20,14 +20,14 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
-from biased_mppi.ros.thrown_box import BOX_TOPIC, COMMAND_TOPIC, ROBOT_TOPIC
-from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.paper.ros.thrown_box import BOX_TOPIC, COMMAND_TOPIC, ROBOT_TOPIC
+from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 
 pytestmark = pytest.mark.xdist_group("ros-node")
 
 NODE = "thrown_box_controller"
 RATE, STALE_PERIODS, WATCHDOG = 10.0, 3, 0.3
-SPEC = "biased_mppi.ros.thrown_box:controller_spec"
+SPEC = "biased_mppi.paper.ros.thrown_box:controller_spec"
 # The sources of a cycle that planned on its state: an overrun (the previous plan's next input) is timing,
 # which a loaded machine (the suite shares two cores) may cause; it is measured by the campaign, not here.
 PLANNING = {"plan", "overrun"}

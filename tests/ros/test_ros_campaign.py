@@ -11,8 +11,8 @@ import pytest
 from biased_mppi.experiments.campaign import SettingsMismatch, open_results
 from biased_mppi.experiments.store import ResultsStore
 from biased_mppi.paper.reproduce import render_folder
-from biased_mppi.ros.campaign import LOOP_METRICS, run_thrown_box, trajectory_path
-from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.paper.ros.campaign import LOOP_METRICS, run_thrown_box, trajectory_path
+from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 
 pytestmark = pytest.mark.xdist_group("ros-campaign")
 

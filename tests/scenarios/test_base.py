@@ -6,12 +6,12 @@ from types import SimpleNamespace
 
 from biased_mppi.core import EtaBand, MPPIConfig
 from biased_mppi.experiments.contract import option_defaults
-from biased_mppi.scenarios.base import SingleAgentOptions, planner_settings
-from biased_mppi.scenarios.canal import CanalScenario
-from biased_mppi.scenarios.crossing import CrossingScenario
-from biased_mppi.scenarios.qube import QubeScenario
-from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
-from biased_mppi.scenarios.vessel_base import VesselScenario
+from biased_mppi.paper.scenarios.base import SingleAgentOptions, planner_settings
+from biased_mppi.paper.scenarios.canal import CanalScenario
+from biased_mppi.paper.scenarios.crossing import CrossingScenario
+from biased_mppi.paper.scenarios.qube import QubeScenario
+from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.paper.scenarios.vessel_base import VesselScenario
 
 
 def test_planner_settings_reads_the_config_and_puts_a_scenarios_entries_before_the_ancillary():

@@ -10,9 +10,9 @@ import shapely
 
 from biased_mppi.ancillary import vessels
 from biased_mppi.models import roboat
-from biased_mppi.scenarios import canal
-from biased_mppi.scenarios.canal import CanalScenario, give_way_violations, wall_hits
-from biased_mppi.scenarios.vessel_base import hull_corners
+from biased_mppi.paper.scenarios import canal
+from biased_mppi.paper.scenarios.canal import CanalScenario, give_way_violations, wall_hits
+from biased_mppi.paper.scenarios.vessel_base import hull_corners
 
 SCENARIO = CanalScenario()
 
@@ -169,7 +169,7 @@ def test_prediction_reference_follows_a_straight_prediction():
 
 # ---------------------------------------------------------------------- the others' goals
 def test_an_estimated_goal_on_land_steps_back_to_the_first_free_point():
-    from biased_mppi.scenarios import ia_mppi
+    from biased_mppi.paper.scenarios import ia_mppi
 
     free = lambda p: p[1] < 5.0  # noqa: E731  land from y = 5 on
     position = jnp.asarray([0.0, 0.0], jnp.float32)
@@ -183,7 +183,7 @@ def test_an_estimated_goal_on_land_steps_back_to_the_first_free_point():
 
 
 def test_the_canal_planners_step_estimated_goals_back_off_land():
-    from biased_mppi.scenarios import ia_mppi
+    from biased_mppi.paper.scenarios import ia_mppi
 
     # vessel 1 sails at 2 m/s straight at the north quay of the main canal (y = 56) from y = 50: its
     # constant-velocity goal (10 m clip) lies on land; vessel 0 is the ego.

@@ -8,11 +8,11 @@ import pytest
 
 from biased_mppi.ancillary import vessels
 from biased_mppi.experiments.contract import make_runner
-from biased_mppi.scenarios.canal import ABLATION, CanalScenario
-from biased_mppi.scenarios.crossing import CrossingScenario
-from biased_mppi.scenarios.qube import QubeScenario
-from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
-from biased_mppi.scenarios.vessel_base import ancillary_recipe
+from biased_mppi.paper.scenarios.canal import ABLATION, CanalScenario
+from biased_mppi.paper.scenarios.crossing import CrossingScenario
+from biased_mppi.paper.scenarios.qube import QubeScenario
+from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.paper.scenarios.vessel_base import ancillary_recipe
 
 # one instance each: the ancillary controllers are designed once per scenario
 SCENARIOS = {"pendulum": QubeScenario(), "thrown-box": ThrownBoxScenario(), "crossing": CrossingScenario(),

@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biased_mppi.scenarios import crossing, ia_mppi
-from biased_mppi.scenarios.crossing import CrossingScenario
-from biased_mppi.scenarios.vessel_base import hulls_overlap
+from biased_mppi.paper.scenarios import crossing, ia_mppi
+from biased_mppi.paper.scenarios.crossing import CrossingScenario
+from biased_mppi.paper.scenarios.vessel_base import hulls_overlap
 
 PI = np.pi
 

@@ -6,7 +6,7 @@ import jax
 import numpy as np
 
 from biased_mppi.loop import Episode
-from biased_mppi.scenarios.qube import THETA_REF, QubeScenario
+from biased_mppi.paper.scenarios.qube import THETA_REF, QubeScenario
 
 
 def _record(states, controls):

@@ -14,8 +14,8 @@ from biased_mppi.cli import app
 from biased_mppi.core import samplers
 from biased_mppi.core.filters import SavitzkyGolay
 from biased_mppi.models import unicycle
-from biased_mppi.scenarios import thrown_box as tb
-from biased_mppi.scenarios.thrown_box import BoxEstimate, ThrownBoxScenario, Throw
+from biased_mppi.paper.scenarios import thrown_box as tb
+from biased_mppi.paper.scenarios.thrown_box import BoxEstimate, ThrownBoxScenario, Throw
 
 DT = 0.1
 
@@ -210,7 +210,7 @@ def test_a_short_seeded_halton_sg_episode_runs_and_is_finite():
 
 
 def test_the_report_refuses_rows_of_another_sampling(tmp_path):
-    from biased_mppi.reports.thrown_box import render
+    from biased_mppi.paper.reports.thrown_box import render
 
     row = {"method": "biased", "K": 16, "seed": 0, "collision": False, "min_clearance": 0.3, "time_to_goal": 5.0,
            "reached": True, "config": {"sampling": "white"}}

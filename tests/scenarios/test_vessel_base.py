@@ -9,7 +9,7 @@ import pytest
 
 from biased_mppi.experiments.campaign import settings_conflict
 from biased_mppi.experiments.contract import RunSpec
-from biased_mppi.scenarios import canal, crossing, vessel_base
+from biased_mppi.paper.scenarios import canal, crossing, vessel_base
 
 
 def test_poses_and_the_non_finite_cut():

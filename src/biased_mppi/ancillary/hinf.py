@@ -2,7 +2,7 @@
 
 It turns a body-velocity reference nu_ref = [u, v, r] into thrusts [4]: the Braking and Go-to-Goal
 ancillary controllers (and the learned one) of ``ancillary.vessels`` track their references with it,
-and so do the dataset's vessels of ``predictors.training``.
+and so do the dataset's vessels of ``paper.predictor_training``.
 
 Plant (the design model, ``velocity_plant``): the Roboat's velocity dynamics linearised at rest (the
 Coriolis term is second order in the velocities and vanishes there):

@@ -1,6 +1,7 @@
-"""The ``biased-mppi`` command line: ``demo``, ``bench``, ``train-predictor``, one campaign command per
-registered experiment (generated from ``paper.registry``), ``reproduce``, ``report``, ``merge`` and ``ros``
-(the ROS 2 node, simulator and thrown-box campaign).
+"""The ``biased-mppi`` command line, the entry point: the library's ``demo``, ``bench`` and ``ros`` (the ROS 2
+node, and the thrown-box simulator and campaign), and the paper's commands (``biased_mppi.paper.cli``: one
+campaign command per registered experiment, generated from ``paper.registry``, ``train-predictor``,
+``reproduce``, ``report``, ``merge``), imported when the app is made.
 
 Heavy imports happen inside the commands, so that ``bench`` can configure XLA threads before JAX
 loads and ``--help`` stays instant.
@@ -10,8 +11,7 @@ from __future__ import annotations
 
 import typer
 
-from biased_mppi.cli import reproduction, tools
-from biased_mppi.cli.campaigns import add_campaign_commands
+from biased_mppi.cli import tools
 from biased_mppi.cli.ros import ros_app
 
 __all__ = ["app", "make_app"]
@@ -33,13 +33,12 @@ def make_app() -> typer.Typer:
     def main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")) -> None:
         """Biased-MPPI: sampling-based MPC in JAX."""
+    from biased_mppi.paper.cli import add_campaign_commands, add_reproduction_commands
+
     app.command()(tools.demo)
     app.command()(tools.bench)
     add_campaign_commands(app)
-    app.command("train-predictor")(tools.train_predictor)
-    app.command()(reproduction.reproduce)
-    app.command()(reproduction.report)
-    app.command()(reproduction.merge)
+    add_reproduction_commands(app)
     app.add_typer(ros_app, name="ros")
     return app
 

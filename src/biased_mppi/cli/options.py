@@ -1,4 +1,4 @@
-"""Commands whose options are declared as ``paper.registry.Option``s (``demo``, ``bench`` and each campaign
+"""Commands whose options are declared as ``biased_mppi.options.Option``s (``demo``, ``bench`` and each campaign
 command's own): their typer parameters, and the check every value passes before the command creates
 or runs anything (``Option.check``: choices and minimum; a refused value exits 2 with one line that
 names the option)."""
@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 
 import typer
 
-from biased_mppi.paper.registry import Option
+from biased_mppi.options import Option
 
 __all__ = ["parameters", "checked", "command"]
 

@@ -56,7 +56,7 @@ def _load_spec(spec: str, settings: dict):
 @ros_app.command()
 def node(
     spec: str = typer.Argument(..., help="MODULE:FUNCTION returning a biased_mppi.ros.node.ControllerSpec, e.g. "
-                                         "biased_mppi.ros.thrown_box:controller_spec."),
+                                         "biased_mppi.paper.ros.thrown_box:controller_spec."),
     name: str = typer.Option("biased_mppi_controller", help="The node's name."),
     set_: list[str] = typer.Option([], "--set", help="KEY=VALUE passed to FUNCTION (repeatable)."),
     param: list[str] = typer.Option([], "--param", help="KEY=VALUE, a ROS parameter's start value (repeatable)."),
@@ -87,7 +87,7 @@ def simulator(
 ):
     """The thrown-box world: a unicycle base with a command watchdog, the box, and their motion capture."""
     _need_ros()
-    from biased_mppi.ros.thrown_box import run_simulator
+    from biased_mppi.paper.ros.thrown_box import run_simulator
 
     run_simulator(mocap_hz=mocap_hz, pose_noise=pose_noise, watchdog_s=watchdog, seed=seed)
 
@@ -113,7 +113,7 @@ def thrown_box(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from biased_mppi.experiments.store import ResultsError
-    from biased_mppi.ros.campaign import run_thrown_box
+    from biased_mppi.paper.ros.campaign import run_thrown_box
 
     chosen = parse_names(methods)
     unknown = sorted(set(chosen) - {"biased", "classic"})
@@ -138,7 +138,7 @@ def thrown_box(
     if render:  # the folder's table and figures, as the campaign commands draw theirs
         from biased_mppi.experiments.store import ResultsStore
         from biased_mppi.paper.registry import EXPERIMENTS
-        from biased_mppi.ros.campaign import thrown_box_scenario
+        from biased_mppi.paper.ros.campaign import thrown_box_scenario
 
         scenario, _ = thrown_box_scenario(sampling, rate, mocap_hz, pose_noise, watchdog, steps)
         rows = ResultsStore(out / "results.jsonl", scenario.name, read_only=True).rows

@@ -1,4 +1,4 @@
-"""gymnasium's Pendulum-v1 as the plant of the demo's swing-up (``scenarios.gym_pendulum``).
+"""gymnasium's Pendulum-v1 as the plant of the demo's swing-up (``demos.gym_pendulum``).
 
 The env's true state ``env.unwrapped.state`` is [theta, theta_dot], theta = 0 upright and not
 wrapped, which is exactly our model's state (``models.gym_pendulum``); the action is the torque,
@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import gymnasium
 
 from biased_mppi.envs.closed_loop import GymEpisode, run_gym, stack_episodes, unwrapped_state
-from biased_mppi.scenarios.gym_pendulum import X0
+from biased_mppi.demos.gym_pendulum import X0
 
 __all__ = ["ENV_ID", "make_env", "run_seeds"]
 

@@ -1,5 +1,5 @@
 """Experiments: campaigns of any scenario (method x K x seed), resumable results that never mix settings,
-executors, statistics and duration estimates.
+executors (the statistics and duration estimates of the paper's campaigns are in ``biased_mppi.paper``).
 
 The scenario contract is ``contract.Scenario``; a campaign gets a scenario *factory* (its class) and
 options, never a name, and knows nothing of the paper's experiments (``biased_mppi.paper`` does).

@@ -1,5 +1,14 @@
-"""The paper's experiments: the registry that binds each to its scenario, report, command-line options,
-presets and the paper's numbers (``registry``), and the one-command reproduction (``reproduce``).
+"""The paper's reproduction, on top of the library (which imports nothing from here):
 
-The top of the library's layers: it imports scenarios, experiments and reports; only the CLI imports it.
+  ``scenarios``           plant + model + cost + proposals + metrics per experiment
+  ``reports``             an experiment folder's table and figures, report.html; ``stats``
+  ``plotting``            the experiments' figures
+  ``predictor_training``  the canal experiment's learned predictor: dataset (canal episodes) and training
+  ``durations``           how long a campaign will take (``data/run_seconds.json``)
+  ``ros``                 the thrown-box experiment through ROS 2 (simulator, campaign)
+  ``registry``            one ``Experiment`` per experiment: scenario, report, options, presets, the paper's numbers
+  ``reproduce``           the one-command reproduction
+  ``cli``                 the campaign commands, ``train-predictor``, ``reproduce``, ``report``, ``merge``
+
+Only the command line's entry point (``biased_mppi.cli``) imports it.
 """

@@ -33,7 +33,7 @@ from biased_mppi.experiments.contract import RunSpec, check_grid, grid
 from biased_mppi.experiments.executors import Executor, LocalExecutor
 from biased_mppi.experiments.store import ResultsError, ResultsStore, read_header, run_key
 from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
-from biased_mppi.reports.html import markdown_to_html
+from biased_mppi.paper.reports.html import markdown_to_html
 
 __all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener",
            "ReproductionError", "machine_info", "up_to_date", "MANIFEST"]
@@ -137,10 +137,10 @@ def machine_info() -> dict:
 
 # ---------------------------------------------------------------------- running
 def estimate_duration(items: Sequence[PlanItem], executor: Executor | None = None, scale: float | None = None):
-    """The estimated seconds of the pending runs and the rendering of ``items`` (``experiments.durations``;
+    """The estimated seconds of the pending runs and the rendering of ``items`` (``paper.durations``;
     local executors' jobs capped per experiment as ``reproduce`` does; Ray: as many workers as this
     machine's cores, a lower bound of a cluster's speed). Returns a ``durations.Estimate``."""
-    from biased_mppi.experiments import durations
+    from biased_mppi.paper import durations
 
     jobs = getattr(executor, "jobs", None) if isinstance(executor, LocalExecutor) else (os.cpu_count() or 1)
     jobs = jobs or 1

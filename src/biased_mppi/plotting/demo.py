@@ -2,7 +2,7 @@
 
 Every panel draws the same quantity on the same axis: |angle from upright| in [0, pi] rad (0 upright,
 pi hanging down; ``off_upright``), which has no jump where the wrapped angle passes +-pi; the fan's
-predicted angles are folded the same way. The swing-up criterion (``scenarios.gym_pendulum.gym_metrics``)
+predicted angles are folded the same way. The swing-up criterion (``demos.gym_pendulum.gym_metrics``)
 is a box at the end of the run that a swung-up run stays inside; a run that did not swing up is drawn
 grey and dashed, and the legend counts both kinds.
 """
@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from biased_mppi.plotting.fans import sample_fan  # noqa: E402
-from biased_mppi.scenarios.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW  # noqa: E402
+from biased_mppi.demos.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW  # noqa: E402
 
 __all__ = ["demo_figure", "swing_up_criterion", "off_upright"]
 

@@ -1,4 +1,5 @@
-"""Learned trajectory predictors (``trajectory``: model, features, loading; ``training``: dataset and training)."""
+"""Learned trajectory predictors (``trajectory``: model, features, loading; the training is the paper's:
+``biased_mppi.paper.predictor_training``)."""
 
 from biased_mppi.predictors.trajectory import (
     HISTORY,

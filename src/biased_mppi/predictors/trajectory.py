@@ -1,6 +1,6 @@
 """A learned trajectory predictor for urban vessels: the learned ancillary's model (paper Sec. V-B).
 
-A small MLP, trained by ``predictors.training`` on trajectories of our Roboat model in our canal
+A small MLP, trained by ``paper.predictor_training`` on trajectories of our Roboat model in our canal
 stand-in map (tracker-driven single vessels and our planners' canal episodes), that predicts a
 vessel's next 10 s of positions from its last second, the map and, optionally, its route.
 

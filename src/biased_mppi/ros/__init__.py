@@ -4,10 +4,10 @@ wheels, no ROS installation needed).
   ``node``        ``ControllerNode``: a lifecycle node for any controller (deadlines, stale-state and
                   NaN handling, the safe action, diagnostics, the plan and samples for rviz)
   ``adapters``    messages to states and inputs to messages (Odometry, PoseStamped, Twist, arrays, yours)
-  ``thrown_box``  the paper's real-world experiment: a simulated base with motion capture, and the spec
-                  of its controller node
-  ``launch``      processes and a peer node to drive them (what the campaign and the tests share)
-  ``campaign``    ``biased-mppi ros thrown-box``: N throws per method through ROS 2, into a results folder
+  ``launch``      processes and a peer node to drive them (what the paper's campaign and the tests share)
+
+The paper's thrown-box experiment through ROS 2 (its simulator, controller spec and campaign) is
+``biased_mppi.paper.ros``.
 
 How to wire a robot: ``docs/robot.md``.
 """

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from biased_mppi.plotting.vessels import METHOD_TITLES, VESSEL_COLOURS, hull_outline  # noqa: E402
+from biased_mppi.paper.plotting.vessels import METHOD_TITLES, VESSEL_COLOURS, hull_outline  # noqa: E402
 
 __all__ = ["draw_map", "draw_run", "map_figure", "animate_canal"]
 

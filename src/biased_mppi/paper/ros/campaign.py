@@ -1,7 +1,7 @@
 """The thrown-box campaign over ROS 2: the paper's real-world experiment with the controller as a node.
 
 ``run_thrown_box`` starts the simulator (``ros.thrown_box.ThrownBoxSimulator``) and, per method, one
-controller node (``biased-mppi ros node biased_mppi.ros.thrown_box:controller_spec``) as separate
+controller node (``biased-mppi ros node biased_mppi.paper.ros.thrown_box:controller_spec``) as separate
 processes on a ROS_DOMAIN_ID of their own, discovery kept on this host. It drives them as a lab
 would: configure the node once per method (the compilation), then per throw: set the node's ``seed``,
 reset the simulator to the seed's throw, activate the node, wait for the simulator's episode,
@@ -34,11 +34,11 @@ from biased_mppi.experiments.campaign import open_results
 from biased_mppi.experiments.contract import RunSpec
 from biased_mppi.experiments.store import run_key
 from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
-from biased_mppi.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 
 __all__ = ["run_thrown_box", "thrown_box_scenario", "LOOP_METRICS", "SPEC", "trajectory_path"]
 
-SPEC = "biased_mppi.ros.thrown_box:controller_spec"
+SPEC = "biased_mppi.paper.ros.thrown_box:controller_spec"
 SIMULATOR = "thrown_box_simulator"
 LOOP_METRICS = ("missed_deadlines", "latency_p50_ms", "latency_p99_ms", "latency_max_ms", "compute_p50_ms",
                 "compute_p99_ms", "compute_mean_ms", "dropped_messages", "stale_cycles", "safe_actions", "cycles",
@@ -87,7 +87,7 @@ class _Boxes:
         """``publish()`` (the reset), then whether the box is seen within ``radius`` of ``point``."""
         from geometry_msgs.msg import PoseStamped
 
-        from biased_mppi.ros.thrown_box import BOX_TOPIC
+        from biased_mppi.paper.ros.thrown_box import BOX_TOPIC
 
         received = self.peer.collect(BOX_TOPIC, PoseStamped, keep=lambda m: (m.pose.position.x, m.pose.position.y))
         try:
@@ -113,7 +113,7 @@ class _Summaries:
 def _row(scenario, spec: RunSpec, episode: dict, summary: dict, wall: float) -> dict:
     import jax.numpy as jnp
 
-    from biased_mppi.scenarios.thrown_box import EpisodeRecord
+    from biased_mppi.paper.scenarios.thrown_box import EpisodeRecord
 
     throw = scenario.throw(spec.seed)
     states = np.asarray(episode["states"], np.float64)

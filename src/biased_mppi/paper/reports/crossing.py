@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import contrast_seed, finite, markdown_table
-from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
-from biased_mppi.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
-from biased_mppi.scenarios.vessel_base import hulls_overlap
+from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_table
+from biased_mppi.paper.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.paper.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
+from biased_mppi.paper.scenarios.vessel_base import hulls_overlap
 
 __all__ = ["render", "table_one", "choose_seed", "replay_run", "PAPER_TABLE_I"]
 
@@ -117,7 +117,7 @@ def replay_run(scenario: CrossingScenario, method: str, num_samples: int, seed: 
 def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None, replay: bool = True,
            frames: int = 50) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written."""
-    from biased_mppi.plotting.vessels import METHOD_TITLES, animate_crossing, crossing_figure
+    from biased_mppi.paper.plotting.vessels import METHOD_TITLES, animate_crossing, crossing_figure
 
     out = Path(out)
     scenario = scenario or CrossingScenario()

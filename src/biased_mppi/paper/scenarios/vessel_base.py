@@ -20,9 +20,9 @@ import numpy as np
 from biased_mppi.ancillary import hinf, vessels
 from biased_mppi.core import Controller, TwoStageController
 from biased_mppi.models import roboat
-from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.base import check_method, check_samples, planner_settings
-from biased_mppi.scenarios.sampling import sampling_preset
+from biased_mppi.paper.scenarios import ia_mppi
+from biased_mppi.paper.scenarios.base import check_method, check_samples, planner_settings
+from biased_mppi.core.presets import sampling_preset
 
 __all__ = ["VesselScenario", "CHUNK", "LOOKAHEAD", "ancillary_recipe", "sampling_stages", "poses", "finite_prefix",
            "interpolate_poses", "hulls_overlap", "hull_corners", "vessel_hits", "min_pair_distance", "path_length",
@@ -53,7 +53,7 @@ class VesselScenario:
     temperature: float = 10.0
     chunk: int = CHUNK
     lookahead: float = LOOKAHEAD
-    sampling: str = "knots10"  # a preset of ``scenarios.sampling``, the same for every method
+    sampling: str = "knots10"  # a preset of ``core.presets``, the same for every method
     costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), every method
     stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), every method
     # How the ancillary trackers start a plan (hinf.STARTS). The library's trackers start from the motion; the

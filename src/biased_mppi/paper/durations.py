@@ -37,13 +37,13 @@ TABLE = "run_seconds.json"
 @functools.cache
 def load_table() -> dict:
     """The shipped measurements (module docstring)."""
-    return json.loads(resources.files("biased_mppi.experiments").joinpath("data", TABLE).read_text())
+    return json.loads(resources.files("biased_mppi.paper").joinpath("data", TABLE).read_text())
 
 
 def probe(steps: int = 100) -> float:
     """Seconds of one closed-loop step of the crossing (both planners, Biased-IA-MPPI, K = 200), after
     compiling: the machine-speed probe the table is scaled by."""
-    from biased_mppi.scenarios.crossing import CrossingScenario
+    from biased_mppi.paper.scenarios.crossing import CrossingScenario
 
     return CrossingScenario().step_seconds("biased", 200, steps=steps)[0]
 

@@ -18,7 +18,7 @@ method; planner a's initial state (its sampling noise) comes from ``jax.random.k
 Planners (``scenarios.ia_mppi``): every vessel plans for both and applies its own first input; the
 other vessel's goal is estimated at constant velocity, clipped at ``RuleGeometry.goal_clip``. Both
 methods share the sampling stages (``stages``: "two-stage", IA-MPPI's, ``core.multiagent``, or
-"joint"), the noise (``sampling``: a preset of ``scenarios.sampling``, default "knots10") and the
+"joint"), the noise (``sampling``: a preset of ``core.presets``, default "knots10") and the
 costs (``costs``: a variant of ``ia_mppi.COST_VARIANTS``, default "ours"), built once per scenario:
   biased:  Biased-IA-MPPI: T = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
            eta in [5, 10], the paper's weighting, plus the four ancillary controllers Go-Slow,
@@ -73,8 +73,8 @@ from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import local_goal
 from biased_mppi.models import roboat
-from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.vessel_base import (CHUNK, LOOKAHEAD, VesselScenario, ancillary_recipe, finite_prefix,
+from biased_mppi.paper.scenarios import ia_mppi
+from biased_mppi.paper.scenarios.vessel_base import (CHUNK, LOOKAHEAD, VesselScenario, ancillary_recipe, finite_prefix,
                                                hulls_overlap, interpolate_poses, path_length, poses, time_chunk)
 
 __all__ = ["CrossingScenario", "CrossingRecord", "crossing_events",

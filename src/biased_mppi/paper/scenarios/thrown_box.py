@@ -21,7 +21,7 @@ while ||p - p_box|| < BOX_RADIUS + COST_MARGIN = 1.0 m (between centres). The tr
 geometric: the robot disc (ROBOT_RADIUS = 0.25 m) overlaps the box, centres closer than 0.75 m.
 
 Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the paper's weighting, and
-the same sampler and plan filter: ``sampling``, a preset of ``scenarios.sampling``, default "white";
+the same sampler and plan filter: ``sampling``, a preset of ``core.presets``, default "white";
 ``describe()`` records the preset's name and the repr of the very objects the controllers got):
   biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence, ``ANCILLARY``).
   classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
@@ -61,8 +61,8 @@ import numpy as np
 from biased_mppi.core import Controller, constant
 from biased_mppi.core.controller import ControllerState
 from biased_mppi.models import unicycle
-from biased_mppi.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
-from biased_mppi.scenarios.sampling import SAMPLING_PRESETS, sampling_preset
+from biased_mppi.paper.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
+from biased_mppi.core.presets import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
            "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",
@@ -307,7 +307,7 @@ class ThrownBoxScenario(SingleAgentOptions):
         del record_plans
         if self.loop != "in-process":
             raise ValueError(f"a {self.loop} thrown-box run is not an in-process episode: run it with "
-                             f"biased-mppi ros thrown-box (biased_mppi.ros.campaign)")
+                             f"biased-mppi ros thrown-box (biased_mppi.paper.ros.campaign)")
         return self._episode_fn(method, num_samples)
 
     @functools.lru_cache(maxsize=4)  # the report replays runs the campaign just compiled

@@ -83,8 +83,8 @@ from biased_mppi.core import Controller
 from biased_mppi.loop import run_in_chunks
 from biased_mppi.maps import CanalMap, load_canal, local_goal
 from biased_mppi.models import roboat
-from biased_mppi.scenarios import ia_mppi
-from biased_mppi.scenarios.vessel_base import (CHUNK, LOOKAHEAD, VesselScenario, ancillary_recipe, finite_prefix,
+from biased_mppi.paper.scenarios import ia_mppi
+from biased_mppi.paper.scenarios.vessel_base import (CHUNK, LOOKAHEAD, VesselScenario, ancillary_recipe, finite_prefix,
                                                hull_corners, interpolate_poses, min_pair_distance, path_length, poses,
                                                time_chunk, vessel_hits)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from biased_mppi.cli.campaigns import ADDRESS_HELP, EXECUTOR_HELP, make_executor
+from biased_mppi.paper.cli.campaigns import ADDRESS_HELP, EXECUTOR_HELP, make_executor
 from biased_mppi.cli.output import console, duration, fail, parse_names
 
 __all__ = ["reproduce", "report", "merge"]

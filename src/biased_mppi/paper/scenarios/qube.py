@@ -43,7 +43,7 @@ from biased_mppi.core import Controller
 from biased_mppi.loop import Episode, run_episode
 from biased_mppi.models import qube
 from biased_mppi.numerics import wrap_angle
-from biased_mppi.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
+from biased_mppi.paper.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
 
 __all__ = ["QubeScenario", "X0", "THETA_REF", "METRICS", "RATE_METRICS", "ANCILLARY", "SWITCHING"]
 

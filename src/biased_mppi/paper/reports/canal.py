@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import contrast_seed, markdown_table, median_iqr
-from biased_mppi.reports.replay import REPLAY_FILE, replayed_runs
-from biased_mppi.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
-from biased_mppi.scenarios.vessel_base import vessel_hits
+from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, median_iqr
+from biased_mppi.paper.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.paper.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
+from biased_mppi.paper.scenarios.vessel_base import vessel_hits
 
 __all__ = ["render", "table_two", "ablation_table", "paired_rows", "predictor_table", "choose_seed", "replay_run", "PAPER_TABLE_II"]
 
@@ -220,9 +220,9 @@ def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay:
 def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay: bool = True,
            frames: int = 60) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written."""
-    from biased_mppi.plotting.campaign import box_plots
-    from biased_mppi.plotting.canal import animate_canal, map_figure
-    from biased_mppi.plotting.vessels import METHOD_TITLES
+    from biased_mppi.paper.plotting.campaign import box_plots
+    from biased_mppi.paper.plotting.canal import animate_canal, map_figure
+    from biased_mppi.paper.plotting.vessels import METHOD_TITLES
 
     out = Path(out)
     scenario = scenario or CanalScenario()

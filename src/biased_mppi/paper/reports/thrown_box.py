@@ -5,7 +5,7 @@ rows of another sampling than the scenario's are refused (one folder, one sampli
 
 table.md: collisions per method and K ("n/N", beside the paper's 6/10 for MPPI and 0/10 for
 Biased-MPPI, with a one-sided Fisher exact test), then median [IQR] of the clearance and the time to
-the goal and the rates (``experiments.stats.markdown_table``).
+the goal and the rates (``paper.reports.stats.markdown_table``).
 
 fig8.png (the paper's Fig. 8) and the GIFs replay one seed with every method: the lowest seed where
 MPPI collides and Biased-MPPI does not, else the lowest seed where MPPI collides, else the first one.
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.experiments.stats import contrast_seed, markdown_table
+from biased_mppi.paper.reports.stats import contrast_seed, markdown_table
 from biased_mppi.models import unicycle
-from biased_mppi.scenarios.thrown_box import (
+from biased_mppi.paper.scenarios.thrown_box import (
     BOX_RADIUS, COST_MARGIN, GOAL, METRICS, RATE_METRICS, ROBOT_RADIUS, SUBSTEPS, BoxEstimate, ThrownBoxScenario,
     box_state, clearances,
 )
@@ -159,7 +159,7 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
 
     replay: re-run the replayed episodes whose saved data (replay_<method>.npz) are missing;
     False renders from saved data only and skips the figures when they are missing."""
-    from biased_mppi.plotting.thrown_box import METHOD_TITLES, animate_run, fig8
+    from biased_mppi.paper.plotting.thrown_box import METHOD_TITLES, animate_run, fig8
 
     out = Path(out)
     scenario = scenario or ThrownBoxScenario()
@@ -246,10 +246,10 @@ def loop_table(rows: list[dict]) -> str:
 
 
 def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario) -> dict[str, Path]:
-    """A folder run through ROS 2 (``biased_mppi.ros.campaign``): table.md (collisions, the loop's figures,
+    """A folder run through ROS 2 (``biased_mppi.paper.ros.campaign``): table.md (collisions, the loop's figures,
     the metrics), paths.png from the saved trajectories, loop.png (``LOOP_FIGURES``)."""
-    from biased_mppi.plotting.campaign import box_plots
-    from biased_mppi.plotting.thrown_box import run_paths
+    from biased_mppi.paper.plotting.campaign import box_plots
+    from biased_mppi.paper.plotting.thrown_box import run_paths
 
     out = Path(out)
     written = {}

@@ -366,7 +366,7 @@ def generate_trajectories(key, count: int, config: DatasetConfig | None = None,
 
 def _episode_runners(config: PlannerConfig) -> dict:
     """method -> the canal scenario's ``run(seed) -> CanalRecord`` (compiled once)."""
-    from biased_mppi.scenarios.canal import CanalScenario
+    from biased_mppi.paper.scenarios.canal import CanalScenario
 
     scenario = CanalScenario(learned=False)
     return {m: scenario.episode_fn(m, config.num_samples)[1] for m in config.methods}
@@ -378,7 +378,7 @@ def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = 
     """Run ``episodes`` canal episodes of our planners (module docstring) and return their vessels'
     trajectories (4 per episode, padded with the last state to the scenario's NUM_STEPS + 1; ``length``
     says how many are real), routes (``CanalLayout.paths``), goals, arrivals and episodes (``group``)."""
-    from biased_mppi.scenarios.canal import NUM_AGENTS, NUM_STEPS, PATH_POINTS
+    from biased_mppi.paper.scenarios.canal import NUM_AGENTS, NUM_STEPS, PATH_POINTS
 
     config = config or PlannerConfig()
     canal = canal or load_canal()

@@ -1,0 +1,134 @@
+"""What every experiment entry shares: ``Option`` (re-exported from ``biased_mppi.options``), ``Preset``,
+``Experiment``, the ``EXPERIMENTS`` registry (``register``, ``unregister``) and the vessel experiments' option
+list (``VESSEL_OPTIONS``, the crossing's and the canal's)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from biased_mppi.options import Option
+
+__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_OPTIONS", "register", "unregister"]
+
+PRESETS = ("tiny", "quick", "full")
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """One grid: ``runs`` seeds (0..runs-1) per method and K; scenario options; render options."""
+
+    runs: int
+    samples: tuple[int, ...]
+    options: dict = dataclasses.field(default_factory=dict)
+    render: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """One experiment of the paper, implemented (module docstring)."""
+
+    name: str
+    title: str
+    where: str  # section, table, figure of the paper
+    paper_numbers: str  # Markdown: what the paper reports
+    scenario: Callable[[], Callable[..., Any]]  # () -> the scenario factory (its class), imported when called
+    methods: tuple[str, ...]  # reproduced by default; the scenario may have more
+    presets: dict[str, Preset]
+    render: Callable[..., dict[str, Path]]  # render(out, rows, scenario, replay=..., frames=...)
+    compare: Callable[[list[dict]], str]
+    figures: tuple[tuple[str, str], ...]  # (file name, caption), in report order
+    summary: str  # the command's help
+    methods_help: str = ""
+    options: tuple[Option, ...] = ()
+    missing_figures: dict[str, str] = dataclasses.field(default_factory=dict)  # why a figure can be absent
+    local_jobs: int | None = None  # cap on local worker processes (None: all asked for)
+    frames: int = 60  # frames per animation by default
+    subfolder: Callable[[dict], str] | None = None  # options -> its folder under results/ (default: the name)
+    variant_figures: Callable[[dict], tuple] | None = None  # options -> the figures of that variant (default: figures)
+
+    def folder_name(self, options: dict | None = None) -> str:
+        """The folder (relative, under a results or reproduction folder) of a campaign with these scenario
+        options: the name, or ``subfolder(options)`` for an experiment whose variants live side by side."""
+        return self.subfolder(dict(options or {})) if self.subfolder else self.name
+
+    def figures_of(self, options: dict | None = None) -> tuple[tuple[str, str], ...]:
+        """The figures (file name, caption) a folder of these scenario options holds, in report order."""
+        variant = self.variant_figures(dict(options or {})) if self.variant_figures else None
+        return variant or self.figures
+
+    def factory(self) -> Callable[..., Any]:
+        """The scenario factory (a class: picklable, so workers rebuild the scenario from it)."""
+        return self.scenario()
+
+    def build(self, options: dict | None = None):
+        """The scenario with these options (ValueError or TypeError if they are not valid)."""
+        return self.factory()(**(options or {}))
+
+
+EXPERIMENTS: dict[str, Experiment] = {}
+
+
+def register(experiment: Experiment) -> Experiment:
+    """Add ``experiment`` (the CLI gets its command, ``reproduce`` runs it); returns it."""
+    if experiment.name in EXPERIMENTS:
+        raise ValueError(f"experiment {experiment.name!r} is already registered")
+    EXPERIMENTS[experiment.name] = experiment
+    return experiment
+
+
+def unregister(name: str) -> None:
+    EXPERIMENTS.pop(name, None)
+
+
+# ---------------------------------------------------------------------- the vessel experiments' options
+# Their choices are read when asked for, so that the CLI's --help stays instant.
+def _vessel_sampling():
+    from biased_mppi.core.presets import SAMPLING_PRESETS
+
+    return tuple(SAMPLING_PRESETS)
+
+
+def _cost_variants():
+    from biased_mppi.paper.scenarios.ia_mppi import COST_VARIANTS
+
+    return tuple(COST_VARIANTS)
+
+
+def _stages():
+    from biased_mppi.paper.scenarios.ia_mppi import SAMPLING
+
+    return tuple(SAMPLING)
+
+
+def _tracker_starts():
+    from biased_mppi.ancillary.hinf import STARTS
+
+    return STARTS
+
+
+def _planner_forms():
+    from biased_mppi.paper.scenarios.vessel_base import PLANNER_FORMS
+
+    return PLANNER_FORMS
+
+
+VESSEL_OPTIONS = (
+    Option("sampling", str, None, "How both methods sample (a preset of core/presets.py: white, knots, knots10, "
+                                  "halton, halton-sg); default: the scenario's.", choices=_vessel_sampling),
+    Option("costs", str, None, "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged "
+                               "only above the reference), hulls (waiting with a hard hull-contact term, a "
+                               "soft centre-distance margin and the paper's 1 m slow-down ramp) or authors (the authors' code's); "
+                               "default: the scenario's.", choices=_cost_variants),
+    Option("stages", str, None, "Sampling stages of both methods: joint (one stage over the joint state) or "
+                                "two-stage (IA-MPPI's); default: the scenario's.", choices=_stages),
+    Option("tracker_start", str, None, "How Biased-IA-MPPI's H-infinity trackers (Braking, Go-to-Goal, the learned "
+                                       "one) start every plan: motion (bumpless, from the thrust that holds the "
+                                       "vessel's velocity) or rest (from zero, the old start); default: the "
+                                       "scenario's.", choices=_tracker_starts),
+    Option("planners", str, None, "How the vessels' planners of one control period run: vmap (batched over the "
+                                  "vessels) or unrolled (one by one in the compiled period: the same plans up to "
+                                  "float rounding, less CPU time); default: the scenario's.", choices=_planner_forms),
+)

@@ -1,0 +1,57 @@
+"""The two-vessel crossing (Sec. V-A): its entry, Table I beside ours."""
+
+from __future__ import annotations
+
+from biased_mppi.paper.registry.base import VESSEL_OPTIONS, Experiment, Preset, register
+
+
+def _compare_crossing(rows):
+    from biased_mppi.paper.reports.crossing import PAPER_TABLE_I
+
+    lines = ["| K | collisions: biased | classic | paper (of 50): biased, classic | rule violations: biased | classic "
+             "| paper (of 50): biased, classic |", "|---|---|---|---|---|---|---|"]
+    for k in sorted({r["K"] for r in rows}):
+        cells = []
+        for i, metric in enumerate(("collision", "rule_violation")):
+            for m in ("biased", "classic"):
+                g = [r for r in rows if r["method"] == m and r["K"] == k]
+                cells.append(f"{sum(bool(r[metric]) for r in g)}/{len(g)}" if g else "-")
+            paper = PAPER_TABLE_I.get(k)
+            cells.append(f"{paper['biased'][i]}, {paper['classic'][i]}" if paper else "-")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return "Ours beside the paper's Table I (time and distance are in our table below):\n\n" + "\n".join(lines)
+
+
+def _crossing():
+    from biased_mppi.paper.scenarios.crossing import CrossingScenario
+
+    return CrossingScenario
+
+
+def _render_crossing(out, rows, scenario, replay=True, frames=50):
+    from biased_mppi.paper.reports.crossing import render
+
+    return render(out, rows, scenario, replay=replay, frames=frames)
+
+
+register(Experiment(
+    name="crossing", title="Two vessels crossing (Biased-IA-MPPI vs IA-MPPI)", where="Sec. V-A, Table I",
+    paper_numbers="50 runs per K (K = 50, 200, 500, 1000, 2000): Biased-IA-MPPI 0 collisions and 0 runs with rule "
+                  "violations at every K; IA-MPPI 4-10 collisions and 4-15 runs with violations; Biased travels less "
+                  "distance (17.3-19.1 m vs 18.7-21.9 m) with a lower variance of the arrival time.",
+    scenario=_crossing, methods=("biased", "classic"),
+    summary="The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure "
+            "and one GIF per method.",
+    methods_help="biased (Biased-IA-MPPI), classic (IA-MPPI: Gaussian samples only, the same weighting).",
+    options=VESSEL_OPTIONS, frames=50,
+    presets={
+        "tiny": Preset(1, (16,), {"num_steps": 50}, {"frames": 4}),
+        "quick": Preset(10, (50, 200, 500), {}, {"frames": 40}),
+        "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 50}),
+    },
+    render=_render_crossing, compare=_compare_crossing,
+    figures=(("crossing.png", "One seed with both methods at the largest K: three instants each (the paper's "
+                              "crossing figure)."),
+             ("run_biased.gif", "Biased-IA-MPPI, the replayed run."),
+             ("run_classic.gif", "IA-MPPI, the same seed.")),
+))

@@ -1,0 +1,77 @@
+"""The thrown box (Sec. VI), simulated: its entry, the paper's collisions beside ours."""
+
+from __future__ import annotations
+
+from biased_mppi.paper.registry.base import Experiment, Option, Preset, register
+
+
+# The sampling both methods use in a reproduction and the thrown-box command's default (docs/thrown-box.md
+# says why white).
+THROWN_BOX_SAMPLING = "white"
+
+
+def _compare_thrown_box(rows):
+    from biased_mppi.paper.reports.thrown_box import sampling_of
+
+    parts = []
+    for k in sorted({r["K"] for r in rows}):
+        cells = []
+        for m, paper in (("classic", "6/10"), ("biased", "0/10")):
+            g = [r for r in rows if r["method"] == m and r["K"] == k]
+            if g:
+                cells.append(f"{m} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
+        parts.append(f"K = {k}: collisions " + ", ".join(cells))
+    return f"Ours (sampling {', '.join(sorted(sampling_of(rows)))}): " + "; ".join(parts) + "."
+
+
+def _thrown_box():
+    from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
+
+    return ThrownBoxScenario
+
+
+def _render_thrown_box(out, rows, scenario, replay=True, frames=60):
+    from biased_mppi.paper.reports.thrown_box import render
+
+    return render(out, rows, scenario, replay=replay, frames=frames)
+
+
+def _thrown_box_loop_figures():
+    from biased_mppi.paper.reports.thrown_box import LOOP_FIGURES
+
+    return LOOP_FIGURES
+
+
+def _thrown_box_sampling():
+    from biased_mppi.paper.scenarios.thrown_box import SAMPLING
+
+    return tuple(SAMPLING)
+
+
+register(Experiment(
+    name="thrown-box", title="Thrown box (Jackal, unicycle model), simulated", where="Sec. VI, Fig. 8",
+    paper_numbers="10 runs on the real robot at K = 300: classic MPPI collided with the box in 6/10, Biased-MPPI "
+                  "in 0/10.",
+    scenario=_thrown_box, methods=("biased", "classic"),
+    summary="The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per "
+            "method.",
+    methods_help="biased (Biased-MPPI with a braking ancillary), classic (MPPI with Gaussian samples only, the "
+                 "same weighting).",
+    options=(Option("sampling", str, THROWN_BOX_SAMPLING,
+                    "How both methods sample: white (white noise, no filter), halton-sg (the authors' Halton-spline "
+                    "noise + Savitzky-Golay filter), halton (without the filter) or knots (a knot every 5 steps, "
+                    "linear). Give each its own --out (docs/thrown-box.md).", choices=_thrown_box_sampling),),
+    presets={
+        "tiny": Preset(1, (16,), {"num_steps": 40, "sampling": THROWN_BOX_SAMPLING}, {"frames": 4}),
+        "quick": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 40}),
+        "full": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 60}),
+    },
+    render=_render_thrown_box, compare=_compare_thrown_box, local_jobs=1,
+    subfolder=lambda options: f"thrown-box/{options.get('sampling', THROWN_BOX_SAMPLING)}",
+    variant_figures=lambda options: _thrown_box_loop_figures() if options.get("loop", "in-process") != "in-process"
+    else None,
+    figures=(("fig8.png", "The lowest-cost sampled trajectories (at most 50) when the box lands, per method (the "
+                          "paper's Fig. 8)."),
+             ("run_biased.gif", "Biased-MPPI, the replayed run."),
+             ("run_classic.gif", "Classic MPPI, the same throw.")),
+))

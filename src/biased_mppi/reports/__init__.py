@@ -1,1 +1,0 @@
-"""Reports: tables and figures of an experiment's results folder (on top of plotting and experiments)."""

@@ -1,1 +1,0 @@
-"""Scenarios: a plant, a nominal model, a cost, proposals and metrics, bundled per experiment."""
