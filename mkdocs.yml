@@ -91,14 +91,15 @@ nav:
       - Overview: api/index.md
       - biased_mppi.core: api/core.md
       - biased_mppi.loop: api/loop.md
-      - biased_mppi.envs: api/envs.md
+      - biased_mppi.envs and .demos: api/envs.md
       - biased_mppi.robot and .ros: api/robot.md
       - biased_mppi.models: api/models.md
       - biased_mppi.ancillary: api/ancillary.md
-      - biased_mppi.paper.scenarios: api/scenarios.md
       - biased_mppi.experiments: api/experiments.md
-      - biased_mppi.paper.registry: api/paper.md
-      - biased_mppi.paper.reports: api/reports.md
+      - The paper's reproduction:
+          - biased_mppi.paper: api/paper.md
+          - biased_mppi.paper.scenarios: api/scenarios.md
+          - biased_mppi.paper.reports: api/reports.md
   - Notes:
       - The controller core: core.md
       - Sampling: sampling.md

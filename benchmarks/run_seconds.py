@@ -29,7 +29,7 @@ from biased_mppi.paper import durations
 from biased_mppi.experiments.store import loads_line
 from biased_mppi.paper.registry import EXPERIMENTS
 
-TABLE = Path(__file__).resolve().parents[1] / "src" / "biased_mppi" / "experiments" / "data" / durations.TABLE
+TABLE = Path(__file__).resolve().parents[1] / "src" / "biased_mppi" / "paper" / "data" / durations.TABLE
 
 
 def _rows(folder: Path) -> tuple[dict, list[dict]]:
