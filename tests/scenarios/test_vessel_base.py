@@ -83,3 +83,43 @@ def test_runs_made_before_the_tracker_start_existed_mix_only_with_rest():
     why = settings_conflict(store, motion, [RunSpec("crossing", "biased", 16, 0)])
     assert why and "tracker_start" in why
     assert settings_conflict(store, motion, [RunSpec("crossing", "classic", 16, 0)]) is None
+
+
+def test_the_slow_down_ramp_follows_the_cost_variant_in_the_cost_and_in_go_to_goal():
+    from biased_mppi.ancillary import vessels
+    from biased_mppi.models import roboat
+    from biased_mppi.scenarios import ia_mppi
+
+    # 2 m from the goal: inside the old 3 m ramp (1.2 m/s), outside the paper's 1 m one (full speed)
+    x = jnp.zeros((roboat.STATE_DIM,))
+    goal = jnp.asarray([[2.0, 0.0]])
+    for radius, expected in ((3.0, 1.2), (1.0, vessels.V_GOAL)):
+        ref = vessels.goal_reference(x, goal, slow_radius=radius)
+        np.testing.assert_allclose(float(ref[0, 0]), expected, rtol=1e-6)
+        # the speed cost's reference: sailing at that speed is not charged
+        moving = ia_mppi.split(x.at[3].set(expected), 1)[0]
+        terms = ia_mppi.vessel_terms(moving, goal[0], ia_mppi.RuleGeometry(slow_radius=radius))
+        assert float(terms["speed"]) < 1e-9 and float(terms["overspeed"]) < 1e-9
+    _, geometry = ia_mppi.cost_variant("hulls")
+    assert geometry.slow_radius == 1.0 and ia_mppi.cost_variant("ours")[1].slow_radius == 3.0
+    # recorded only where it differs from what the committed folders ran (3 m)
+    assert crossing.CrossingScenario(costs="hulls").describe_costs()["geometry"]["slow_radius"] == 1.0
+    assert "slow_radius" not in crossing.CrossingScenario().describe_costs()["geometry"]
+    # the scenario hands its ramp to Go-to-Goal: its first reference from 2 m out is at full speed
+    scen = crossing.CrossingScenario(costs="hulls", tracker_start="motion")
+    recipe = vessel_base.ancillary_recipe("joint", 2, slow_radius=1.0)
+    assert len(recipe) == 4 and recipe[-1].keywords["slow_radius"] == 1.0
+    assert len(scen.ancillary("biased")) == 4
+
+
+def test_the_planners_traced_one_by_one_plan_what_the_vmapped_ones_plan():
+    options = dict(num_steps=20, horizon=20)
+    vmapped = crossing.CrossingScenario(**options)
+    unrolled = crossing.CrossingScenario(planners="unrolled", **options)
+    a = vmapped.episode_fn("biased", 32)[1](3)
+    b = unrolled.episode_fn("biased", 32)[1](3)
+    np.testing.assert_allclose(np.asarray(b.states), np.asarray(a.states), rtol=1e-3, atol=1e-3)
+    assert unrolled.describe("classic", 32)["planners"] == "unrolled"
+    assert "planners" not in vmapped.describe("classic", 32)
+    with pytest.raises(ValueError, match="unrolled"):
+        crossing.CrossingScenario(planners="loop")
