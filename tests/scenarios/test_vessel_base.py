@@ -88,7 +88,7 @@ def test_runs_made_before_the_tracker_start_existed_mix_only_with_rest():
 def test_the_slow_down_ramp_follows_the_cost_variant_in_the_cost_and_in_go_to_goal():
     from biased_mppi.ancillary import vessels
     from biased_mppi.models import roboat
-    from biased_mppi.scenarios import ia_mppi
+    from biased_mppi.paper.scenarios import ia_mppi
 
     # 2 m from the goal: inside the old 3 m ramp (1.2 m/s), outside the paper's 1 m one (full speed)
     x = jnp.zeros((roboat.STATE_DIM,))
