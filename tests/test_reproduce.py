@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from biased_mppi.cli import app
 from biased_mppi.experiments.store import loads_line
-from biased_mppi.paper.reports.html import markdown_to_html
 from biased_mppi.paper.registry import EXPERIMENTS
+from biased_mppi.paper.reports.html import markdown_to_html
 
 runner = CliRunner()
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from biased_mppi.core import Controller, MPPIConfig
+from biased_mppi.demos import gym_pendulum as scen
 from biased_mppi.envs import pendulum, run_gym, stack_episodes
 from biased_mppi.loop import run_episode
 from biased_mppi.models import gym_pendulum as model
-from biased_mppi.demos import gym_pendulum as scen
 
 
 def controller(**overrides):

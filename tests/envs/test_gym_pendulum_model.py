@@ -5,9 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from biased_mppi.demos import gym_pendulum as scen
 from biased_mppi.envs import pendulum
 from biased_mppi.models import gym_pendulum as model
-from biased_mppi.demos import gym_pendulum as scen
 
 
 def gym_steps(states, inputs):

@@ -5,10 +5,10 @@ import pytest
 from matplotlib.collections import LineCollection
 from matplotlib.colors import to_rgba
 
-from biased_mppi.plotting.demo import demo_figure
+from biased_mppi.demos.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW
 from biased_mppi.paper.plotting.pendulum import influence_figure
 from biased_mppi.paper.plotting.thrown_box import fig8, samples_shown
-from biased_mppi.demos.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW
+from biased_mppi.plotting.demo import demo_figure
 
 
 def _style(line):

@@ -19,9 +19,9 @@ from nav_msgs.msg import Path
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
 from biased_mppi.paper.ros.thrown_box import BOX_TOPIC, COMMAND_TOPIC, ROBOT_TOPIC
 from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
 
 pytestmark = pytest.mark.xdist_group("ros-node")
 

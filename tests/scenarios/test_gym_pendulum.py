@@ -4,8 +4,8 @@ import jax
 import numpy as np
 
 from biased_mppi.ancillary import pendulum_energy_pumping
-from biased_mppi.models import gym_pendulum as model
 from biased_mppi.demos import gym_pendulum as scen
+from biased_mppi.models import gym_pendulum as model
 
 
 def test_biased_mppi_swings_the_pendulum_up():

@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 import gymnasium
 
-from biased_mppi.envs.closed_loop import GymEpisode, run_gym, stack_episodes, unwrapped_state
 from biased_mppi.demos.gym_pendulum import X0
+from biased_mppi.envs.closed_loop import GymEpisode, run_gym, stack_episodes, unwrapped_state
 
 __all__ = ["ENV_ID", "make_env", "run_seeds"]
 

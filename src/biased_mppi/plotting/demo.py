@@ -15,8 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from biased_mppi.plotting.fans import sample_fan  # noqa: E402
 from biased_mppi.demos.gym_pendulum import UPRIGHT_TOLERANCE, UPRIGHT_WINDOW  # noqa: E402
+from biased_mppi.plotting.fans import sample_fan  # noqa: E402
 
 __all__ = ["demo_figure", "swing_up_criterion", "off_upright"]
 

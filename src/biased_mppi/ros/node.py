@@ -61,9 +61,9 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from biased_mppi.core import EtaBand, FixedTemperature
+from biased_mppi.core.presets import SAMPLING_PRESETS, sampling_preset
 from biased_mppi.robot import LoopStats, RobotLoop, SafeAction
 from biased_mppi.ros.adapters import CommandAdapter, Reading, StateAdapter, quaternion_of_yaw
-from biased_mppi.core.presets import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ControllerNode", "ControllerSpec", "Input", "NodeSettings", "PARAMETERS", "reconfigured", "run_node", "serve",
            "make_executor", "EXECUTORS"]

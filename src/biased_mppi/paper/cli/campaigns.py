@@ -42,8 +42,8 @@ def make_executor(kind: str, jobs: int | None, address: str | None, local_cap: i
 
 
 def _print_estimate(experiment: Experiment, options: dict, specs, store, executor) -> None:
-    from biased_mppi.paper import durations
     from biased_mppi.experiments.executors import LocalExecutor
+    from biased_mppi.paper import durations
 
     pending = durations.pending_runs(specs, store)
     if not pending:

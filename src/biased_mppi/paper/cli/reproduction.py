@@ -8,8 +8,8 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from biased_mppi.paper.cli.campaigns import ADDRESS_HELP, EXECUTOR_HELP, make_executor
 from biased_mppi.cli.output import console, duration, fail, parse_names
+from biased_mppi.paper.cli.campaigns import ADDRESS_HELP, EXECUTOR_HELP, make_executor
 
 __all__ = ["reproduce", "report", "merge"]
 

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, median_iqr
 from biased_mppi.paper.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, median_iqr
 from biased_mppi.paper.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.paper.scenarios.vessel_base import vessel_hits
 

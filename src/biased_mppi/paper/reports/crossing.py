@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_table
 from biased_mppi.paper.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_table
 from biased_mppi.paper.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
 from biased_mppi.paper.scenarios.vessel_base import hulls_overlap
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.paper.reports.stats import markdown_table
 from biased_mppi.paper.plotting.campaign import box_plots
 from biased_mppi.paper.plotting.pendulum import influence_figure
+from biased_mppi.paper.reports.stats import markdown_table
 from biased_mppi.paper.scenarios.qube import METRICS, RATE_METRICS, QubeScenario
 
 __all__ = ["render", "influence_data"]

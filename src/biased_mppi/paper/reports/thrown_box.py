@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.paper.reports.stats import contrast_seed, markdown_table
 from biased_mppi.models import unicycle
+from biased_mppi.paper.reports.stats import contrast_seed, markdown_table
 from biased_mppi.paper.scenarios.thrown_box import (
     BOX_RADIUS, COST_MARGIN, GOAL, METRICS, RATE_METRICS, ROBOT_RADIUS, SUBSTEPS, BoxEstimate, ThrownBoxScenario,
     box_state, clearances,

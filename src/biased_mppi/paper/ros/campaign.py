@@ -33,8 +33,8 @@ from biased_mppi._version import __version__
 from biased_mppi.experiments.campaign import open_results
 from biased_mppi.experiments.contract import RunSpec
 from biased_mppi.experiments.store import run_key
-from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
 from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
+from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
 
 __all__ = ["run_thrown_box", "thrown_box_scenario", "LOOP_METRICS", "SPEC", "trajectory_path"]
 

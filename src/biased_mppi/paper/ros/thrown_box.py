@@ -35,10 +35,10 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from biased_mppi.models import unicycle
+from biased_mppi.paper.scenarios.thrown_box import X0, BoxEstimate, Throw, ThrownBoxScenario
 from biased_mppi.robot import SafeAction
 from biased_mppi.ros import adapters
 from biased_mppi.ros.node import ControllerSpec, Input, serve
-from biased_mppi.paper.scenarios.thrown_box import X0, BoxEstimate, Throw, ThrownBoxScenario
 
 __all__ = ["ThrownBoxSimulator", "controller_spec", "box_at", "advance", "ROBOT_TOPIC", "BOX_TOPIC", "COMMAND_TOPIC"]
 

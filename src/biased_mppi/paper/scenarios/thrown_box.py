@@ -60,9 +60,9 @@ import numpy as np
 
 from biased_mppi.core import Controller, constant
 from biased_mppi.core.controller import ControllerState
+from biased_mppi.core.presets import SAMPLING_PRESETS, sampling_preset
 from biased_mppi.models import unicycle
 from biased_mppi.paper.scenarios.base import SingleAgentOptions, check_method, check_samples, planner_settings
-from biased_mppi.core.presets import SAMPLING_PRESETS, sampling_preset
 
 __all__ = ["ThrownBoxScenario", "Throw", "BoxEstimate", "EpisodeRecord", "box_state", "sample_throw",
            "running_cost", "clearances", "X0", "GOAL", "BOX_RADIUS", "ROBOT_RADIUS", "COST_MARGIN",

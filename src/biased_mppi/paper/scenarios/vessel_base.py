@@ -19,10 +19,10 @@ import numpy as np
 
 from biased_mppi.ancillary import hinf, vessels
 from biased_mppi.core import Controller, TwoStageController
+from biased_mppi.core.presets import sampling_preset
 from biased_mppi.models import roboat
 from biased_mppi.paper.scenarios import ia_mppi
 from biased_mppi.paper.scenarios.base import check_method, check_samples, planner_settings
-from biased_mppi.core.presets import sampling_preset
 
 __all__ = ["VesselScenario", "CHUNK", "LOOKAHEAD", "ancillary_recipe", "sampling_stages", "poses", "finite_prefix",
            "interpolate_poses", "hulls_overlap", "hull_corners", "vessel_hits", "min_pair_distance", "path_length",
