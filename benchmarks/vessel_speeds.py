@@ -25,8 +25,8 @@ import numpy as np
 
 from biased_mppi.loop import run_episode
 from biased_mppi.models import roboat
-from biased_mppi.scenarios import crossing, ia_mppi
-from biased_mppi.scenarios.vessel_base import ancillary_recipe
+from biased_mppi.paper.scenarios import crossing, ia_mppi
+from biased_mppi.paper.scenarios.vessel_base import ancillary_recipe
 
 ARRIVAL = 0.5  # m, the crossing's arrival radius
 
