@@ -87,7 +87,8 @@ def test_auto_start_puts_eta_in_the_band_at_step_1(problem):
 
     import jax.numpy as jnp
 
-    from biased_mppi.demos import gym_pendulum, thrown_box
+    from biased_mppi.demos import gym_pendulum
+    from biased_mppi.paper.scenarios import thrown_box
 
     if problem == "pendulum":
         ctrl, x, params = gym_pendulum.make_controller("biased", 16, 30), gym_pendulum.X0, None

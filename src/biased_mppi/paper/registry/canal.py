@@ -18,7 +18,27 @@ def _compare_canal(rows):
             cells = [f"{sum(bool(r[c]) for r in g)}/{len(g)}" for c in COLUMNS]
             paper = PAPER_TABLE_II.get(k, {}).get(m)
             lines.append(f"| {k} | {m} | " + " | ".join(cells) + f" | {', '.join(map(str, paper)) if paper else '-'} |")
-    return "Ours beside the paper's Table II (travel distance and time are in our table below):\n\n" + "\n".join(lines)
+    return ("Ours beside the paper's Table II (travel distance and time are in our table below):\n\n"
+            + "\n".join(lines) + "\n\n" + _verdict_canal(rows))
+
+
+def _verdict_canal(rows) -> str:
+    """One line: the paper's claim (Biased-IA-MPPI succeeds more often than IA-MPPI at every K, with fewer
+    collisions) measured on ``rows``."""
+    ks = sorted({r["K"] for r in rows if r["method"] == "biased"} & {r["K"] for r in rows if r["method"] == "classic"})
+    if not ks:
+        return "Ours: both methods are needed for a verdict."
+    group = {m: [r for r in rows if r["method"] == m and r["K"] in ks] for m in ("biased", "classic")}
+
+    def count(m, metric, k=None):
+        return sum(bool(r[metric]) for r in group[m] if k is None or r["K"] == k)
+
+    more = [k for k in ks if count("biased", "success", k) > count("classic", "success", k)]
+    return (f"Ours: Biased-IA-MPPI succeeded in more runs than IA-MPPI at {len(more)} of {len(ks)} K values "
+            f"({count('biased', 'success')} of {len(group['biased'])} runs against {count('classic', 'success')} of "
+            f"{len(group['classic'])}), with {count('biased', 'collision')} collisions against "
+            f"{count('classic', 'collision')} (the paper: more at every K, 234 against 216 of 250, with 0-3 "
+            f"collisions per K against 3-16).")
 
 
 def _canal():

@@ -19,7 +19,34 @@ def _compare_crossing(rows):
             paper = PAPER_TABLE_I.get(k)
             cells.append(f"{paper['biased'][i]}, {paper['classic'][i]}" if paper else "-")
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
-    return "Ours beside the paper's Table I (time and distance are in our table below):\n\n" + "\n".join(lines)
+    return ("Ours beside the paper's Table I (time and distance are in our table below):\n\n" + "\n".join(lines)
+            + "\n\n" + _verdict_crossing(rows))
+
+
+def _median_arrival(rows, method, k):
+    import numpy as np  # here, not at the top: the CLI's --help imports this module
+
+    t = [r["time_to_arrival"] for r in rows if r["method"] == method and r["K"] == k and r.get("success")]
+    return float(np.median(t)) if t else float("nan")
+
+
+def _verdict_crossing(rows) -> str:
+    """One line: the paper's claims (Biased-IA-MPPI never collides nor breaks a rule, IA-MPPI does; arrival)
+    measured on ``rows``."""
+    n = {m: [r for r in rows if r["method"] == m] for m in ("biased", "classic")}
+    if not n["biased"] or not n["classic"]:
+        return "Ours: both methods are needed for a verdict."
+
+    def count(m, metric):
+        return sum(bool(r[metric]) for r in n[m])
+
+    ks = sorted({r["K"] for r in n["biased"]} & {r["K"] for r in n["classic"]})
+    sooner = [k for k in ks if _median_arrival(rows, "biased", k) <= _median_arrival(rows, "classic", k)]
+    return (f"Ours: Biased-IA-MPPI collided in {count('biased', 'collision')} and broke a rule in "
+            f"{count('biased', 'rule_violation')} of {len(n['biased'])} runs, IA-MPPI in "
+            f"{count('classic', 'collision')} and {count('classic', 'rule_violation')} of {len(n['classic'])} "
+            f"(the paper: 0 and 0 of 250 against 38 and 54 of 250); Biased-IA-MPPI's median arrival is no later "
+            f"than IA-MPPI's at {len(sooner)} of {len(ks)} K values.")
 
 
 def _crossing():
