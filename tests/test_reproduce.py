@@ -108,9 +108,13 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
         if not f.endswith(".md"):
             assert f"]({sub(name)}/{f})" in md
     html = (out / "report.html").read_text()
-    for ext in ("png", "gif"):
-        assert html.count(f"data:image/{ext};base64,") == sum(f.endswith(ext) for _, f in RENDERED)
-    assert "<table>" in html and 'src="pendulum/' not in html  # self-contained
+    # still figures embedded, animations referenced by their path beside the report
+    assert html.count("data:image/png;base64,") == sum(f.endswith("png") for _, f in RENDERED)
+    assert "data:image/gif" not in html
+    for name, f in RENDERED:
+        if f.endswith(".gif"):
+            assert f'src="{sub(name)}/{f}"' in html
+    assert "<table>" in html and 'src="pendulum/' not in html  # the pendulum's figures are all embedded
     assert_rows_unchanged(out)
 
     # Interrupted: the thrown-box file lost its last run mid-write (a kill); re-running redoes only that one.
@@ -173,6 +177,11 @@ def test_markdown_to_html_tables_images_and_escaping(tmp_path):
     assert "<ul><li>one</li><li>two</li></ul>" in page
     assert re.search(r'<img alt="an image" src="data:image/png;base64,[A-Za-z0-9+/=]+">', page)
     assert "missing image: missing.png" in page
+    # a linked suffix is referenced by its relative path instead of embedded (the top report's animations)
+    Image.new("RGB", (4, 3), "blue").save(tmp_path / "run.gif")
+    page = markdown_to_html("![anim](run.gif)\n\n![still](a.png)\n", base=tmp_path, linked=(".gif",))
+    assert '<img alt="anim" src="run.gif">' in page and "data:image/gif" not in page
+    assert re.search(r'<img alt="still" src="data:image/png;base64,', page)
 
 
 @pytest.mark.parametrize("preset", ["tiny", "quick", "full"])

@@ -3,6 +3,7 @@ nothing fetched from outside the file; and the browser check itself catches each
 
 import base64
 import json
+import re
 import shutil
 import struct
 import sys
@@ -26,6 +27,7 @@ REPO = Path(__file__).resolve().parents[2]
 # nothing (about 15 s on two busy cores, against minutes for a tiny reproduction).
 COMMITTED = {"crossing": REPO / "results" / "crossing", "thrown-box": REPO / "results" / "thrown-box" / "white"}
 FIGURES = 6  # each experiment: one PNG, two GIFs
+STILLS = 2  # the PNGs, embedded; the GIFs are referenced beside the report
 
 
 @pytest.fixture(scope="module")
@@ -45,16 +47,25 @@ def report(tmp_path_factory) -> Path:
 
 def test_the_report_shows_every_figure_without_errors_or_outside_requests(report, tmp_path):
     page = report.read_text()
-    assert page.count("<img ") == FIGURES and page.count('src="data:image/') == FIGURES, \
+    assert page.count("<img ") == FIGURES and page.count('src="data:image/png;base64,') == STILLS, \
         "a figure was not rendered: are the replay data still committed beside the results?"
+    animations = re.findall(r'<img alt="[^"]*" src="([^"]+\.gif)">', page)
+    assert len(animations) == FIGURES - STILLS and all((report.parent / a).is_file() for a in animations)
+    # the page itself and the animations beside it, then only data: URIs: nothing from outside
+    local = {report.resolve().as_uri(), *((report.parent / a).resolve().as_uri() for a in animations)}
     started = time.perf_counter()
-    verdict = check_page(report, screenshot=tmp_path / "report.png", width=1280, height=4000)
+    verdict = check_page(report, allow=sorted(local - {report.resolve().as_uri()}), screenshot=tmp_path / "report.png",
+                         width=1280, height=4000)
     seconds = time.perf_counter() - started
     assert verdict.ok, "\n".join(verdict.problems)
     assert len(verdict.images) == FIGURES
     for img in verdict.images:  # matplotlib figures are opaque: a truncated one leaves transparent rows
-        assert img["painted"] == 1.0 and img["width"] >= 100 and img["height"] >= 100, img
-    assert verdict.requests == (report.resolve().as_uri(),)  # the page itself, then only data: URIs
+        assert img["width"] >= 100 and img["height"] >= 100, img
+        if img["src"].startswith("data:"):
+            assert img["painted"] == 1.0, img
+        else:  # a file beside the page: loaded whole (its pixels cannot be read back from a file: URI)
+            assert img["complete"] and img["natural_width"] >= 100 and img["natural_height"] >= 100, img
+    assert verdict.requests[0] == report.resolve().as_uri() and set(verdict.requests) == local
     png = tmp_path / "report.png"
     assert png_size(png) == (1280, 4000)
     print(f"\nchecked in {seconds:.1f} s; screenshot {png}: {png.stat().st_size / 1e3:.0f} kB")

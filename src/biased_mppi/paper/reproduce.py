@@ -2,8 +2,8 @@
 
 ``reproduce(out, preset)`` runs each experiment of ``registry.EXPERIMENTS`` with the preset's grid
 into its own folder (the same ``results.jsonl``, resumption and figures as the single commands),
-renders its table and figures, and writes ``DIR/report.md`` and the self-contained
-``DIR/report.html``. Re-running continues where it stopped, and draws again only the experiments that
+renders its table and figures, and writes ``DIR/report.md`` and
+``DIR/report.html`` (still figures embedded, animations referenced). Re-running continues where it stopped, and draws again only the experiments that
 got new runs (or lack a table or figure). ``DIR/reproduction.json`` records the
 preset, the executor and the time each invocation took.
 
@@ -494,5 +494,6 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
     path, html = out / "report.md", out / "report.html"
     if not (path.is_file() and html.is_file() and dated(path.read_text()) == dated(text)):
         path.write_text(text)
-        html.write_text(markdown_to_html(text, base=out, title="Biased-MPPI reproduction"))
+        # the animations are referenced, not embedded: every folder's GIFs inline would put the page over 8 MiB
+        html.write_text(markdown_to_html(text, base=out, title="Biased-MPPI reproduction", linked=(".gif",)))
     return path

@@ -49,17 +49,20 @@ def _cells(line: str) -> list[str]:
     return [c.strip() for c in line.strip().strip("|").split("|")]
 
 
-def _image(alt: str, src: str, base: Path) -> str:
+def _image(alt: str, src: str, base: Path, linked: tuple[str, ...] = ()) -> str:
     path = base / src
     mime = MIME.get(path.suffix.lower())
     if mime is None or not path.is_file():
         return f"<p><em>missing image: {html.escape(src)}</em></p>"
+    if path.suffix.lower() in linked:  # referenced, not embedded: shown when the page sits beside its folders
+        return f'<img alt="{html.escape(alt, quote=True)}" src="{html.escape(src, quote=True)}">'
     data = base64.b64encode(path.read_bytes()).decode("ascii")
     return f'<img alt="{html.escape(alt, quote=True)}" src="data:{mime};base64,{data}">'
 
 
-def markdown_to_html(text: str, base: str | Path = ".", title: str = "report") -> str:
-    """A complete HTML page for ``text``; images are read relative to ``base`` and embedded."""
+def markdown_to_html(text: str, base: str | Path = ".", title: str = "report", linked: tuple[str, ...] = ()) -> str:
+    """A complete HTML page for ``text``; images are read relative to ``base`` and embedded, but those whose
+    suffix is in ``linked`` (e.g. ``(".gif",)``), which are referenced by their relative path."""
     base = Path(base)
     body: list[str] = []
     paragraph: list[str] = []
@@ -84,7 +87,7 @@ def markdown_to_html(text: str, base: str | Path = ".", title: str = "report") -
             body.append(f"<h{level}>{_inline(heading.group(2))}</h{level}>")
         elif image:
             flush()
-            body.append(_image(image.group("alt"), image.group("src"), base))
+            body.append(_image(image.group("alt"), image.group("src"), base, linked))
         elif stripped.startswith("|") and i + 1 < len(lines) and re.match(r"^\|?\s*:?-+", lines[i + 1].strip()):
             flush()
             rows = [_cells(stripped)]
