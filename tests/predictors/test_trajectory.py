@@ -4,6 +4,8 @@ control-rate interpolation, the planner-episode windows, and a tiny end-to-end t
 (deterministic, loss decreasing, data in water)."""
 
 import json
+from types import SimpleNamespace
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -67,7 +69,26 @@ def test_shipped_predictor_loads_matches_its_metadata_and_beats_constant_velocit
         for name in ("route_known", "route_unknown"):
             assert ev[name]["ade"] < ev["constant_velocity"]["ade"] and ev[name]["fde"] < ev["constant_velocity"]["fde"]
         assert ev["route_known"]["fde"] < ev["route_unknown"]["fde"]  # the route helps
-    assert tp.load_predictor() is predictor  # cached
+    assert meta["evaluation"]["planner"]["no_neighbours"]["fde"] > 0  # measured with the others hidden
+    assert meta["features"]["neighbours"] == tp.NEIGHBOURS and meta["counts"]["planner_episodes_not_kept"] >= 0
+    assert tp.load_predictor() is predictor and tp.load_predictor(tp.DEFAULT_PREDICTOR) is not None  # cached
+
+
+def test_the_route_conditioned_weights_still_ship_and_read_the_first_features(field):
+    # The weights the committed canal campaigns ran (format 2) load, read only the first 70 features (the
+    # neighbours are appended after them) and keep their digest, which those campaigns' rows record.
+    old = tp.load_predictor("v2")
+    assert old.inputs == tp.FORMATS[2] == tp.FEATURE_DIM - tp.NEIGHBOUR_DIM
+    assert tp.load_metadata("v2")["format_version"] == 2 and tp.weights_digest("v2") == "fadbd2471988"
+    assert set(tp.shipped_digests().values()) == set(tp.SHIPPED)
+    history = straight_history(58.0, 50.0, 0.0, 1.2, count=2)
+    others, present = tp.scene_neighbours(history[-1])
+    np.testing.assert_array_equal(np.asarray(old.predict(history, field)),
+                                  np.asarray(old.predict(history, field, None, None, others, present)))
+    feats = tp.features(history, field)[:, : tp.FORMATS[2]]
+    z = tp.mlp_apply(old.params, (feats - old.x_mean) / old.x_std) * old.y_std + old.y_mean
+    np.testing.assert_allclose(np.asarray(old.correction(tp.features(history, field))).reshape(2, -1), np.asarray(z),
+                               rtol=1e-6, atol=1e-6)
 
 
 def test_weights_of_another_format_are_refused(tmp_path, predictor):
@@ -80,6 +101,10 @@ def test_weights_of_another_format_are_refused(tmp_path, predictor):
     (tmp_path / "v1.json").write_text(json.dumps({"format_version": 1}))
     with pytest.raises(ValueError, match="format_version"):
         tp.load_predictor(tmp_path / "v1.npz")
+    tp.save_predictor(predictor, tmp_path / "mislabelled.npz")  # 85 inputs said to be format 2
+    (tmp_path / "mislabelled.json").write_text(json.dumps({"format_version": 2}))
+    with pytest.raises(ValueError, match="85 inputs"):
+        tp.load_predictor(tmp_path / "mislabelled.npz")
 
 
 def test_route_features_by_hand():
@@ -97,7 +122,43 @@ def test_route_features_by_hand():
     np.testing.assert_array_equal(unknown, 0.0)
     np.testing.assert_array_equal(np.asarray(tp.route_features(state)), 0.0)
     full = tp.features(straight_history(1.0, 1.0, np.pi / 2, 1.0), load_canal().distance_field, path, None)
-    assert full.shape == (1, tp.FEATURE_DIM) and float(full[0, -1]) == 1.0
+    assert full.shape == (1, tp.FEATURE_DIM) and float(full[0, -1 - tp.NEIGHBOUR_DIM]) == 1.0
+
+
+def test_neighbour_features_by_hand():
+    # The vessel at (1, 1) heading +y (body x = world y) at 1 m/s; others: 5 m ahead moving +x at 2 m/s,
+    # 3 m to its starboard at rest, one 25 m away (out of range), one NaN, one not present.
+    me = jnp.asarray([[1.0, 1.0, np.pi / 2, 1.0, 0.0, 0.0]])
+    others = jnp.asarray([[[1.0, 6.0, 0.0, 2.0, 0.0, 0.0], [4.0, 1.0, 0.3, 0.0, 0.0, 0.0],
+                           [1.0, 26.0, 0.0, 0.0, 0.0, 0.0], [np.nan] * 6, [1.0, 2.0, 0.0, 0.0, 0.0, 0.0]]])
+    present = jnp.asarray([[True, True, True, True, False]])
+    f = np.asarray(tp.neighbour_features(me, others, present)).reshape(tp.NEIGHBOURS, 5)
+    # Nearest first: the one to starboard (3 m: body (0, -3), relative velocity = -mine = body (-1, 0)),
+    # then the one ahead (body (5, 0); world velocity (2, 0) - (0, 1) = (2, -1) -> body (-1, -2)).
+    np.testing.assert_allclose(f[0], [0.0, -3.0, -1.0, 0.0, 1.0], atol=1e-5)
+    np.testing.assert_allclose(f[1], [5.0, 0.0, -1.0, -2.0, 1.0], atol=1e-5)
+    np.testing.assert_array_equal(f[2], 0.0)  # out of range, NaN and absent ones fill no slot
+    np.testing.assert_array_equal(np.asarray(tp.neighbour_features(me)), 0.0)
+    one = np.asarray(tp.neighbour_features(me, others[:, :1])).reshape(tp.NEIGHBOURS, 5)  # fewer than 3 seen
+    np.testing.assert_allclose(one[0], f[1], atol=1e-5)
+    np.testing.assert_array_equal(one[1:], 0.0)
+    # The order the others come in does not matter.
+    flipped = np.asarray(tp.neighbour_features(me, others[:, ::-1], present[:, ::-1]))
+    np.testing.assert_allclose(flipped, f.reshape(1, -1), atol=1e-6)
+
+
+def test_scene_neighbours_give_each_vessel_all_the_others(predictor, field):
+    history = jnp.concatenate([straight_history(58.0, 50.0, 0.0, 1.2), straight_history(68.0, 50.0, np.pi, 1.0),
+                               straight_history(68.0, 25.0, np.pi / 2, 1.0)], axis=1)
+    others, present = tp.scene_neighbours(history[-1])
+    assert others.shape == (3, 2, 6) and bool(present.all())
+    np.testing.assert_array_equal(np.asarray(others[0]), np.asarray(history[-1, 1:]))
+    np.testing.assert_array_equal(np.asarray(others[1]), np.asarray(history[-1, ::2]))
+    alone = predictor.predict(history, field)
+    seen = predictor.predict(history, field, None, None, others, present)
+    hidden = predictor.predict(history, field, None, None, others, jnp.zeros_like(present))
+    np.testing.assert_allclose(np.asarray(hidden), np.asarray(alone), atol=1e-5)  # hidden = none given
+    assert np.isfinite(np.asarray(seen)).all() and not np.allclose(np.asarray(seen), np.asarray(alone))
 
 
 def test_predictions_on_simulated_vessels_are_finite_and_physically_plausible(predictor, field, tiny_trajectories):
@@ -232,9 +293,49 @@ def test_planner_windows_stop_where_the_episode_stops_and_split_by_episode():
         assert rows.sum() == len(range(tp.HISTORY - 1, length - span, 2))
     # Every window is real motion (x = t exactly): no padding beyond the record.
     np.testing.assert_allclose(np.diff(w.future[..., 0], axis=1), tp.OUT_DT, atol=1e-5)
+    # Each window carries the other vessels of its episode, present while inside their own record.
+    assert w.others.shape == (len(w.future), 2, 6) and w.present.shape == (len(w.future), 2)
+    current = w.history[-1]
+    for i in np.flatnonzero(w.index == 0)[::10]:
+        step = int(round(current[i, 0] / roboat.DT))  # x = t on this row
+        np.testing.assert_array_equal(w.present[i], [True, step < 130])
+        np.testing.assert_allclose(w.others[i, 0], states[1, step], atol=1e-6)
+    assert not w.present[w.index == 4].any()  # episode 2 has one vessel
     train, val = training.split_trajectories(jax.random.PRNGKey(0), trajs, 0.34)
     assert len(np.unique(val.group)) == 1 and not set(val.group) & set(train.group)
     assert len(train.states) + len(val.states) == 6
+
+
+def test_only_goal_directed_planner_episodes_are_kept(monkeypatch, canal):
+    # Fake episodes: odd seeds end with every vessel at its goal, even ones with one vessel short of it.
+    from biased_mppi.paper.scenarios.canal import NUM_AGENTS, NUM_STEPS, PATH_POINTS
+
+    class Layout(NamedTuple):
+        goals: np.ndarray
+        paths: np.ndarray
+
+    starts = np.array([[60.0, 50.0], [90.0, 50.0], [68.0, 30.0], [100.0, 50.0]], np.float32)
+    goals = starts + np.array([[5.0, 0.0], [-5.0, 0.0], [0.0, 5.0], [5.0, 0.0]], np.float32)
+
+    def run(seed):
+        steps = 60
+        x = starts[None] + np.linspace(0.0, 1.0, steps + 1)[:, None, None] * (goals - starts)[None]
+        if seed % 2 == 0:
+            x[:, 3] = starts[3]
+        states = np.zeros((steps + 1, NUM_AGENTS, 6), np.float32)
+        states[..., :2] = x
+        return SimpleNamespace(states=states.reshape(steps + 1, -1),
+                               layout=Layout(goals, np.zeros((NUM_AGENTS, PATH_POINTS, 2), np.float32)))
+
+    monkeypatch.setattr(training, "_episode_runners", lambda config: {m: run for m in config.methods})
+    config = training.PlannerConfig(episodes=3, seed_base=0, seed_stride=0)
+    trajs = training.generate_planner_trajectories(3, config, canal=canal)
+    assert trajs.skipped == 3 and sorted(set(trajs.group)) == [1, 3, 5] and len(trajs.states) == 3 * NUM_AGENTS
+    assert trajs.states.shape[1] == NUM_STEPS + 1 and (trajs.arrival < NUM_STEPS + 1).all()
+    capped = training.generate_planner_trajectories(3, config._replace(max_tries=1), canal=canal)
+    assert capped.skipped == 2 and sorted(set(capped.group)) == [1]
+    every = training.generate_planner_trajectories(3, config._replace(goal_directed=False), canal=canal)
+    assert every.skipped == 0 and sorted(set(every.group)) == [0, 1, 2]
 
 
 def test_tiny_training_runs_end_to_end_deterministically(tmp_path):

@@ -48,12 +48,17 @@ Roboat ``WITHOUT_CORIOLIS`` in our canal stand-in ``maps.canal``, 10 Hz):
              not the lane.
 
 Planner episodes (``PlannerConfig``, ``generate_planner_trajectories``; goal-directed, interacting
-traffic): ``episodes`` = 36 canal episodes
-``scenarios.canal.CanalScenario(learned=False).episode_fn(method, K = 50)``, alternating IA-MPPI
-("classic") and Biased-IA-MPPI ("biased"), seeds 100000 + 10000 seed + i (disjoint from the
-evaluation seeds 0..999). Each episode gives four vessel trajectories (``CanalRecord.states``) with
-their routes (``CanalRecord.layout.paths``), goals and arrivals; a vessel's trajectory is cut before
-its centre first comes within 0.3 m of land (or the state turns non-finite). Windows every 0.2 s
+traffic): ``episodes`` = 40 canal episodes of
+``scenarios.canal.CanalScenario(learned=False, costs="hulls", tracker_start="motion",
+planners="unrolled").episode_fn(method, K = 200)`` (the settings of the Table I / II rerun),
+alternating IA-MPPI ("classic") and Biased-IA-MPPI ("biased"), seeds 100000 + 10000 seed + i
+(disjoint from the evaluation seeds 0..999). Only goal-directed episodes are kept: every vessel
+arrived (within 1 m of its goal) and none came within 0.3 m of land or turned non-finite; the
+others (deadlocks at the time limit, a vessel ashore) are skipped and counted, and seeds run on
+until 40 are kept (at most 80 run). Each episode gives four vessel trajectories
+(``CanalRecord.states``) with their routes (``CanalRecord.layout.paths``), goals and arrivals, and
+every window of a vessel carries the other three vessels' current states (the neighbour features;
+the tracker windows have none). Windows every 0.2 s
 (``window_stride`` = 2), inside the record only (an episode stops when every vessel has arrived, at a
 collision or at 120 s: no window runs past it), at most 2 s after the vessel's arrival. Split by
 episode, 85 / 15.
@@ -70,8 +75,9 @@ dataset, split, initialisation, training and route-mask keys; the same seed give
 and the same weights on the same machine.
 
 Evaluation (``evaluate``) on the held-out trajectories (tracker) and episodes (planner), separately,
-with every route known and with every route unknown: ADE (mean over windows and the 20 predicted
-points of the position error) and FDE (mean error at 10 s), in metres, for the model and for the
+with every route known and with every route unknown (and, on the planner data, with the route known
+and the other vessels hidden, ``no_neighbours``: what the neighbour features are worth): ADE (mean
+over windows and the 20 predicted points of the position error) and FDE (mean error at 10 s), in metres, for the model and for the
 constant-velocity baseline (world velocity held), plus the mean error at 1, 2 and 5 s (``errors``),
 and the mean speed over the 10 s (``mean_speed``: path length / 10 s, and ``net_speed``:
 displacement at 10 s / 10 s) predicted vs true. The .json's ``evaluation`` holds all of it (read by
@@ -157,9 +163,14 @@ class DatasetConfig(NamedTuple):
 class PlannerConfig(NamedTuple):
     """The planner-episode part of the dataset (module docstring)."""
 
-    episodes: int = 36
+    episodes: int = 40  # goal-directed episodes kept
     methods: tuple = ("classic", "biased")  # alternated, episode i uses methods[i % len]
-    num_samples: int = 50  # K
+    num_samples: int = 200  # K
+    costs: str = "hulls"  # the scenario settings of the episodes: the Table I / II rerun's
+    tracker_start: str = "motion"
+    planners: str = "unrolled"
+    goal_directed: bool = True  # keep only episodes in which every vessel arrived (no deadlock, no collision)
+    max_tries: int = 2  # at most max_tries * episodes episodes are run
     seed_base: int = 100000  # episode seeds: seed_base + seed_stride * seed + i (disjoint from 0..999)
     seed_stride: int = 10000
     min_water: float = 0.3  # m: a vessel's trajectory is cut before its centre first comes this close to land
@@ -214,15 +225,20 @@ class Trajectories(NamedTuple):
     routes: np.ndarray | None = None
     length: np.ndarray | None = None
     group: np.ndarray | None = None
+    skipped: int = 0  # planner episodes run but not kept (not goal-directed)
 
 
 class Windows(NamedTuple):
     """history [H, W, 6] (oldest first), future [W, N_OUT, 2] (world positions at t_k), index [W]
-    (the trajectory row of each window, for its route)."""
+    (the trajectory row of each window, for its route), others [W, M, 6] the current states of the
+    other vessels of the same ``group`` (planner episodes; M = 0 for single vessels), present [W, M]
+    which of them are real (a slot is padding beyond a smaller group or a trajectory cut short)."""
 
     history: np.ndarray
     future: np.ndarray
     index: np.ndarray | None = None
+    others: np.ndarray | None = None
+    present: np.ndarray | None = None
 
 
 def _pad(path: np.ndarray, points: int) -> np.ndarray:
@@ -368,16 +384,19 @@ def _episode_runners(config: PlannerConfig) -> dict:
     """method -> the canal scenario's ``run(seed) -> CanalRecord`` (compiled once)."""
     from biased_mppi.paper.scenarios.canal import CanalScenario
 
-    scenario = CanalScenario(learned=False)
+    scenario = CanalScenario(learned=False, costs=config.costs, tracker_start=config.tracker_start,
+                             planners=config.planners)
     return {m: scenario.episode_fn(m, config.num_samples)[1] for m in config.methods}
 
 
 def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = None, seed: int = 0,
                                   canal: CanalMap | None = None,
                                   progress: Callable[[str, int, int, dict], None] | None = None) -> Trajectories:
-    """Run ``episodes`` canal episodes of our planners (module docstring) and return their vessels'
-    trajectories (4 per episode, padded with the last state to the scenario's NUM_STEPS + 1; ``length``
-    says how many are real), routes (``CanalLayout.paths``), goals, arrivals and episodes (``group``)."""
+    """Run canal episodes of our planners (module docstring) until ``episodes`` are kept (with
+    ``goal_directed``: those in which every vessel arrived; at most ``max_tries * episodes`` run) and
+    return their vessels' trajectories (4 per episode, padded with the last state to the scenario's
+    NUM_STEPS + 1; ``length`` says how many are real), routes (``CanalLayout.paths``), goals, arrivals,
+    episodes (``group``) and how many episodes were not kept (``skipped``)."""
     from biased_mppi.paper.scenarios.canal import NUM_AGENTS, NUM_STEPS, PATH_POINTS
 
     config = config or PlannerConfig()
@@ -390,8 +409,10 @@ def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = 
                             np.zeros(0, np.int32), 0, np.zeros((0, PATH_POINTS, 2), np.float32),
                             np.zeros(0, np.int32), np.zeros(0, np.int32))
     runners = _episode_runners(config)
-    dropped = 0
-    for i in range(episodes):
+    dropped = skipped = kept = 0
+    for i in range(max(1, int(config.max_tries)) * episodes):
+        if kept == episodes:
+            break
         method = config.methods[i % len(config.methods)]
         episode_seed = config.seed_base + config.seed_stride * seed + i
         record = runners[method](episode_seed)
@@ -399,6 +420,12 @@ def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = 
         states = np.asarray(record.states, np.float32).reshape(len(record.states), NUM_AGENTS, roboat.STATE_DIM)
         clearance = np.asarray(canal.distance_field(jnp.asarray(states[..., :2])))  # [N + 1, A]
         bad = ~np.isfinite(states).all(axis=-1) | ~(clearance >= config.min_water)
+        reached = np.linalg.norm(states[..., :2] - np.asarray(layout.goals)[None], axis=-1) < config.arrival_radius
+        if config.goal_directed and not (reached.any(axis=0).all() and not bad.any()):
+            skipped += 1
+            report("planner episodes", kept, episodes, {"method": method, "seed": episode_seed, "kept": False})
+            continue
+        kept += 1
         for a in range(NUM_AGENTS):
             length = int(np.argmax(bad[:, a])) if bad[:, a].any() else len(states)
             dropped += int(length < len(states))
@@ -410,16 +437,20 @@ def generate_planner_trajectories(episodes: int, config: PlannerConfig | None = 
             out["routes"].append(layout.paths[a])
             out["length"].append(length)
             out["group"].append(i)
-        report("planner episodes", i + 1, episodes, {"method": method, "seed": episode_seed, "steps": len(states) - 1})
-    return Trajectories(np.asarray(out["states"], np.float32), np.asarray(out["goals"], np.float32),
-                        np.asarray(out["arrival"], np.int32), dropped, np.asarray(out["routes"], np.float32),
-                        np.asarray(out["length"], np.int32), np.asarray(out["group"], np.int32))
+        report("planner episodes", kept, episodes, {"method": method, "seed": episode_seed, "steps": len(states) - 1,
+                                                    "kept": True})
+    return Trajectories(np.asarray(out["states"], np.float32).reshape(-1, total, roboat.STATE_DIM),
+                        np.asarray(out["goals"], np.float32).reshape(-1, 2),
+                        np.asarray(out["arrival"], np.int32), dropped,
+                        np.asarray(out["routes"], np.float32).reshape(-1, PATH_POINTS, 2),
+                        np.asarray(out["length"], np.int32), np.asarray(out["group"], np.int32), skipped)
 
 
 def make_windows(trajs: Trajectories, config: DatasetConfig | None = None, stride: int | None = None) -> Windows:
     """Cut the trajectories into windows (module docstring): every ``stride`` steps (default the
     config's), full history and horizon inside each row's ``length`` (no padding), current state at
-    most ``after_arrival_s`` after the arrival."""
+    most ``after_arrival_s`` after the arrival; with each window, the current states of the other
+    rows of its ``group`` (present while inside their own ``length``)."""
     config = config or DatasetConfig()
     stride = config.window_stride if stride is None else int(stride)
     h, span = tp.HISTORY, STEPS_PER_OUT * tp.N_OUT
@@ -436,13 +467,29 @@ def make_windows(trajs: Trajectories, config: DatasetConfig | None = None, strid
     cols = np.concatenate(cols).astype(np.int64) if cols else np.zeros(0, np.int64)
     history = trajs.states[rows[None, :], cols[None, :] + np.arange(-h + 1, 1)[:, None]]  # [H, W, 6]
     future = trajs.states[rows[:, None], cols[:, None] + STEPS_PER_OUT * np.arange(1, tp.N_OUT + 1)][..., :2]
-    return Windows(history.astype(np.float32), future.astype(np.float32), rows.astype(np.int32))
+    mates = _group_mates(trajs)  # [N, M]
+    other_rows = mates[rows]  # [W, M], -1: no one
+    present = (other_rows >= 0) & (cols[:, None] < lengths[other_rows.clip(min=0)])
+    others = trajs.states[other_rows.clip(min=0), cols[:, None]] * present[..., None]
+    return Windows(history.astype(np.float32), future.astype(np.float32), rows.astype(np.int32),
+                   others.astype(np.float32), present)
+
+
+def _group_mates(trajs: Trajectories) -> np.ndarray:
+    """[N, M] int: for every row the other rows of its ``group`` (-1 padded; M = 0 without groups)."""
+    n = len(trajs.states)
+    if trajs.group is None:
+        return np.zeros((n, 0), np.int64)
+    group = np.asarray(trajs.group)
+    lists = [np.flatnonzero((group == group[i]) & (np.arange(n) != i)) for i in range(n)]
+    m = max((len(x) for x in lists), default=0)
+    return np.asarray([np.pad(x, (0, m - len(x)), constant_values=-1) for x in lists], np.int64).reshape(n, m)
 
 
 def _pick(trajs: Trajectories, idx) -> Trajectories:
     opt = lambda a: None if a is None else a[idx]
     return Trajectories(trajs.states[idx], trajs.goals[idx], trajs.arrival[idx], 0, opt(trajs.routes),
-                        opt(trajs.length), opt(trajs.group))
+                        opt(trajs.length), opt(trajs.group), trajs.skipped)
 
 
 def split_trajectories(key, trajs: Trajectories, validation: float) -> tuple[Trajectories, Trajectories]:
@@ -471,14 +518,15 @@ _FEATURE_FNS: dict = {}  # id(field) -> (field, the jitted features), the last f
 
 def window_features(windows: Windows, routes, known, field) -> np.ndarray:
     """features [W, FEATURE_DIM] of the windows, with route rows ``routes[windows.index]`` ([N, P, 2],
-    or None: no routes) where known [W] bool; in batches of FEATURE_BATCH (one compiled shape)."""
+    or None: no routes) where known [W] bool and the windows' other vessels (``Windows.others``);
+    in batches of FEATURE_BATCH (one compiled shape)."""
     w = windows.history.shape[1]
     if w == 0:
         return np.zeros((0, tp.FEATURE_DIM), np.float32)
     key = id(field)
     if key not in _FEATURE_FNS:
         _FEATURE_FNS.clear()
-        _FEATURE_FNS[key] = (field, jax.jit(lambda h, r, k: tp.features(h, field, r, k)))
+        _FEATURE_FNS[key] = (field, jax.jit(lambda h, r, k, o, p: tp.features(h, field, r, k, o, p)))
     fn = _FEATURE_FNS[key][1]
     known = np.broadcast_to(np.asarray(known, bool), (w,))
     batch = FEATURE_BATCH if w >= FEATURE_BATCH else max(256, 1 << (w - 1).bit_length())
@@ -486,7 +534,9 @@ def window_features(windows: Windows, routes, known, field) -> np.ndarray:
     for lo in range(0, w, batch):
         sl = np.arange(lo, lo + batch).clip(max=w - 1)  # the last batch padded with its last window
         r = None if routes is None else jnp.asarray(routes[windows.index[sl]])
-        out.append(np.asarray(fn(jnp.asarray(windows.history[:, sl]), r, jnp.asarray(known[sl])))[: w - lo])
+        o, p = (None, None) if windows.others is None else (jnp.asarray(windows.others[sl]),
+                                                            jnp.asarray(windows.present[sl]))
+        out.append(np.asarray(fn(jnp.asarray(windows.history[:, sl]), r, jnp.asarray(known[sl]), o, p))[: w - lo])
     return np.concatenate(out)
 
 
@@ -542,6 +592,13 @@ def evaluate(predictor: tp.TrajectoryPredictor, windows: Windows, routes, field)
         out[name] = errors(pred, windows.future)
         speeds[name] = mean_speed(pred, cur[:, :2])
         net[name] = net_speed(pred, cur[:, :2])
+    if windows.others is not None and windows.others.shape[1] > 0:  # what the other vessels' states are worth
+        hidden = windows._replace(present=np.zeros_like(windows.present))
+        feats = jnp.asarray(window_features(hidden, routes, True, field))
+        pred = tp.to_world(cv_body + predictor.correction(feats), cur)
+        out["no_neighbours"] = errors(pred, windows.future)
+        speeds["no_neighbours"] = mean_speed(pred, cur[:, :2])
+        net["no_neighbours"] = net_speed(pred, cur[:, :2])
     cv = tp.constant_velocity(hist)
     out["constant_velocity"] = errors(cv, windows.future)
     speeds["constant_velocity"] = mean_speed(cv, cur[:, :2])
@@ -688,14 +745,18 @@ def train(out: Path | None = None, *, trajectories: int = 4000, planner_episodes
         "history": tp.HISTORY, "horizon_s": tp.HORIZON_S, "out_dt": tp.OUT_DT, "n_out": tp.N_OUT,
         "features": {"dim": tp.FEATURE_DIM, "fan_ranges_m": list(tp.FAN_RANGES),
                      "fan_bearings_deg": list(tp.FAN_BEARINGS), "field_clip_m": list(tp.FIELD_CLIP),
-                     "route_ahead_m": list(tp.ROUTE_AHEAD), "route_dim": tp.ROUTE_DIM},
+                     "route_ahead_m": list(tp.ROUTE_AHEAD), "route_dim": tp.ROUTE_DIM,
+                     "neighbours": tp.NEIGHBOURS, "neighbour_range_m": tp.NEIGHBOUR_RANGE,
+                     "neighbour_dim": tp.NEIGHBOUR_DIM},
         "architecture": {"layers": [tp.FEATURE_DIM, *tp.HIDDEN, tp.OUTPUT_DIM], "activation": "gelu",
                          "parameters": int(sum(w.size + b.size for w, b in params))},
         "seed": int(seed),
         "dataset": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in dataset._asdict().items()},
                     "map": canal.name, "model": "roboat.WITHOUT_CORIOLIS", "dt": roboat.DT},
         "planner_dataset": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in planner._asdict().items()},
-                            "scenario": "CanalScenario(learned=False)", "given": planner_trajectories is not None},
+                            "scenario": (f"CanalScenario(learned=False, costs={planner.costs!r}, tracker_start="
+                                         f"{planner.tracker_start!r}, planners={planner.planners!r})"),
+                            "given": planner_trajectories is not None},
         "training": config._asdict(),
         "counts": {"trajectories_requested": int(trajectories), "trajectories_kept": int(trajs.states.shape[0]),
                    "trajectories_dropped": trajs.dropped, "train_trajectories": int(train_trajs.states.shape[0]),
@@ -703,6 +764,7 @@ def train(out: Path | None = None, *, trajectories: int = 4000, planner_episodes
                    "validation_windows": len(val_windows.future),
                    "planner_episodes": len(np.unique(ptrajs.group)) if len(ptrajs.states) else 0,
                    "planner_trajectories": len(ptrajs.states), "planner_cut_near_land": int(ptrajs.dropped),
+                   "planner_episodes_not_kept": int(ptrajs.skipped),
                    "planner_train_episodes": len(np.unique(ptrain.group)),
                    "planner_validation_episodes": len(np.unique(pval.group)),
                    "planner_train_windows": len(x_p), "planner_validation_windows": len(pval_windows.future),

@@ -24,8 +24,8 @@ def train_predictor(
     seed: int = typer.Option(0, help="Seed of the dataset, the planner episodes, the split, the initial weights "
                                      "and the batches."),
 ):
-    """Regenerate the vessel-trajectory dataset (tracker-driven single vessels and canal episodes of our planners),
-    train the route-conditioned learned trajectory predictor (the canal experiment's learned ancillary, Sec. V-B)
+    """Regenerate the vessel-trajectory dataset (tracker-driven single vessels and goal-directed canal episodes of our
+    planners), train the route-conditioned, interaction-aware learned trajectory predictor (the canal experiment's learned ancillary, Sec. V-B)
     and compare it with the constant-velocity baseline on the held-out trajectories."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -45,7 +45,8 @@ def train_predictor(
             if stage == "training":
                 text = f"loss {info['train']:.3f} / {info['validation']:.3f}"
             elif stage == "planner episodes":
-                text = f"{info['method']} seed {info['seed']}: {info['steps']} steps"
+                text = (f"{info['method']} seed {info['seed']}: {info['steps']} steps" if info.get("kept", True)
+                        else f"{info['method']} seed {info['seed']}: not goal-directed, skipped")
             else:
                 text = ""
             bar.update(tasks[stage], completed=done, total=total, info=text)
@@ -66,7 +67,9 @@ def train_predictor(
         ev = meta["evaluation"][data]
         if not ev:
             continue
-        rows = (("route_known", "route known"), ("route_unknown", "route unknown"), ("constant_velocity", "constant velocity"))
+        rows = (("route_known", "route known"), ("route_unknown", "route unknown"),
+                *((("no_neighbours", "route known, others hidden"),) if "no_neighbours" in ev else ()),
+                ("constant_velocity", "constant velocity"))
         for name, row in rows:
             e = ev[name]
             table.add_row(data, row, *(f"{e[k]:.3f}" for k in ("ade", "fde", "error_1s", "error_2s", "error_5s")))
@@ -75,8 +78,8 @@ def train_predictor(
     show_table(table)
     console.print("mean speed over the 10 s (m/s): " + "; ".join(speeds))
     console.print(f"tracker trajectories: {counts['trajectories_kept']} kept, {counts['trajectories_dropped']} "
-                  f"dropped; planner: {counts['planner_episodes']} episodes, {counts['planner_trajectories']} vessel "
-                  f"trajectories; windows: {counts['train_windows']} train ({counts['planner_train_windows']} planner), "
+                  f"dropped; planner: {counts['planner_episodes']} episodes kept ({counts.get('planner_episodes_not_kept', 0)} "
+                  f"not goal-directed), {counts['planner_trajectories']} vessel trajectories; windows: {counts['train_windows']} train ({counts['planner_train_windows']} planner), "
                   f"{counts['validation_windows']} + {counts['planner_validation_windows']} validation; "
                   f"dataset {times['dataset']:.1f} s, planner episodes {times['planner_episodes']:.1f} s, "
                   f"training {times['training']:.1f} s")

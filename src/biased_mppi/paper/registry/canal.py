@@ -53,6 +53,12 @@ def _render_canal(out, rows, scenario, replay=True, frames=60):
     return render(out, rows, scenario, replay=replay, frames=frames)
 
 
+def _predictors():
+    from biased_mppi.predictors.trajectory import SHIPPED
+
+    return tuple(SHIPPED)
+
+
 def _canal_steps(seconds: float) -> dict:
     from biased_mppi.paper.scenarios.canal import CHUNK, CanalScenario
 
@@ -72,6 +78,9 @@ register(Experiment(
     options=(Option("learned", bool, True, "Give Biased-IA-MPPI the learned ancillary (the trajectory predictor "
                                            "tracked by H-infinity); --no-learned: only the crossing's four.",
                     to_options=lambda v: {} if v else {"learned": False}),
+             Option("predictor", str, None, "The learned ancillary's shipped weights: v2 (route-conditioned) or v3 "
+                                            "(interaction-aware, trained on goal-directed episodes); default: the "
+                                            "scenario's (docs/predictor.md).", choices=_predictors),
              Option("time_limit", float, 120.0, "Seconds per run before it counts as a deadlock.",
                     to_options=_canal_steps, minimum=1.0),
              *VESSEL_OPTIONS),

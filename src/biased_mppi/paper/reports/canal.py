@@ -156,12 +156,19 @@ def ablation_table(rows: list[dict]) -> str:
     return "\n".join(lines + [""] + tests)
 
 
-def predictor_table() -> str:
-    """The shipped learned predictor's errors on held-out trajectories beside the constant-velocity
-    baseline, for the tracker-driven and the planner-driven data, with and without the route (Markdown)."""
-    from biased_mppi.predictors.trajectory import load_metadata
+def predictor_table(rows: list[dict] | None = None) -> str:
+    """The learned predictor's errors on held-out trajectories beside the constant-velocity baseline, for
+    the tracker-driven and the planner-driven data, with and without the route (and, where measured,
+    with the other vessels hidden) (Markdown): of the shipped weights the ``rows`` ran (their settings'
+    ``predictor`` digest; default, or none recorded: the default shipped weights)."""
+    from biased_mppi.predictors.trajectory import load_metadata, shipped_digests
 
-    meta = load_metadata()
+    ran = {r.get("config", {}).get("predictor") for r in rows or ()} - {None}
+    names = shipped_digests()
+    if len(ran) > 1 or any(d not in names for d in ran):
+        return ("The learned predictor: these runs used the weights " + ", ".join(sorted(ran)) + ", not (all) "
+                "shipped ones; their errors are not shown.")
+    meta = load_metadata(names[ran.pop()] if ran else None)
     counts, evaluation = meta["counts"], meta["evaluation"]
     lines = ["The learned predictor (`biased-mppi train-predictor`) on held-out data: "
              f"{counts['validation_trajectories']} tracker-driven single-vessel trajectories and "
@@ -170,6 +177,7 @@ def predictor_table() -> str:
              "| data | predictor | ADE (10 s) | FDE (10 s) | at 1 s | at 2 s | at 5 s | speed [m/s] (true) |",
              "|---|---|---|---|---|---|---|---|"]
     labels = (("route_known", "learned, own route known"), ("route_unknown", "learned, route unknown"),
+              ("no_neighbours", "learned, own route known, other vessels hidden"),
               ("constant_velocity", "constant velocity"))
     for data in ("tracker", "planner"):
         block = evaluation.get(data)
@@ -177,6 +185,8 @@ def predictor_table() -> str:
             continue
         speeds = block.get("mean_speed", {})
         for name, label in labels:
+            if name not in block:
+                continue
             v = block[name]
             speed = f"{speeds[name]:.2f} ({speeds['true']:.2f})" if name in speeds else "-"
             lines.append(f"| {data} | {label} | {v['ade']:.2f} | {v['fde']:.2f} | {v['error_1s']:.3f} | "
@@ -246,7 +256,7 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
     rows = [r for r in rows if r["method"] in METHOD_ORDER]
     runs, replayed = _replayed_runs(out, rows, scenario, replay)
     table = (header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n"
-             + markdown_table(rows, METRICS, RATE_METRICS) + "\n\n" + predictor_table() + "\n")
+             + markdown_table(rows, METRICS, RATE_METRICS) + "\n\n" + predictor_table(rows) + "\n")
     if ablation:
         table += ("\n## The learned ancillary: ablation\n\nBiased-IA-MPPI with its five ancillary controllers "
                   "against the same without the learned one (method `biased-no-learned`), the same seeds. The "

@@ -215,14 +215,24 @@ class CanalScenario(VesselScenario):
     """The canal experiment as a campaign scenario (``experiments.contract.Scenario``): a ``VesselScenario``
     (the options, sampling, costs and planners every method shares) of four vessels on the map
     ``map_name`` (``maps.load_canal``); ``learned``: Biased-IA-MPPI has the learned ancillary controller
-    (the ablation never has it)."""
+    (the ablation never has it); ``predictor``: the shipped weights it tracks (``trajectory.SHIPPED``)."""
 
     num_agents: ClassVar[int] = NUM_AGENTS
     num_steps: int = NUM_STEPS
     learned: bool = True
+    # The learned ancillary's weights: "v2" (route-conditioned, what the committed folders ran, so that they
+    # resume) or "v3" (interaction-aware, trained on goal-directed episodes: the Table II rerun's; docs/predictor.md)
+    predictor: str = "v2"
     map_name: str = "herengracht_standin"
     name: str = "canal"
     methods: tuple[str, ...] = ("biased", "classic", ABLATION)
+
+    def __post_init__(self):
+        super().__post_init__()
+        from biased_mppi.predictors.trajectory import SHIPPED
+
+        if self.predictor not in SHIPPED:
+            raise ValueError(f"predictor must be one of {list(SHIPPED)}, got {self.predictor!r}")
 
     @property
     def canal(self) -> CanalMap:
@@ -328,7 +338,7 @@ class CanalScenario(VesselScenario):
             **self.describe_costs(),
             "goal_step_back": "to the first free point", "coriolis": self.model.coriolis,
             "hull": [roboat.LENGTH, roboat.WIDTH],
-            **({"predictor": _predictor_digest()} if self.uses_predictor(method) else {}),
+            **({"predictor": _predictor_digest(self.predictor)} if self.uses_predictor(method) else {}),
         }
 
     # ------------------------------------------------------------------ episodes
@@ -345,17 +355,21 @@ class CanalScenario(VesselScenario):
         if self.uses_predictor(method):
             from biased_mppi.predictors import trajectory
 
-            predictor = trajectory.load_predictor()
+            predictor = trajectory.load_predictor(self.predictor)
             field = self.canal.distance_field
 
             def predict(history, x, paths):
                 """[A (planner), A, T + 1, 2]: planner i's predictions, its own vessel along its route
-                (which only it knows), the others from their observed motion and the map."""
+                (which only it knows), the others from their observed motion and the map; every
+                vessel's prediction sees the other vessels' current motion."""
                 hist = history.reshape(history.shape[0], NUM_AGENTS, roboat.STATE_DIM)
                 current = x.reshape(NUM_AGENTS, roboat.STATE_DIM)[:, :2]
                 known = jnp.ones((NUM_AGENTS,), bool)
-                own = trajectory.predict_at_control_rate(predictor.predict(hist, field, paths, known), current, horizon)
-                seen = trajectory.predict_at_control_rate(predictor.predict(hist, field), current, horizon)
+                others, present = trajectory.scene_neighbours(hist[-1])
+                own = trajectory.predict_at_control_rate(predictor.predict(hist, field, paths, known, others, present),
+                                                         current, horizon)
+                seen = trajectory.predict_at_control_rate(predictor.predict(hist, field, None, None, others, present),
+                                                          current, horizon)
                 ego = jnp.eye(NUM_AGENTS, dtype=bool)[:, :, None, None]
                 return jnp.where(ego, own[None], seen[None])
         else:
@@ -519,12 +533,12 @@ def own_predictions(predicted):
 
 
 @functools.cache
-def _predictor_digest() -> str:
-    """The first 12 hex digits of the SHA-256 of the shipped predictor weights (rows made with other
-    weights say so)."""
+def _predictor_digest(name: str) -> str:
+    """The first 12 hex digits of the SHA-256 of the shipped predictor weights ``name`` (rows made with
+    other weights say so)."""
     from biased_mppi.predictors import trajectory
 
-    return trajectory.weights_digest()
+    return trajectory.weights_digest(name)
 
 
 def _pad(path: np.ndarray, points: int) -> np.ndarray:
