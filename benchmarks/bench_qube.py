@@ -24,7 +24,7 @@ def main():
     scenario = QubeScenario()
     print(f"| method | K | median ms | p10-p90 ms | share of the 20 ms budget | (jax {jax.__version__})")
     print("|---|---|---|---|---|")
-    for method in ("biased", "classic"):
+    for method in ("biased", "mppi"):
         for k in ks:
             ctrl = scenario.controller(method, k)
             r = benchmarking.time_controller(ctrl, plant=lambda x, u: np.asarray(plant(x, u)), x0=X0)

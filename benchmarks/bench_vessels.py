@@ -4,7 +4,7 @@ One IA-MPPI planner step over the joint state of A vessels, T = 100, one XLA thr
 ``--timed`` calls after ``--warmup`` calls (blocked until ready), for:
   biased:  Biased-IA-MPPI with the four vessel ancillary controllers (two of them H-infinity trackers
            stepped inside the rollout);
-  classic: IA-MPPI, Gaussian samples only;
+  ia-mppi: IA-MPPI, Gaussian samples only;
   all:     every vessel's planner at once (``ia_mppi.plan_all``, vmapped over the A egos, biased),
            i.e. one closed-loop control period of the whole decentralised system on one core;
   map:     the same period with the planners one after the other (``plan_all(batch_size=1)``,
@@ -116,7 +116,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", default="2000")
     parser.add_argument("--agents", default="2,4")
-    parser.add_argument("--modes", default="biased,classic,all")
+    parser.add_argument("--modes", default="biased,ia-mppi,all")
     parser.add_argument("--sampling", default="joint", help="comma-separated: joint, two-stage")
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--timed", type=int, default=30)

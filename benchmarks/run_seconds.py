@@ -26,19 +26,20 @@ import time
 from pathlib import Path
 
 from biased_mppi.paper import durations
-from biased_mppi.experiments.store import loads_line
+from biased_mppi.experiments.store import ResultsStore
 from biased_mppi.paper.registry import EXPERIMENTS
 
 TABLE = Path(__file__).resolve().parents[1] / "src" / "biased_mppi" / "paper" / "data" / durations.TABLE
 
 
-def _rows(folder: Path) -> tuple[dict, list[dict]]:
-    lines = (folder / "results.jsonl").read_text().splitlines()
-    return json.loads(lines[0]), [loads_line(line) for line in lines[1:] if line.strip()]
+def _results(name: str, folder: Path) -> ResultsStore:
+    """The folder's results, read only, with the methods by their current names (``legacy_methods``)."""
+    return ResultsStore(folder / "results.jsonl", name, read_only=True, aliases=EXPERIMENTS[name].legacy_methods())
 
 
 def measure(name: str, folder: Path, render: bool) -> dict:
-    header, rows = _rows(folder)
+    store = _results(name, folder)
+    header, rows = store.header, store.rows
     cells: dict[tuple, list[float]] = {}
     for r in rows:
         cells.setdefault((r["method"], r["K"]), []).append(float(r["wall_s"]))
@@ -59,7 +60,7 @@ def measure(name: str, folder: Path, render: bool) -> dict:
             t0 = time.perf_counter()
             experiment = EXPERIMENTS[name]
             experiment.render(copy, rows, experiment.build(header.get("options", {})), replay=True,
-                              **experiment.presets["full"].render)
+                              spellings=store.spellings, **experiment.presets["full"].render)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["render_k"] = max((r["K"] or 0) for r in rows)
     return entry

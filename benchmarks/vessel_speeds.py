@@ -47,7 +47,7 @@ def alone(num_samples: int, costs: str, start: str, distance: float, steps: int 
     weights, geometry = scen.cost_settings()
     sampler, plan_filter = scen.sampler_and_filter()
     out = {}
-    for method in ("classic", "biased"):
+    for method in ("ia-mppi", "biased"):
         anc = tuple(make() for make in ancillary_recipe("joint", 1, start=start, slow_radius=geometry.slow_radius)) \
             if method == "biased" else ()
         ctrl = ia_mppi.make_controller(1, num_samples, anc, weights=weights, geometry=geometry, sampler=sampler,
@@ -65,7 +65,7 @@ def alone(num_samples: int, costs: str, start: str, distance: float, steps: int 
 def crossings(num_samples: int, costs: str, start: str, seeds: int) -> dict:
     scen = crossing.CrossingScenario(costs=costs, tracker_start=start, planners="unrolled")
     out = {}
-    for method in ("classic", "biased"):
+    for method in ("ia-mppi", "biased"):
         run = scen.episode_fn(method, num_samples)[1]
         rows = []
         for seed in range(seeds):

@@ -76,5 +76,13 @@ def parse_names(text: str) -> list[str]:
     return [m.strip() for m in text.split(",") if m.strip()]
 
 
+def renamed_methods(methods: list[str], legacy: dict[str, str], flag: str = "--methods") -> list[str]:
+    """``methods`` with every legacy name ({legacy name: method}, a scenario's ``legacy_methods``) replaced by
+    the method's name, each replacement said in one line (the old names stay accepted)."""
+    for old in dict.fromkeys(m for m in methods if m in legacy):
+        console.print(f"[yellow]{flag} {old} is now called {legacy[old]}; running {legacy[old]}[/yellow]")
+    return [legacy.get(m, m) for m in methods]
+
+
 def default_jobs() -> int:
     return max(1, os.cpu_count() or 1)

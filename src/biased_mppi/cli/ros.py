@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from biased_mppi.cli.output import console, fail, parse_names
+from biased_mppi.cli.output import console, fail, parse_names, renamed_methods
 
 __all__ = ["ros_app"]
 
@@ -96,7 +96,7 @@ def simulator(
 def thrown_box(
     runs: int = typer.Option(10, min=1, help="Throws (seeds 0..N-1) per method."),
     out: Path = typer.Option(Path("results-ros/thrown-box"), help="Results folder (resumed if it exists)."),
-    methods: str = typer.Option("biased,classic", help="Comma-separated: biased, classic."),
+    methods: str = typer.Option("biased,mppi", help="Comma-separated: biased, mppi (formerly classic)."),
     samples: int = typer.Option(300, min=1, help="K, samples per step (the paper's 300)."),
     sampling: str = typer.Option("white", help="Sampling preset both methods use."),
     rate: float = typer.Option(10.0, min=1.0, help="Control rate [Hz]."),
@@ -115,10 +115,12 @@ def thrown_box(
     from biased_mppi.experiments.store import ResultsError
     from biased_mppi.paper.ros.campaign import run_thrown_box
 
-    chosen = parse_names(methods)
-    unknown = sorted(set(chosen) - {"biased", "classic"})
+    from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
+
+    chosen = renamed_methods(parse_names(methods), ThrownBoxScenario.legacy_methods)
+    unknown = sorted(set(chosen) - set(ThrownBoxScenario.methods))
     if unknown or not chosen:
-        fail(f"unknown --methods {unknown or methods!r}; choose from biased, classic")
+        fail(f"unknown --methods {unknown or methods!r}; choose from {', '.join(ThrownBoxScenario.methods)}")
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                   console=console, transient=False) as progress:
         task = progress.add_task("throws over ROS 2", total=None)
@@ -141,6 +143,6 @@ def thrown_box(
         from biased_mppi.paper.ros.campaign import thrown_box_scenario
 
         scenario, _ = thrown_box_scenario(sampling, rate, mocap_hz, pose_noise, watchdog, steps)
-        rows = ResultsStore(out / "results.jsonl", scenario.name, read_only=True).rows
-        written = EXPERIMENTS[scenario.name].render(out, rows, scenario)
+        store = ResultsStore(out / "results.jsonl", scenario.name, read_only=True, aliases=scenario.legacy_methods)
+        written = EXPERIMENTS[scenario.name].render(out, store.rows, scenario, spellings=store.spellings)
         console.print(f"{out}: " + ", ".join(p.name for p in written.values()))

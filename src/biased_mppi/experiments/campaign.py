@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 
-from biased_mppi.experiments.contract import RunSpec, Scenario, ScenarioFactory, same_options
+from biased_mppi.experiments.contract import RunSpec, Scenario, ScenarioFactory, legacy_methods, same_options
 from biased_mppi.experiments.executors import Executor, LocalExecutor
 from biased_mppi.experiments.store import ResultsError, ResultsStore, ResultsWriteError, read_header, run_key
 
@@ -61,11 +61,13 @@ def settings_conflict(store: ResultsStore, scenario: Scenario, specs: Sequence[R
 def open_results(path: str | Path, scenario: Scenario, factory: ScenarioFactory, options: dict,
                  specs: Sequence[RunSpec] = (), read_only: bool = False) -> ResultsStore:
     """The results store at ``path`` for ``specs`` of ``scenario`` (made by ``factory(**options)``),
-    created or resumed (read_only: neither, for a dry run: ``ResultsStore``). Raises ``ResultsError`` for a
+    created or resumed (read_only: neither, for a dry run: ``ResultsStore``), its rows read with the
+    factory's ``legacy_methods`` renamed (``contract.legacy_methods``). Raises ``ResultsError`` for a
     foreign or corrupt file and ``SettingsMismatch`` (one line, saying how to proceed) when its runs were
     made with other options or settings."""
     path = Path(path)
-    store = ResultsStore(path, scenario.name, meta={"options": options}, read_only=read_only)
+    store = ResultsStore(path, scenario.name, meta={"options": options}, read_only=read_only,
+                         aliases=legacy_methods(factory))
     held = store.header.get("options", {})
     why = None
     if not same_options(factory, held, options):
@@ -137,15 +139,13 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
     merged file is what one campaign would have written. A run in ``dest`` and in a source is kept once (the
     one in ``dest``). Raises ``ResultsError`` / ``SettingsMismatch`` (one line) otherwise."""
     dest = Path(dest)
-    opened = []
-    for src in map(Path, sources):
+    sources = [Path(src) for src in sources]
+    for src in sources:
         if not src.is_file():
             raise ResultsError(f"{src}: no such results file")
         if src.resolve() == dest.resolve():
             raise ResultsError(f"{src} is the destination itself")
-        # read-only: a source is never changed (a torn last line, a run in flight, is left to its campaign)
-        opened.append((src, ResultsStore(src, read_header(src).get("experiment"), read_only=True)))
-    names = {st.header["experiment"] for _, st in opened}
+    names = {read_header(src).get("experiment") for src in sources}
     if dest.is_file():
         names.add(read_header(dest).get("experiment"))
     if len(names) != 1:
@@ -154,7 +154,10 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
     if name not in experiments:
         raise ResultsError(f"unknown experiment {name!r}; choose from {sorted(experiments)}")
     factory = experiments[name].factory()
-    held = ResultsStore(dest, name) if dest.is_file() else None
+    aliases = legacy_methods(factory)  # a source's legacy rows go to dest as dest names that method
+    # read-only: a source is never changed (a torn last line, a run in flight, is left to its campaign)
+    opened = [(src, ResultsStore(src, name, read_only=True, aliases=aliases)) for src in sources]
+    held = ResultsStore(dest, name, aliases=aliases) if dest.is_file() else None
     options = held.header.get("options", {}) if held else opened[0][1].header.get("options", {})
     scenario = factory(**options)
     stores, specs = [], []
@@ -172,7 +175,7 @@ def merge_results(dest: str | Path, sources: Sequence[str | Path], experiments: 
         why = settings_conflict(held, scenario, specs + _specs_of(held.rows))
         if why:
             raise SettingsMismatch(f"{dest}: {why}; nothing was merged")
-    target = held or ResultsStore(dest, name, meta={"options": options})
+    target = held or ResultsStore(dest, name, meta={"options": options}, aliases=aliases)
     added = skipped = 0
     with target:  # the destination's writer until every row is in
         for store in stores:

@@ -6,6 +6,10 @@ factory and options rebuild it in any worker. For one (method, K), ``episode_fn`
 controller and ``run(seed) -> record``, compiled once and reused for every seed; ``metrics(record)``
 turns a record into the flat dict a results row holds; ``describe(method, K)`` is the settings that
 ran, saved in every row.
+
+A scenario whose methods were renamed declares the old names in ``legacy_methods`` ({legacy name:
+method}, a class attribute; optional, ``legacy_methods(factory)`` reads it): results files written
+before the rename are read, resumed and merged under the current names (``store.ResultsStore``).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any, NamedTuple, Protocol
 
 __all__ = ["Scenario", "ScenarioFactory", "RunSpec", "make_runner", "grid", "check_grid", "same_options",
-           "option_defaults"]
+           "option_defaults", "legacy_methods"]
 
 
 class Scenario(Protocol):
@@ -42,6 +46,11 @@ class Scenario(Protocol):
 
 
 ScenarioFactory = Callable[..., Scenario]
+
+
+def legacy_methods(factory) -> dict[str, str]:
+    """{legacy name: method} of a scenario factory or scenario (its ``legacy_methods``; {} without one)."""
+    return dict(getattr(factory, "legacy_methods", None) or {})
 
 
 class RunSpec(NamedTuple):

@@ -31,6 +31,14 @@ created or written (read-only, permission denied, full, a path that cannot exist
 ``ResultsError`` before any run. A row whose write fails later (the disk filled up) is retried, then
 undone to the last complete line and raised as ``ResultsWriteError`` carrying the row, so the caller can
 put it elsewhere (``rescue``); a torn line is never left behind by a failed write.
+
+Renamed methods: ``aliases`` ({legacy name: method}, a scenario's ``legacy_methods``) are the names that
+files written before a method was renamed hold in ``"method"``. Such a row is read as the renamed method
+(``rows`` and ``done`` know only the current names, so a resumed campaign finds its finished runs and
+reruns nothing); the file itself is never rewritten. A file keeps one spelling per method: ``spellings``
+({method: legacy name}) records which methods this file names the legacy way, and ``append`` (and
+``rescue``) writes a new row of such a method with the legacy name too. A new file, or one without
+legacy rows, gets the current names.
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ import os
 import tempfile
 import time
 import weakref
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 from biased_mppi.experiments.lock import LockHeld, WriterLock
@@ -134,12 +142,18 @@ class ResultsStore:
 
     read_only: look, do not touch (a dry run, a report): a missing file is not created (the store is empty,
     with the header it would have), a torn last line is reported but not cut, no lock is taken, and
-    ``append`` is refused. Otherwise the store is the file's writer until ``close()`` (module docstring)."""
+    ``append`` is refused. Otherwise the store is the file's writer until ``close()`` (module docstring).
 
-    def __init__(self, path: str | os.PathLike, experiment: str, meta: dict | None = None, read_only: bool = False):
+    aliases: {legacy name: method}; ``rows`` hold the methods by their current names and ``spellings``
+    ({method: legacy name}) the methods this file names the legacy way (module docstring)."""
+
+    def __init__(self, path: str | os.PathLike, experiment: str, meta: dict | None = None, read_only: bool = False,
+                 aliases: Mapping[str, str] | None = None):
         self.path = Path(path)
         self.experiment = experiment
         self.read_only = read_only
+        self.aliases = dict(aliases or {})
+        self.spellings: dict[str, str] = {}
         self.torn_tail: str | None = None
         self.rows: list[dict] = []
         self._lock: WriterLock | None = None
@@ -237,6 +251,9 @@ class ResultsStore:
                 raise ResultsError(f"{self.path}: line {number} is corrupt (not valid JSON): {line[:80]!r}") from None
             if not isinstance(row, dict) or any(k not in row for k in KEY_FIELDS):
                 raise ResultsError(f"{self.path}: line {number} is corrupt (missing {KEY_FIELDS}): {line[:80]!r}")
+            if row["method"] in self.aliases:
+                self.spellings.setdefault(self.aliases[row["method"]], row["method"])
+                row = self._current(row)
             key = run_key(row)
             if key in seen:
                 raise ResultsError(f"{self.path}: line {number} repeats run {key}")
@@ -253,16 +270,29 @@ class ResultsStore:
                 os.fsync(f.fileno())
 
     # ------------------------------------------------------------------
+    def _current(self, row: dict) -> dict:
+        """``row`` with its method by its current name (a legacy name in ``aliases`` renamed)."""
+        method = self.aliases.get(row["method"], row["method"])
+        return row if method == row["method"] else {**row, "method": method}
+
+    def spelled(self, row: dict) -> dict:
+        """``row`` with its method as this file names it (``spellings``): what a line of this file holds."""
+        method = self.spellings.get(row["method"], row["method"])
+        return row if method == row["method"] else {**row, "method": method}
+
     def done(self, key: tuple) -> bool:
         return key in self._done
 
     def append(self, row: dict) -> None:
+        """Write ``row`` as one line (its method as this file names it, ``spelled``); ``rows`` gets it with
+        the method's current name."""
+        row = self._current(row)
         key = run_key(row)
         if self.read_only:
             raise ResultsError(f"{self.path} was opened read-only (a dry run) or closed; nothing can be appended")
         if key in self._done:
             raise ResultsError(f"run {key} is already in {self.path}")
-        data = (dumps_line(row) + "\n").encode()
+        data = (dumps_line(self.spelled(row)) + "\n").encode()
         for attempt in range(WRITE_ATTEMPTS):
             try:
                 self._append_line(data)
@@ -305,7 +335,7 @@ class ResultsStore:
         try:
             target.parent.mkdir(parents=True)
             with open(target, "x") as f:
-                f.write("".join(dumps_line(v) + "\n" for v in [self.header, *rows]))
+                f.write("".join(dumps_line(v) + "\n" for v in [self.header, *map(self.spelled, rows)]))
                 f.flush()
                 os.fsync(f.fileno())
         except OSError:

@@ -239,21 +239,22 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
         rows = item.rows()
         rendered = {"runs": len(rows), "render": item.preset.render}
         present = (item.folder / "table.md").is_file() and all(
-            (item.folder / name).is_file() for name, _ in item.experiment.figures
+            (item.folder / name).is_file() for name, _ in item.experiment.figures_of(spellings=item.store.spellings)
             if name not in item.experiment.missing_figures)
         if not written and entry.get("rendered") == rendered and present:
             files = {}  # nothing new since its table and figures were drawn: not drawn again
         else:
             listener.rendering(item)
             t0 = time.perf_counter()
-            files = item.experiment.render(item.folder, rows, item.scenario, replay=True, **item.preset.render)
+            files = item.experiment.render(item.folder, rows, item.scenario, replay=True,
+                                           spellings=item.store.spellings, **item.preset.render)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["rendered"] = rendered
         session["seconds"] = round(time.perf_counter() - t_start, 1)
         _save_manifest(out, manifest)
         listener.finished(item, files)
-    report = write_report(out, [Section(item.experiment, item.folder, item.rows(), item.store.header.get("options", {}))
-                                for item in items], manifest)
+    report = write_report(out, [Section(item.experiment, item.folder, item.rows(), item.store.header.get("options", {}),
+                                        item.store.spellings) for item in items], manifest)
     session["seconds"] = round(time.perf_counter() - t_start, 1)
     _save_manifest(out, manifest)
     return report
@@ -261,12 +262,14 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
 
 # ---------------------------------------------------------------------- re-rendering
 class Section(NamedTuple):
-    """One results folder of a report: its experiment, where it is, its runs and its header's options."""
+    """One results folder of a report: its experiment, where it is, its runs, its header's options and how
+    its results file names renamed methods (``ResultsStore.spellings``, {method: legacy name})."""
 
     experiment: Experiment
     folder: Path
     rows: list[dict]
     options: dict
+    spellings: dict = {}
 
 
 def _layout_parents() -> set[str]:
@@ -311,11 +314,12 @@ def _sections(folder: Path, recursive: bool = False) -> tuple[list[Section], lis
         if name not in EXPERIMENTS:
             unknown.append(f"{_label(folder, sub)} ({name})")
             continue
-        try:
-            rows = ResultsStore(sub / RESULTS, name, read_only=True).rows  # a report only reads
+        experiment = EXPERIMENTS[name]
+        try:  # a report only reads
+            store = ResultsStore(sub / RESULTS, name, read_only=True, aliases=experiment.legacy_methods())
         except ResultsError as e:
             raise ReproductionError(str(e)) from None
-        sections.append(Section(EXPERIMENTS[name], sub, rows, header.get("options", {})))
+        sections.append(Section(experiment, sub, store.rows, header.get("options", {}), store.spellings))
     order = list(EXPERIMENTS)
     sections.sort(key=lambda s: (order.index(s.experiment.name), _label(folder, s.folder)))
     return sections, unknown
@@ -330,8 +334,8 @@ def up_to_date(section: Section) -> bool:
     """Whether ``section``'s table and figures are drawn from its inputs as they are now: table.md and every
     figure (but those that may be absent by nature, ``Experiment.missing_figures``) exist, none older than
     results.jsonl or the replay data (``*.npz``) beside it. A missing figure or a newer input: not."""
-    experiment, folder, _, options = section
-    outputs = [folder / "table.md", *(folder / name for name, _ in experiment.figures_of(options)
+    experiment, folder, _, options, spellings = section
+    outputs = [folder / "table.md", *(folder / name for name, _ in experiment.figures_of(options, spellings)
                                       if name not in experiment.missing_figures or (folder / name).exists())]
     if not all(p.is_file() for p in outputs):
         return False
@@ -357,7 +361,7 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None, fram
     manifest = _load_manifest(folder)
     written = {}
     stale = [i for i, s in enumerate(sections) if force or replay or frames is not None or not up_to_date(s)]
-    for i, (experiment, sub, rows, options) in enumerate(sections):
+    for i, (experiment, sub, rows, options, spellings) in enumerate(sections):
         label = experiment.name if sub == folder else _label(folder, sub)
         if i not in stale:
             written[label] = {}
@@ -371,7 +375,7 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None, fram
             scenario = experiment.build(options)
         except (TypeError, ValueError) as e:
             raise ReproductionError(f"{sub / RESULTS}: its options {json.dumps(options)} cannot be used: {e}") from None
-        written[label] = experiment.render(sub, rows, scenario, replay=replay, **render_options)
+        written[label] = experiment.render(sub, rows, scenario, replay=replay, spellings=spellings, **render_options)
     return write_report(folder, sections, manifest, unknown=unknown), written
 
 
@@ -451,7 +455,8 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
     sections = sorted(sections, key=lambda s: (order.index(s.experiment.name), _label(out, s.folder)))
     names = [s.experiment.name for s in sections]
     repeated = {n for n in names if names.count(n) > 1}
-    for number, (experiment, folder, rows, options) in enumerate(sections, 1):
+    for number, (experiment, folder, rows, options, spellings) in enumerate(sections, 1):
+        named = {m: spellings.get(m, m) for m in experiment.methods}  # as this folder's results file names them
         rel = "" if folder.resolve() == out.resolve() else _label(out, folder) + "/"
         seeds = sorted({int(r["seed"]) for r in rows})
         per_cell: dict[tuple, int] = {}
@@ -463,11 +468,11 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
         methods = [m for m in experiment.methods if any(r["method"] == m for r in rows)]
         variant = f": `{rel.rstrip('/')}`" if experiment.name in repeated else ""
         md += ["", f"## {number}. {experiment.title} (paper {experiment.where}){variant}", "",
-               f"**Paper**: {experiment.paper_numbers}", "", experiment.compare(rows) if rows else "No runs yet.", "",
+               f"**Paper**: {experiment.paper_numbers}", "", experiment.compare(rows, spellings) if rows else "No runs yet.", "",
                "### Settings", "",
                f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
                "randomness, the same for every method and K)",
-               f"- methods: {', '.join(methods)}; K = {', '.join(map(str, ks)) or '-'}"
+               f"- methods: {', '.join(named[m] for m in methods)}; K = {', '.join(map(str, ks)) or '-'}"
                + (f" ({experiment.methods_help})" if experiment.methods_help else ""),
                f"- scenario options: `{json.dumps(options)}`; results: `{rel}{RESULTS}`"]
         configs = {m: next((r.get("config") or {} for r in rows if r["method"] == m), {}) for m in methods}
@@ -478,9 +483,9 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
         for m, config in configs.items():
             own = {k: v for k, v in config.items() if k not in common}
             if own:
-                md.append(f"- {m}: `{_config_line(own)}`")
+                md.append(f"- {named[m]}: `{_config_line(own)}`")
         md += ["", "### Our table", "", _table_body(folder), "", "### Figures", ""]
-        for name, caption in experiment.figures_of(options):
+        for name, caption in experiment.figures_of(options, spellings):
             if (folder / name).is_file():
                 md += [f"![{caption}]({rel}{name})", "", f"*{caption}*", ""]
             else:

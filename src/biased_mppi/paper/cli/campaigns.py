@@ -17,7 +17,8 @@ import typer
 from rich.markup import escape
 
 from biased_mppi.cli.options import parameters
-from biased_mppi.cli.output import console, default_jobs, duration, fail, parse_ints, parse_names, show_markdown
+from biased_mppi.cli.output import (console, default_jobs, duration, fail, parse_ints, parse_names, renamed_methods,
+                                    show_markdown)
 from biased_mppi.paper.registry import EXPERIMENTS, Experiment
 
 __all__ = ["add_campaign_commands", "campaign_command", "make_executor"]
@@ -155,7 +156,7 @@ def campaign_command(experiment: Experiment):
 def run_command(experiment: Experiment, kw: dict) -> None:
     """Check everything, estimate, run, render (module docstring)."""
     ks = parse_ints(kw["samples"], "--samples")
-    methods = parse_names(kw["methods"])
+    methods = renamed_methods(parse_names(kw["methods"]), experiment.legacy_methods())
     options: dict = {}
     try:
         for o in experiment.options:
@@ -211,7 +212,7 @@ def run_command(experiment: Experiment, kw: dict) -> None:
         store.close()
         executor.close()
     with console.status("rendering the table and figures..."):
-        written = experiment.render(out, rows, scenario, replay=True, frames=kw["frames"])
+        written = experiment.render(out, rows, scenario, replay=True, frames=kw["frames"], spellings=store.spellings)
     show_markdown((out / "table.md").read_text())
     for name, path in written.items():
         console.print(f"{name}: [bold]{escape(str(path))}[/bold]")

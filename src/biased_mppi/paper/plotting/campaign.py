@@ -10,12 +10,13 @@ import numpy as np  # noqa: E402
 
 __all__ = ["box_plots", "METHOD_COLOURS"]
 
-METHOD_COLOURS = {"biased": "tab:blue", "classic": "tab:red", "switching": "tab:green"}
+METHOD_COLOURS = {"biased": "tab:blue", "mppi": "tab:red", "ia-mppi": "tab:red", "switching": "tab:green"}
 
 
-def box_plots(path, rows, metrics, labels=None, methods=None, log=()):
+def box_plots(path, rows, metrics, labels=None, methods=None, log=(), names=None):
     """One panel per metric; per K a group of boxes, one per method. A method without K (e.g. the
-    switching controller) is repeated in every group, hatched."""
+    switching controller) is repeated in every group, hatched. labels: {metric: axis label}; names:
+    {method: legend entry} (default: the method)."""
     methods = methods or sorted({r["method"] for r in rows})
     ks = sorted({r["K"] for r in rows if r["K"] is not None})
     fig, axes = plt.subplots(1, len(metrics), figsize=(6.5 * len(metrics), 4.5), constrained_layout=True,
@@ -42,7 +43,7 @@ def box_plots(path, rows, metrics, labels=None, methods=None, log=()):
                     patch.set_hatch("//")
             for med in bp["medians"]:
                 med.set_color("k")
-            ax.plot([], [], color=colour, lw=8, alpha=0.55, label=method)
+            ax.plot([], [], color=colour, lw=8, alpha=0.55, label=(names or {}).get(method, method))
         ax.set_xticks(range(len(ks)) if ks else [0])
         ax.set_xticklabels([str(k) for k in ks] if ks else ["-"])
         ax.set_xlabel("samples K")

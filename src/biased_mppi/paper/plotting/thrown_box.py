@@ -18,7 +18,7 @@ from matplotlib.patches import Circle  # noqa: E402
 
 __all__ = ["draw_scene", "sample_panel", "samples_shown", "fig8", "animate_run", "run_paths", "METHOD_TITLES"]
 
-METHOD_TITLES = {"classic": "MPPI", "biased": "Biased-MPPI (braking ancillary)"}
+METHOD_TITLES = {"mppi": "MPPI", "biased": "Biased-MPPI (braking ancillary)"}
 ROBOT_COLOUR = "tab:blue"
 BOX_COLOUR = "tab:brown"
 

@@ -20,7 +20,7 @@ from biased_mppi.models.roboat import LENGTH, WIDTH  # noqa: E402
 __all__ = ["draw_crossing", "crossing_figure", "animate_crossing", "hull_outline", "VESSEL_COLOURS", "METHOD_TITLES"]
 
 VESSEL_COLOURS = ("tab:orange", "tab:blue", "tab:green", "tab:purple")
-METHOD_TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
+METHOD_TITLES = {"ia-mppi": "IA-MPPI", "biased": "Biased-IA-MPPI"}
 
 
 def hull_outline(pose, length=LENGTH, width=WIDTH):

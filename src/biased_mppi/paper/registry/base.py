@@ -1,6 +1,12 @@
 """What every experiment entry shares: ``Option`` (re-exported from ``biased_mppi.options``), ``Preset``,
 ``Experiment``, the ``EXPERIMENTS`` registry (``register``, ``unregister``) and the vessel experiments' option
-list (``VESSEL_OPTIONS``, the crossing's and the canal's)."""
+list (``VESSEL_OPTIONS``, the crossing's and the canal's).
+
+A method renamed after results were committed keeps its old name in its scenario's ``legacy_methods``
+({legacy name: method}, ``experiments.contract.legacy_methods``): the results store reads such rows under
+the new name and records the folder's own name for it (``ResultsStore.spellings``, {method: legacy
+name}); ``render``, ``compare`` and ``figures_of`` take those spellings, so a folder written before the
+rename renders as it did (``run_classic.gif``, ``classic`` in its tables)."""
 
 from __future__ import annotations
 
@@ -37,8 +43,8 @@ class Experiment:
     scenario: Callable[[], Callable[..., Any]]  # () -> the scenario factory (its class), imported when called
     methods: tuple[str, ...]  # reproduced by default; the scenario may have more
     presets: dict[str, Preset]
-    render: Callable[..., dict[str, Path]]  # render(out, rows, scenario, replay=..., frames=...)
-    compare: Callable[[list[dict]], str]
+    render: Callable[..., dict[str, Path]]  # render(out, rows, scenario, replay=..., frames=..., spellings=...)
+    compare: Callable[..., str]  # compare(rows, spellings=...): our numbers beside the paper's (Markdown)
     figures: tuple[tuple[str, str], ...]  # (file name, caption), in report order
     summary: str  # the command's help
     methods_help: str = ""
@@ -54,14 +60,23 @@ class Experiment:
         options: the name, or ``subfolder(options)`` for an experiment whose variants live side by side."""
         return self.subfolder(dict(options or {})) if self.subfolder else self.name
 
-    def figures_of(self, options: dict | None = None) -> tuple[tuple[str, str], ...]:
-        """The figures (file name, caption) a folder of these scenario options holds, in report order."""
+    def figures_of(self, options: dict | None = None,
+                   spellings: dict[str, str] | None = None) -> tuple[tuple[str, str], ...]:
+        """The figures (file name, caption) a folder of these scenario options holds, in report order; a
+        method's animation ``run_<method>.gif`` named as the folder's ``spellings`` name the method."""
         variant = self.variant_figures(dict(options or {})) if self.variant_figures else None
-        return variant or self.figures
+        names = {f"run_{method}.gif": f"run_{name}.gif" for method, name in (spellings or {}).items()}
+        return tuple((names.get(file, file), caption) for file, caption in variant or self.figures)
 
     def factory(self) -> Callable[..., Any]:
         """The scenario factory (a class: picklable, so workers rebuild the scenario from it)."""
         return self.scenario()
+
+    def legacy_methods(self) -> dict[str, str]:
+        """{legacy name: method} of the scenario (module docstring): how older results files name methods."""
+        from biased_mppi.experiments.contract import legacy_methods
+
+        return legacy_methods(self.factory())
 
     def build(self, options: dict | None = None):
         """The scenario with these options (ValueError or TypeError if they are not valid)."""

@@ -5,19 +5,20 @@ from __future__ import annotations
 from biased_mppi.paper.registry.base import VESSEL_OPTIONS, Experiment, Preset, register
 
 
-def _compare_crossing(rows):
+def _compare_crossing(rows, spellings=None):
     from biased_mppi.paper.reports.crossing import PAPER_TABLE_I
 
-    lines = ["| K | collisions: biased | classic | paper (of 50): biased, classic | rule violations: biased | classic "
-             "| paper (of 50): biased, classic |", "|---|---|---|---|---|---|---|"]
+    b, c = ((spellings or {}).get(m, m) for m in ("biased", "ia-mppi"))  # as the folder names them
+    lines = [f"| K | collisions: {b} | {c} | paper (of 50): {b}, {c} | rule violations: {b} | {c} "
+             f"| paper (of 50): {b}, {c} |", "|---|---|---|---|---|---|---|"]
     for k in sorted({r["K"] for r in rows}):
         cells = []
         for i, metric in enumerate(("collision", "rule_violation")):
-            for m in ("biased", "classic"):
+            for m in ("biased", "ia-mppi"):
                 g = [r for r in rows if r["method"] == m and r["K"] == k]
                 cells.append(f"{sum(bool(r[metric]) for r in g)}/{len(g)}" if g else "-")
             paper = PAPER_TABLE_I.get(k)
-            cells.append(f"{paper['biased'][i]}, {paper['classic'][i]}" if paper else "-")
+            cells.append(f"{paper['biased'][i]}, {paper['ia-mppi'][i]}" if paper else "-")
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
     return ("Ours beside the paper's Table I (time and distance are in our table below):\n\n" + "\n".join(lines)
             + "\n\n" + _verdict_crossing(rows))
@@ -33,18 +34,18 @@ def _median_arrival(rows, method, k):
 def _verdict_crossing(rows) -> str:
     """One line: the paper's claims (Biased-IA-MPPI never collides nor breaks a rule, IA-MPPI does; arrival)
     measured on ``rows``."""
-    n = {m: [r for r in rows if r["method"] == m] for m in ("biased", "classic")}
-    if not n["biased"] or not n["classic"]:
+    n = {m: [r for r in rows if r["method"] == m] for m in ("biased", "ia-mppi")}
+    if not n["biased"] or not n["ia-mppi"]:
         return "Ours: both methods are needed for a verdict."
 
     def count(m, metric):
         return sum(bool(r[metric]) for r in n[m])
 
-    ks = sorted({r["K"] for r in n["biased"]} & {r["K"] for r in n["classic"]})
-    sooner = [k for k in ks if _median_arrival(rows, "biased", k) <= _median_arrival(rows, "classic", k)]
+    ks = sorted({r["K"] for r in n["biased"]} & {r["K"] for r in n["ia-mppi"]})
+    sooner = [k for k in ks if _median_arrival(rows, "biased", k) <= _median_arrival(rows, "ia-mppi", k)]
     return (f"Ours: Biased-IA-MPPI collided in {count('biased', 'collision')} and broke a rule in "
             f"{count('biased', 'rule_violation')} of {len(n['biased'])} runs, IA-MPPI in "
-            f"{count('classic', 'collision')} and {count('classic', 'rule_violation')} of {len(n['classic'])} "
+            f"{count('ia-mppi', 'collision')} and {count('ia-mppi', 'rule_violation')} of {len(n['ia-mppi'])} "
             f"(the paper: 0 and 0 of 250 against 38 and 54 of 250); Biased-IA-MPPI's median arrival is no later "
             f"than IA-MPPI's at {len(sooner)} of {len(ks)} K values.")
 
@@ -55,10 +56,10 @@ def _crossing():
     return CrossingScenario
 
 
-def _render_crossing(out, rows, scenario, replay=True, frames=50):
+def _render_crossing(out, rows, scenario, replay=True, frames=50, spellings=None):
     from biased_mppi.paper.reports.crossing import render
 
-    return render(out, rows, scenario, replay=replay, frames=frames)
+    return render(out, rows, scenario, replay=replay, frames=frames, spellings=spellings)
 
 
 register(Experiment(
@@ -66,10 +67,11 @@ register(Experiment(
     paper_numbers="50 runs per K (K = 50, 200, 500, 1000, 2000): Biased-IA-MPPI 0 collisions and 0 runs with rule "
                   "violations at every K; IA-MPPI 4-10 collisions and 4-15 runs with violations; Biased travels less "
                   "distance (17.3-19.1 m vs 18.7-21.9 m) with a lower variance of the arrival time.",
-    scenario=_crossing, methods=("biased", "classic"),
+    scenario=_crossing, methods=("biased", "ia-mppi"),
     summary="The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure "
             "and one GIF per method.",
-    methods_help="biased (Biased-IA-MPPI), classic (IA-MPPI: Gaussian samples only, the same weighting).",
+    methods_help="biased (Biased-IA-MPPI), ia-mppi (IA-MPPI: Gaussian samples only, the same weighting; formerly "
+                 "classic).",
     options=VESSEL_OPTIONS, frames=50,
     presets={
         "tiny": Preset(1, (16,), {"num_steps": 50}, {"frames": 4}),
@@ -80,5 +82,5 @@ register(Experiment(
     figures=(("crossing.png", "One seed with both methods at the largest K: three instants each (the paper's "
                               "crossing figure)."),
              ("run_biased.gif", "Biased-IA-MPPI, the replayed run."),
-             ("run_classic.gif", "IA-MPPI, the same seed.")),
+             ("run_ia-mppi.gif", "IA-MPPI, the same seed.")),
 ))

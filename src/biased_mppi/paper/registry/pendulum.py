@@ -15,15 +15,16 @@ def _median(rows, method, k, metric):
     return float(np.median(v)) if v.size else math.nan
 
 
-def _compare_pendulum(rows):
+def _compare_pendulum(rows, spellings=None):
     ks = sorted({r["K"] for r in rows if r["K"] is not None and r["method"] == "biased"})
     has = {r["method"] for r in rows}
-    lines = ["| K | biased | classic | switching | biased lowest (paper: yes) |", "|---|---|---|---|---|"]
+    ours, mppi, switching = ((spellings or {}).get(m, m) for m in ("biased", "mppi", "switching"))  # the folder's names
+    lines = [f"| K | {ours} | {mppi} | {switching} | {ours} lowest (paper: yes) |", "|---|---|---|---|---|"]
     held = []
     for k in ks:
-        b, c = _median(rows, "biased", k, "total_cost"), _median(rows, "classic", k, "total_cost")
+        b, c = _median(rows, "biased", k, "total_cost"), _median(rows, "mppi", k, "total_cost")
         s = _median(rows, "switching", None, "total_cost")
-        others = [x for m, x in (("classic", c), ("switching", s)) if m in has]
+        others = [x for m, x in (("mppi", c), ("switching", s)) if m in has]
         lowest = bool(others) and all(b < x for x in others if not math.isnan(x))
         held.append(lowest)
         cell = lambda x: "-" if math.isnan(x) else f"{x:.0f}"  # noqa: E731
@@ -39,20 +40,20 @@ def _qube():
     return QubeScenario
 
 
-def _render_pendulum(out, rows, scenario, replay=True, frames=None):
+def _render_pendulum(out, rows, scenario, replay=True, frames=None, spellings=None):
     from biased_mppi.paper.reports.pendulum import render
 
-    return render(out, rows, scenario, replay=replay, frames=frames)
+    return render(out, rows, scenario, replay=replay, frames=frames, spellings=spellings)
 
 
 register(Experiment(
     name="pendulum", title="Rotary inverted pendulum (QUBE-Servo 2): swing-up and tracking", where="Sec. IV, Figs. 5-6",
-    paper_numbers="Biased-MPPI has a lower total cost than both classic MPPI and the switching controller for every K "
+    paper_numbers="Biased-MPPI has a lower total cost than both MPPI and the switching controller for every K "
                   "(50 runs per K; K = 50, 100, 200, 500, 1000; box plots of total cost and effort).",
-    scenario=_qube, methods=("biased", "classic", "switching"),
+    scenario=_qube, methods=("biased", "mppi", "switching"),
     summary="The paper's rotary-pendulum experiment (Sec. IV): campaign, table, box plots and Fig. 6.",
-    methods_help="biased (Biased-MPPI), classic (MPPI with Gaussian samples only, the paper's weighting), switching "
-                 "(the energy / LQR / LQI switching controller, no samples).",
+    methods_help="biased (Biased-MPPI), mppi (MPPI with Gaussian samples only, the paper's weighting; formerly "
+                 "classic), switching (the energy / LQR / LQI switching controller, no samples).",
     options=(Option("steps", int, 250, "Steps per episode (250 = 5 s at 50 Hz).",
                     to_options=lambda v: {"num_steps": v}, minimum=1),),
     presets={

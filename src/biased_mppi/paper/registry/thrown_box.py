@@ -10,16 +10,16 @@ from biased_mppi.paper.registry.base import Experiment, Option, Preset, register
 THROWN_BOX_SAMPLING = "white"
 
 
-def _compare_thrown_box(rows):
+def _compare_thrown_box(rows, spellings=None):
     from biased_mppi.paper.reports.thrown_box import sampling_of
 
     parts = []
     for k in sorted({r["K"] for r in rows}):
         cells = []
-        for m, paper in (("classic", "6/10"), ("biased", "0/10")):
+        for m, paper in (("mppi", "6/10"), ("biased", "0/10")):
             g = [r for r in rows if r["method"] == m and r["K"] == k]
-            if g:
-                cells.append(f"{m} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
+            if g:  # the method as the folder names it
+                cells.append(f"{(spellings or {}).get(m, m)} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
         parts.append(f"K = {k}: collisions " + ", ".join(cells))
     return f"Ours (sampling {', '.join(sorted(sampling_of(rows)))}): " + "; ".join(parts) + "."
 
@@ -30,10 +30,10 @@ def _thrown_box():
     return ThrownBoxScenario
 
 
-def _render_thrown_box(out, rows, scenario, replay=True, frames=60):
+def _render_thrown_box(out, rows, scenario, replay=True, frames=60, spellings=None):
     from biased_mppi.paper.reports.thrown_box import render
 
-    return render(out, rows, scenario, replay=replay, frames=frames)
+    return render(out, rows, scenario, replay=replay, frames=frames, spellings=spellings)
 
 
 def _thrown_box_loop_figures():
@@ -50,13 +50,13 @@ def _thrown_box_sampling():
 
 register(Experiment(
     name="thrown-box", title="Thrown box (Jackal, unicycle model), simulated", where="Sec. VI, Fig. 8",
-    paper_numbers="10 runs on the real robot at K = 300: classic MPPI collided with the box in 6/10, Biased-MPPI "
+    paper_numbers="10 runs on the real robot at K = 300: MPPI collided with the box in 6/10, Biased-MPPI "
                   "in 0/10.",
-    scenario=_thrown_box, methods=("biased", "classic"),
+    scenario=_thrown_box, methods=("biased", "mppi"),
     summary="The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per "
             "method.",
-    methods_help="biased (Biased-MPPI with a braking ancillary), classic (MPPI with Gaussian samples only, the "
-                 "same weighting).",
+    methods_help="biased (Biased-MPPI with a braking ancillary), mppi (MPPI with Gaussian samples only, the "
+                 "same weighting; formerly classic).",
     options=(Option("sampling", str, THROWN_BOX_SAMPLING,
                     "How both methods sample: white (white noise, no filter), halton-sg (the authors' Halton-spline "
                     "noise + Savitzky-Golay filter), halton (without the filter) or knots (a knot every 5 steps, "
@@ -73,5 +73,5 @@ register(Experiment(
     figures=(("fig8.png", "The lowest-cost sampled trajectories (at most 50) when the box lands, per method (the "
                           "paper's Fig. 8)."),
              ("run_biased.gif", "Biased-MPPI, the replayed run."),
-             ("run_classic.gif", "Classic MPPI, the same throw.")),
+             ("run_mppi.gif", "MPPI, the same throw.")),
 ))

@@ -17,6 +17,9 @@ else the first. The replayed records are saved in replay.npz (the states, each v
 and the learned predictions, float16), so that a later render (e.g. ``biased-mppi report DIR``)
 draws the figures from the files alone, without simulating again; while replay.npz is there it is
 reused (delete it to choose and replay a run again).
+
+Methods are named by id (``ia-mppi``, ``biased``, ``biased-no-learned``), or as a folder written
+before the rename names them (``spellings``: ``run_classic.gif``, ``classic`` in the tables).
 """
 
 from __future__ import annotations
@@ -34,14 +37,14 @@ __all__ = ["render", "table_two", "ablation_table", "paired_rows", "predictor_ta
 
 # Paper Table II (50 runs): successes, deadlocks, collisions, runs with rule violations.
 PAPER_TABLE_II = {
-    50: {"classic": (34, 0, 16, 22), "biased": (40, 10, 0, 18)},
-    200: {"classic": (43, 1, 6, 34), "biased": (46, 1, 3, 28)},
-    500: {"classic": (47, 0, 3, 36), "biased": (49, 0, 1, 35)},
-    1000: {"classic": (45, 0, 5, 36), "biased": (50, 0, 0, 33)},
-    2000: {"classic": (47, 0, 3, 36), "biased": (49, 0, 1, 34)},
+    50: {"ia-mppi": (34, 0, 16, 22), "biased": (40, 10, 0, 18)},
+    200: {"ia-mppi": (43, 1, 6, 34), "biased": (46, 1, 3, 28)},
+    500: {"ia-mppi": (47, 0, 3, 36), "biased": (49, 0, 1, 35)},
+    1000: {"ia-mppi": (45, 0, 5, 36), "biased": (50, 0, 0, 33)},
+    2000: {"ia-mppi": (47, 0, 3, 36), "biased": (49, 0, 1, 34)},
 }
-METHOD_ORDER = ("classic", "biased")
-TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
+METHOD_ORDER = ("ia-mppi", "biased")
+TITLES = {"ia-mppi": "IA-MPPI", "biased": "Biased-IA-MPPI"}
 REPLAY_ARRAYS = ("states", "plans", "predicted", "goals", "paths")
 COLUMNS = ("success", "deadlock", "collision", "rule_violation")
 
@@ -59,12 +62,14 @@ def paired_rows(rows: list[dict]) -> list[dict]:
     for r in rows:
         if r["success"]:
             ok.setdefault((r["K"], r["seed"]), set()).add(r["method"])
-    both = {key for key, methods in ok.items() if {"biased", "classic"} <= methods}
+    both = {key for key, methods in ok.items() if {"biased", "ia-mppi"} <= methods}
     return [r for r in rows if (r["K"], r["seed"]) in both]
 
 
-def table_two(rows: list[dict]) -> str:
-    """Markdown Table II, ours beside the paper's, with tests and the paired travel metrics."""
+def table_two(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """Markdown Table II, ours beside the paper's, with tests and the paired travel metrics (their columns
+    name the methods as ``spellings`` says: module docstring)."""
+    spellings = spellings or {}
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["K"], r["method"]), []).append(r)
@@ -84,19 +89,20 @@ def table_two(rows: list[dict]) -> str:
                     cells.append(str(sum(bool(r["wall_collision"]) for r in g)))
             cells.append(f"{sum(int(r.get('arrived_count', 0)) for r in g)}/{4 * len(g)}")
             lines.append("| " + " | ".join(cells) + " |")
-        if (k, "biased") in groups and (k, "classic") in groups:
-            b, c = groups[(k, "biased")], groups[(k, "classic")]
+        if (k, "biased") in groups and (k, "ia-mppi") in groups:
+            b, c = groups[(k, "biased")], groups[(k, "ia-mppi")]
             count = lambda g, m: (sum(bool(r[m]) for r in g), len(g))  # noqa: E731
             tests.append(f"- K = {k}: one-sided Fisher exact tests, Biased-IA-MPPI fewer collisions: "
                          f"p = {_fisher(count(b, 'collision'), count(c, 'collision'), 'less'):.2g}; more successes: "
                          f"p = {_fisher(count(b, 'success'), count(c, 'success'), 'greater'):.2g}")
     paired = paired_rows(rows)
-    travel = ["| K | runs successful with both | distance [m]: biased | classic | time [s]: biased | classic |",
+    biased, baseline = (spellings.get(m, m) for m in ("biased", "ia-mppi"))
+    travel = [f"| K | runs successful with both | distance [m]: {biased} | {baseline} | time [s]: {biased} | {baseline} |",
               "|---|---|---|---|---|---|"]
     for k in sorted({r["K"] for r in paired}):
         cells = [str(k), str(len({r['seed'] for r in paired if r['K'] == k}))]
         for metric in METRICS[::-1]:
-            for m in ("biased", "classic"):
+            for m in ("biased", "ia-mppi"):
                 v = np.asarray([r[metric] for r in paired if r["K"] == k and r["method"] == m], float)
                 cells.append(f"{np.median(v):.1f} [{np.percentile(v, 25):.1f}, {np.percentile(v, 75):.1f}]")
         travel.append("| " + " | ".join(cells) + " |")
@@ -188,7 +194,7 @@ def choose_seed(rows: list[dict]) -> int:
     """At the largest K: the lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest
     where IA-MPPI fails, else the first (``contrast_seed``)."""
     top = max(r["K"] for r in rows)
-    return contrast_seed([r for r in rows if r["K"] == top], lambda r: not r["success"])
+    return contrast_seed([r for r in rows if r["K"] == top], lambda r: not r["success"], baseline="ia-mppi")
 
 
 def replay_run(scenario: CanalScenario, method: str, num_samples: int, seed: int) -> dict:
@@ -208,24 +214,26 @@ def replay_run(scenario: CanalScenario, method: str, num_samples: int, seed: int
                 shares=dict(zip(rec.source_names, np.asarray(rec.shares, float).mean(axis=(0, 1)).round(4).tolist())))
 
 
-def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay: bool):
+def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay: bool, spellings: dict[str, str]):
     """The runs the figures show (``reports.replay``): the ``choose_seed`` run of every method at the
     largest K."""
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
     seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
     return replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
-                         half=("plans", "predicted"), replay=replay)
+                         half=("plans", "predicted"), replay=replay, spellings=spellings)
 
 
 def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay: bool = True,
-           frames: int = 60) -> dict[str, Path]:
-    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+           frames: int = 60, spellings: dict[str, str] | None = None) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written. spellings: {method:
+    the name the folder's results file gives it} (module docstring)."""
     from biased_mppi.paper.plotting.campaign import box_plots
     from biased_mppi.paper.plotting.canal import animate_canal, map_figure
     from biased_mppi.paper.plotting.vessels import METHOD_TITLES
 
     out = Path(out)
     scenario = scenario or CanalScenario()
+    spellings = spellings or {}
     written = {}
     header = (
         "# Four vessels in an urban canal (paper Sec. V-B, Table II)\n\n"
@@ -244,9 +252,9 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
     )
     ablation = ablation_table(rows)
     rows = [r for r in rows if r["method"] in METHOD_ORDER]
-    runs, replayed = _replayed_runs(out, rows, scenario, replay)
-    table = (header + table_two(rows) + "\n\nMedian [IQR] over all runs:\n\n"
-             + markdown_table(rows, METRICS, RATE_METRICS) + "\n\n" + predictor_table() + "\n")
+    runs, replayed = _replayed_runs(out, rows, scenario, replay, spellings)
+    table = (header + table_two(rows, spellings) + "\n\nMedian [IQR] over all runs:\n\n"
+             + markdown_table(rows, METRICS, RATE_METRICS, spellings=spellings) + "\n\n" + predictor_table() + "\n")
     if ablation:
         table += ("\n## The learned ancillary: ablation\n\nBiased-IA-MPPI with its five ancillary controllers "
                   "against the same without the learned one (method `biased-no-learned`), the same seeds. The "
@@ -268,7 +276,8 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
     if paired:
         box_plots(out / "boxplots.png", paired, METRICS, methods=[m for m in METHOD_ORDER if any(
             r["method"] == m for r in paired)], labels={"distance_travelled": "distance travelled per vessel [m]",
-                                                       "time_to_arrival": "time until all arrived [s]"})
+                                                       "time_to_arrival": "time until all arrived [s]"},
+                  names=spellings)
         written["boxplots"] = out / "boxplots.png"
     if not runs:
         return written
@@ -278,9 +287,10 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
                      "circles: goals, dotted: global paths")
     written["canal"] = out / "canal.png"
     for r in runs:
-        path = out / f"run_{r['method']}.gif"
+        name = spellings.get(r["method"], r["method"])
+        path = out / f"run_{name}.gif"
         animate_canal(path, scenario.canal, r["states"], r["goals"], r["paths"], r["plans"], r["predicted"],
                       title=f"{METHOD_TITLES.get(r['method'], r['method'])}, seed {seed}, K = {k}", frames=frames,
                       collision_step=r["collision_step"])
-        written[f"run_{r['method']}"] = path
+        written[f"run_{name}"] = path
     return written

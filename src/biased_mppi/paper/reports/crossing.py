@@ -10,7 +10,9 @@ collisions / violations) and the campaign's median [IQR] summary.
 crossing.png and the GIFs replay one seed with both methods at the largest K in the results: the
 lowest seed where IA-MPPI collides or breaks a rule and Biased-IA-MPPI does neither, else the
 lowest seed where IA-MPPI does, else the first. The replayed records are saved in replay.npz
-(``reports.replay``), so ``biased-mppi report`` redraws the figures without simulating. The figure shows three instants per method: when the
+(``reports.replay``), so ``biased-mppi report`` redraws the figures without simulating. Methods are
+named by id (``ia-mppi``, ``biased``), or as a folder written before the rename names them
+(``spellings``: ``run_classic.gif``, ``classic`` in the summary). The figure shows three instants per method: when the
 right-of-way rule first applies, the closest approach, and 3 s later; each with both vessels' hulls,
 trails, own plans (solid), their predictions of the other (dashed), the true local goals (circles)
 and the estimated goals (dots).
@@ -32,15 +34,15 @@ __all__ = ["render", "table_one", "choose_seed", "replay_run", "PAPER_TABLE_I"]
 # Paper Table I (50 runs): collisions, runs with rule violations, time to arrival [s] mean, std,
 # distance travelled [m] mean, std (successful runs).
 PAPER_TABLE_I = {
-    50: {"classic": (4, 9, 16.41, 10.10, 21.89, 8.433), "biased": (0, 0, 17.64, 3.128, 19.13, 2.466)},
-    200: {"classic": (10, 4, 12.77, 9.323, 19.99, 10.16), "biased": (0, 0, 12.66, 1.902, 18.07, 2.012)},
-    500: {"classic": (7, 11, 11.02, 2.731, 18.70, 3.518), "biased": (0, 0, 11.43, 1.541, 17.58, 1.880)},
-    1000: {"classic": (10, 15, 11.78, 3.823, 19.31, 3.539), "biased": (0, 0, 11.00, 1.309, 17.35, 1.625)},
-    2000: {"classic": (7, 15, 11.10, 4.101, 19.72, 5.038), "biased": (0, 0, 10.68, 1.245, 17.27, 1.716)},
+    50: {"ia-mppi": (4, 9, 16.41, 10.10, 21.89, 8.433), "biased": (0, 0, 17.64, 3.128, 19.13, 2.466)},
+    200: {"ia-mppi": (10, 4, 12.77, 9.323, 19.99, 10.16), "biased": (0, 0, 12.66, 1.902, 18.07, 2.012)},
+    500: {"ia-mppi": (7, 11, 11.02, 2.731, 18.70, 3.518), "biased": (0, 0, 11.43, 1.541, 17.58, 1.880)},
+    1000: {"ia-mppi": (10, 15, 11.78, 3.823, 19.31, 3.539), "biased": (0, 0, 11.00, 1.309, 17.35, 1.625)},
+    2000: {"ia-mppi": (7, 15, 11.10, 4.101, 19.72, 5.038), "biased": (0, 0, 10.68, 1.245, 17.27, 1.716)},
 }
-METHOD_ORDER = ("classic", "biased")
+METHOD_ORDER = ("ia-mppi", "biased")
 REPLAY_ARRAYS = ("states", "planned", "estimated_goals")
-TITLES = {"classic": "IA-MPPI", "biased": "Biased-IA-MPPI"}
+TITLES = {"ia-mppi": "IA-MPPI", "biased": "Biased-IA-MPPI"}
 
 
 def _fisher_less(a: tuple[int, int], b: tuple[int, int]) -> float:
@@ -78,8 +80,8 @@ def table_one(rows: list[dict]) -> str:
                      _mean_std([r["distance_travelled"] for r in ok]),
                      f"{paper[4]:.2f} +- {paper[5]:.2f}" if paper else "-", f"{len(ok)}/{len(g)}"]
             lines.append("| " + " | ".join(cells) + " |")
-        if (k, "biased") in groups and (k, "classic") in groups:
-            b, c = groups[(k, "biased")], groups[(k, "classic")]
+        if (k, "biased") in groups and (k, "ia-mppi") in groups:
+            b, c = groups[(k, "biased")], groups[(k, "ia-mppi")]
             parts = []
             for metric in ("collision", "rule_violation"):
                 p = _fisher_less((sum(r[metric] for r in b), len(b)), (sum(r[metric] for r in c), len(c)))
@@ -90,8 +92,8 @@ def table_one(rows: list[dict]) -> str:
 
 
 def choose_seed(rows: list[dict]) -> int:
-    """The lowest seed where classic fails and biased does not (see ``contrast_seed``)."""
-    return contrast_seed(rows, lambda r: r["collision"] or r["rule_violation"])
+    """The lowest seed where IA-MPPI fails and Biased-IA-MPPI does not (see ``contrast_seed``)."""
+    return contrast_seed(rows, lambda r: r["collision"] or r["rule_violation"], baseline="ia-mppi")
 
 
 def replay_run(scenario: CrossingScenario, method: str, num_samples: int, seed: int) -> dict:
@@ -115,11 +117,13 @@ def replay_run(scenario: CrossingScenario, method: str, num_samples: int, seed: 
 
 
 def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None, replay: bool = True,
-           frames: int = 50) -> dict[str, Path]:
-    """Write the table and figures of ``rows`` into ``out``; returns what was written."""
+           frames: int = 50, spellings: dict[str, str] | None = None) -> dict[str, Path]:
+    """Write the table and figures of ``rows`` into ``out``; returns what was written. spellings: {method:
+    the name the folder's results file gives it} (module docstring)."""
     from biased_mppi.paper.plotting.vessels import METHOD_TITLES, animate_crossing, crossing_figure
 
     out = Path(out)
+    spellings = spellings or {}
     scenario = scenario or CrossingScenario()
     written = {}
     sampler, plan_filter = scenario.sampler_and_filter()
@@ -138,13 +142,13 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
         "Where this differs from the paper and the authors' code, and why: `docs/deviations.md`; how the "
         "sampling was chosen: `docs/vessels.md`.\n\n"
     )
-    summary = markdown_table(rows, METRICS, RATE_METRICS)
+    summary = markdown_table(rows, METRICS, RATE_METRICS, spellings=spellings)
     (out / "table.md").write_text(header + table_one(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
     seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
     runs, replayed = replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
-                                   half=("planned",), replay=replay)
+                                   half=("planned",), replay=replay, spellings=spellings)
     if runs is None:
         return written
     seed, k = runs[0]["seed"], runs[0]["K"]
@@ -156,9 +160,10 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
                           "dots: estimated goals")
     written["crossing"] = out / "crossing.png"
     for r in runs:
-        path = out / f"run_{r['method']}.gif"
+        name = spellings.get(r["method"], r["method"])
+        path = out / f"run_{name}.gif"
         animate_crossing(path, r["states"], r["planned"], r["estimated_goals"], GOALS,
                          title=f"{METHOD_TITLES.get(r['method'], r['method'])}, seed {seed}, K = {k}", frames=frames,
                          collision_step=r["collision_step"])
-        written[f"run_{r['method']}"] = path
+        written[f"run_{name}"] = path
     return written

@@ -4,6 +4,9 @@ Fig. 6 (influence.png) replays one Biased-MPPI episode (seed 0, the largest K in
 ``episode_samples``) with every sample recorded at three instants: the first step at which each
 ancillary controller (EBC, LQR, LQI) is the most influential one. The replay data are saved next to
 the figure (influence.npz) so that re-rendering needs no simulation.
+
+Methods are named by id (``biased``, ``mppi``, ``switching``), or as a folder written before the rename
+names them (``spellings``: ``classic`` in the tables and the box plots' legends).
 """
 
 from __future__ import annotations
@@ -59,21 +62,24 @@ def influence_data(scenario: QubeScenario, num_samples: int, seed: int = 0) -> d
 
 
 def render(out: Path, rows: list[dict], scenario: QubeScenario | None = None, replay: bool = True,
-           frames: int | None = None, episode_samples: int | None = None) -> dict[str, Path]:
+           frames: int | None = None, episode_samples: int | None = None,
+           spellings: dict[str, str] | None = None) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written. ``replay``: re-run the
-    one episode Fig. 6 shows when its saved data are missing; ``frames``: unused (no animation)."""
+    one episode Fig. 6 shows when its saved data are missing; ``frames``: unused (no animation); spellings:
+    {method: the name the folder's results file gives it} (module docstring)."""
     out = Path(out)
     written = {}
-    methods = [m for m in ("biased", "classic", "switching") if any(r["method"] == m for r in rows)]
+    methods = [m for m in ("biased", "mppi", "switching") if any(r["method"] == m for r in rows)]
     ks = sorted({r["K"] for r in rows if r["K"] is not None})
     table = markdown_table(rows, METRICS, RATE_METRICS, test_metric="total_cost", method="biased",
-                           baselines=[m for m in methods if m != "biased"], samples=ks)
+                           baselines=[m for m in methods if m != "biased"], samples=ks, spellings=spellings)
     header = ("# Rotary pendulum (QUBE-Servo 2) swing-up and tracking\n\n"
               "Per method and K: median [IQR] over the runs. swung_up: |alpha| < 0.1 rad during the whole last "
               "second. upright_time: seconds until |alpha| < 0.2 rad for the rest of the episode.\n\n")
     (out / "table.md").write_text(header + table + "\n")
     written["table"] = out / "table.md"
-    box_plots(out / "boxplots.png", rows, ["total_cost", "total_effort"], LABELS, methods, log=("total_cost",))
+    box_plots(out / "boxplots.png", rows, ["total_cost", "total_effort"], LABELS, methods, log=("total_cost",),
+              names=spellings)
     written["boxplots"] = out / "boxplots.png"
     npz = out / "influence.npz"
     if npz.exists():

@@ -4,13 +4,15 @@ can redraw the figures from the files alone, without simulating again.
 A replayed run is a dict of arrays (states, plans, ...) and small JSON-able values (method, seed, K,
 metrics, ...). Arrays named in ``half`` are stored as float16 (plans and predictions: ~5 cm at 100 m,
 the same figures, files several times smaller). While the file is there and covers the same methods
-it is reused; delete it to choose and replay a run again.
+it is reused; delete it to choose and replay a run again. A folder whose results file spells a method
+by a legacy name (``spellings``, {method: name}: ``experiments.store.ResultsStore.spellings``) holds its
+replays under that name too: they are read back under the method's id and written with the folder's name.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -48,17 +50,20 @@ def load_replays(path: Path, arrays: Sequence[str]) -> list[dict]:
 
 
 def replayed_runs(out: Path, methods: Sequence[str], run: Callable[[str], dict], arrays: Sequence[str],
-                  half: Sequence[str] = (), replay: bool = True) -> tuple[list[dict] | None, bool]:
+                  half: Sequence[str] = (), replay: bool = True,
+                  spellings: Mapping[str, str] | None = None) -> tuple[list[dict] | None, bool]:
     """(the runs the figures show, whether they were replayed now): those saved in ``out/REPLAY_FILE``
     when they cover ``methods``, else, if ``replay``, ``run(method)`` for each method, saved;
-    else (None, False)."""
+    else (None, False). The runs hold the methods by id; the file by the folder's ``spellings``."""
+    spellings = spellings or {}
+    ids = {name: method for method, name in spellings.items()}
     cache = Path(out) / REPLAY_FILE
     if cache.exists():
-        runs = load_replays(cache, arrays)
+        runs = [{**r, "method": ids.get(r["method"], r["method"])} for r in load_replays(cache, arrays)]
         if [r["method"] for r in runs] == list(methods):
             return runs, False
     if not (replay and methods):
         return None, False
     runs = [run(m) for m in methods]
-    save_replays(cache, runs, arrays, half)
+    save_replays(cache, [{**r, "method": spellings.get(r["method"], r["method"])} for r in runs], arrays, half)
     return runs, True

@@ -1,9 +1,13 @@
-"""Summaries of campaign rows: medians, spreads, success rates, one-sided Mann-Whitney tests."""
+"""Summaries of campaign rows: medians, spreads, success rates, one-sided Mann-Whitney tests.
+
+A table names a method by its id, or by ``spellings`` ({method: name}) where given: the name a results
+folder written before a method was renamed gives it (``experiments.store.ResultsStore.spellings``), so
+that folder's tables read as its results file does."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -18,7 +22,7 @@ def group_rows(rows: Sequence[dict]) -> dict[tuple, list[dict]]:
     return groups
 
 
-def contrast_seed(rows: Sequence[dict], failed, method: str = "biased", baseline: str = "classic") -> int:
+def contrast_seed(rows: Sequence[dict], failed, baseline: str, method: str = "biased") -> int:
     """The seed to show in a figure: the lowest where ``baseline`` fails and ``method`` does not; else
     the lowest where ``baseline`` fails; else the lowest seed. ``failed(row) -> bool``."""
     by_seed: dict[int, dict[str, bool]] = {}
@@ -79,24 +83,26 @@ def summarize(rows: Sequence[dict], metrics: Sequence[str], rate_metrics: Sequen
 
 def markdown_table(rows: Sequence[dict], metrics: Sequence[str], rate_metrics: Sequence[str] = (),
                    test_metric: str | None = None, method: str | None = None, baselines: Sequence[str] = (),
-                   samples: Sequence[int] = ()) -> str:
+                   samples: Sequence[int] = (), spellings: Mapping[str, str] | None = None) -> str:
     """Per (method, K): n, median [IQR] of each metric, rates; and, for ``method`` against each
     baseline at each K, the one-sided Mann-Whitney p-value on ``test_metric`` (paired by K; a baseline
-    without samples is compared at every K)."""
+    without samples is compared at every K). Methods named as ``spellings`` says (module docstring)."""
+    spellings = spellings or {}
     summaries = summarize(rows, metrics, rate_metrics)
     summaries.sort(key=lambda s: (s["K"] is not None, s["K"] or 0, s["method"]))
     head = ["method", "K", "n"] + [f"{m} median [IQR]" for m in metrics] + [f"{m} rate" for m in rate_metrics]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summaries:
-        cells = [s["method"], "-" if s["K"] is None else str(s["K"]), str(s["n"])]
+        cells = [spellings.get(s["method"], s["method"]), "-" if s["K"] is None else str(s["K"]), str(s["n"])]
         cells += [f"{_fmt(s[m]['median'])} [{_fmt(s[m]['q1'])}, {_fmt(s[m]['q3'])}]" for m in metrics]
         cells += [f"{100 * s[m]:.0f}%" for m in rate_metrics]
         lines.append("| " + " | ".join(cells) + " |")
     if test_metric and method and baselines:
         groups = group_rows(rows)
-        lines += ["", f"One-sided Mann-Whitney U tests, H1: {method} has lower {test_metric} than the baseline "
-                  "(p-value; median difference ours - baseline):", "",
-                  "| K | " + " | ".join(baselines) + " |", "|---|" + "---|" * len(baselines)]
+        lines += ["", f"One-sided Mann-Whitney U tests, H1: {spellings.get(method, method)} has lower {test_metric} "
+                  "than the baseline (p-value; median difference ours - baseline):", "",
+                  "| K | " + " | ".join(spellings.get(b, b) for b in baselines) + " |",
+                  "|---|" + "---|" * len(baselines)]
         ks = sorted({k for (m, k) in groups if m == method and k is not None}) or list(samples)
         for k in ks:
             ours = [g[test_metric] for g in groups.get((method, k), [])]

@@ -13,6 +13,10 @@ Fig. 8 shows, for each method, the 50 lowest-cost sampled trajectories of the co
 the box lands (its first estimate at rest on the path), coloured by cost. The replay re-runs the
 episodes (a few seconds; the runs are deterministic given the seed) and records that step's samples;
 its data are saved next to the figures (replay_<method>.npz) so that re-rendering needs no simulation.
+
+Methods are named by id (``mppi``, ``biased``), or as a folder written before the rename names them
+(``spellings``: ``run_classic.gif``, ``replay_classic.npz``, ``trajectories/classic-...``, ``classic`` in
+the tables).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from biased_mppi.paper.scenarios.thrown_box import (
 
 __all__ = ["render", "render_loop", "loop_table", "LOOP_FIGURES", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
 
-PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
+PAPER_COLLISIONS = {"mppi": "6/10", "biased": "0/10"}
 SAMPLING_TEXT = {
     "white": "white noise redrawn every step, no plan filter",
     "halton-sg": "the authors' Halton-spline noise, computed once and reused at every step, and a Savitzky-Golay "
@@ -39,7 +43,7 @@ SAMPLING_TEXT = {
     "halton": "the authors' Halton-spline noise, computed once and reused at every step, no plan filter",
     "knots": "white noise at a knot every 5 steps, linearly interpolated, no plan filter",
 }
-METHOD_ORDER = ("biased", "classic")
+METHOD_ORDER = ("biased", "mppi")
 # The figures of a folder run through ROS 2 (``ThrownBoxScenario(loop="ros2")``), in report order.
 LOOP_FIGURES = (("paths.png", "Every throw's robot path (the simulator's ground truth) per method; runs that hit "
                               "the box in red."),
@@ -56,8 +60,10 @@ def _fisher_less(ours: tuple[int, int], theirs: tuple[int, int]) -> float:
     return float(fisher_exact([[a, n - a], [b, m - b]], alternative="less").pvalue)
 
 
-def collision_table(rows: list[dict]) -> str:
-    """Markdown: per method and K, collisions n/N (the paper's beside), min clearance and time to goal."""
+def collision_table(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """Markdown: per method and K (named as ``spellings`` says: module docstring), collisions n/N (the
+    paper's beside), min clearance and time to goal."""
+    spellings = spellings or {}
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["method"], r["K"]), []).append(r)
@@ -73,14 +79,14 @@ def collision_table(rows: list[dict]) -> str:
         ttg = ttg[np.isfinite(ttg)]
         ttg_cell = f"{np.median(ttg):.1f} ({ttg.min():.1f}-{ttg.max():.1f})" if ttg.size else "-"
         lines.append(
-            f"| {method} | {k} | {hits}/{len(g)} | {PAPER_COLLISIONS.get(method, '-')} | "
+            f"| {spellings.get(method, method)} | {k} | {hits}/{len(g)} | {PAPER_COLLISIONS.get(method, '-')} | "
             f"{np.median(clear):.2f} ({clear.min():.2f} to {clear.max():.2f}) | {ttg_cell} | "
             f"{sum(bool(r['reached']) for r in g)}/{len(g)} |"
         )
     tests = []
     for (method, k) in order:
-        if method == "biased" and ("classic", k) in groups:
-            b, c = groups[("biased", k)], groups[("classic", k)]
+        if method == "biased" and ("mppi", k) in groups:
+            b, c = groups[("biased", k)], groups[("mppi", k)]
             p = _fisher_less((sum(r["collision"] for r in b), len(b)), (sum(r["collision"] for r in c), len(c)))
             tests.append(f"K = {k}: one-sided Fisher exact test, H1: Biased-MPPI collides less often than MPPI: "
                          f"p = {p:.2g}")
@@ -93,8 +99,8 @@ def sampling_of(rows: list[dict]) -> set[str]:
 
 
 def choose_seed(rows: list[dict]) -> int:
-    """The lowest seed where classic fails and biased does not (see ``contrast_seed``)."""
-    return contrast_seed(rows, lambda r: r["collision"])
+    """The lowest seed where MPPI fails and Biased-MPPI does not (see ``contrast_seed``)."""
+    return contrast_seed(rows, lambda r: r["collision"], baseline="mppi")
 
 
 def replay_run(scenario: ThrownBoxScenario, method: str, num_samples: int, seed: int) -> dict:
@@ -135,8 +141,9 @@ def save_replay(path: Path, data: dict) -> None:
     np.savez(path, **data)
 
 
-def load_replay(path: Path, seed: int, num_samples: int) -> dict | None:
-    """The saved replay of (seed, K), or None if there is none (or it is of another seed or K)."""
+def load_replay(path: Path, seed: int, num_samples: int, method: str | None = None) -> dict | None:
+    """The saved replay of (seed, K), or None if there is none (or it is of another seed or K); method: the
+    id it is returned under (default: the name saved in it)."""
     if not Path(path).exists():
         return None
     with np.load(path, allow_pickle=False) as f:
@@ -147,24 +154,26 @@ def load_replay(path: Path, seed: int, num_samples: int) -> dict | None:
         data[key] = int(data[key])
     for key in ("time", "dt", "share"):
         data[key] = float(data[key])
-    data.update(method=str(data["method"]), collided=bool(data["collided"]),
+    data.update(method=method or str(data["method"]), collided=bool(data["collided"]),
                 braking=None if data["braking"] < 0 else data["braking"],
                 share=None if math.isnan(data["share"]) else data["share"])
     return data
 
 
 def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = None, replay: bool = True,
-           frames: int = 60) -> dict[str, Path]:
+           frames: int = 60, spellings: dict[str, str] | None = None) -> dict[str, Path]:
     """Write the table and figures of ``rows`` into ``out``; returns what was written.
 
     replay: re-run the replayed episodes whose saved data (replay_<method>.npz) are missing;
-    False renders from saved data only and skips the figures when they are missing."""
+    False renders from saved data only and skips the figures when they are missing. spellings: {method:
+    the name the folder's results file gives it} (module docstring)."""
     from biased_mppi.paper.plotting.thrown_box import METHOD_TITLES, animate_run, fig8
 
     out = Path(out)
     scenario = scenario or ThrownBoxScenario()
+    spellings = spellings or {}
     if scenario.loop != "in-process":
-        return render_loop(out, rows, scenario)
+        return render_loop(out, rows, scenario, spellings)
     ran = sampling_of(rows)
     if ran - {scenario.sampling}:
         raise ValueError(f"the rows were run with sampling {sorted(ran)}, the scenario samples with "
@@ -180,8 +189,8 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
         "(constant velocity from the current estimate). Time to goal: within 0.2 m of the goal. The paper's "
         "numbers are from ten runs on the real Jackal.\n\n"
     )
-    summary = markdown_table(rows, METRICS, RATE_METRICS)
-    (out / "table.md").write_text(header + collision_table(rows) + "\n\nMedian [IQR] over the runs:\n\n"
+    summary = markdown_table(rows, METRICS, RATE_METRICS, spellings=spellings)
+    (out / "table.md").write_text(header + collision_table(rows, spellings) + "\n\nMedian [IQR] over the runs:\n\n"
                                   + summary + "\n")
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
@@ -191,12 +200,13 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
     runs = {}
     for m in methods:
         k = sorted({r["K"] for r in rows if r["method"] == m})[-1]
-        runs[m] = load_replay(out / f"replay_{m}.npz", seed, k)
+        saved = out / f"replay_{spellings.get(m, m)}.npz"
+        runs[m] = load_replay(saved, seed, k, method=m)
         if runs[m] is None:
             if not replay:
                 return written
             runs[m] = replay_run(scenario, m, k, seed)
-            save_replay(out / f"replay_{m}.npz", runs[m])
+            save_replay(saved, {**runs[m], "method": spellings.get(m, m)})
     panels = []
     for m in methods:
         r = runs[m]
@@ -209,24 +219,26 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
     written["fig8"] = out / "fig8.png"
     for m in methods:
         r = runs[m]
-        path = out / f"run_{m}.gif"
+        path = out / f"run_{spellings.get(m, m)}.gif"
         animate_run(path, r["times"], r["states"], r["box_positions"], r["box_velocities"], r["planned"], GOAL,
                     ROBOT_RADIUS, BOX_RADIUS, BOX_RADIUS + COST_MARGIN, r["dt"], r["gaps"],
                     title=f"{METHOD_TITLES.get(m, m)}, seed {seed}", frames=frames,
                     focus=(r["throw_step"] - 3, r["step"] + 15))
-        written[f"run_{m}"] = path
+        written[f"run_{spellings.get(m, m)}"] = path
     return written
 
 
-def loop_table(rows: list[dict]) -> str:
-    """Markdown: the control loop's figures per method and K (over the runs: medians, the worst p99, sums)."""
+def loop_table(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """Markdown: the control loop's figures per method and K (over the runs: medians, the worst p99, sums);
+    methods named as ``spellings`` says (module docstring)."""
+    spellings = spellings or {}
     head = ["method", "K", "runs", "missed deadlines (sum)", "latency p50 [ms] (median)", "latency p99 [ms] (worst)",
             "compute p50 [ms] (median)", "compute p99 [ms] (worst)", "dropped messages (sum)", "stale cycles (sum)",
             "watchdog stops (sum)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        groups.setdefault((r["method"], r["K"]), []).append(r)
+        groups.setdefault((spellings.get(r["method"], r["method"]), r["K"]), []).append(r)
 
     def values(g, key):
         v = np.asarray([r.get(key) for r in g if r.get(key) is not None], float)
@@ -245,9 +257,12 @@ def loop_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario) -> dict[str, Path]:
+def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario,
+                spellings: dict[str, str] | None = None) -> dict[str, Path]:
     """A folder run through ROS 2 (``biased_mppi.paper.ros.campaign``): table.md (collisions, the loop's figures,
-    the metrics), paths.png from the saved trajectories, loop.png (``LOOP_FIGURES``)."""
+    the metrics), paths.png from the saved trajectories, loop.png (``LOOP_FIGURES``); methods named as
+    ``spellings`` says (module docstring)."""
+    spellings = spellings or {}
     from biased_mppi.paper.plotting.campaign import box_plots
     from biased_mppi.paper.plotting.thrown_box import run_paths
 
@@ -262,8 +277,9 @@ def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario) -> dic
         f"(radius {ROBOT_RADIUS} m) overlaps the true box (radius {BOX_RADIUS} m), from the simulator's ground truth. "
         "The paper's numbers are from ten runs on the real Jackal.\n\n"
     )
-    summary = markdown_table(rows, METRICS, RATE_METRICS)
-    (out / "table.md").write_text(header + collision_table(rows) + "\n\nThe control loop:\n\n" + loop_table(rows)
+    summary = markdown_table(rows, METRICS, RATE_METRICS, spellings=spellings)
+    (out / "table.md").write_text(header + collision_table(rows, spellings) + "\n\nThe control loop:\n\n"
+                                  + loop_table(rows, spellings)
                                   + "\n\nMedian [IQR] over the runs:\n\n" + summary + "\n")
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
@@ -271,7 +287,7 @@ def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario) -> dic
     for m in methods:
         runs = []
         for r in sorted((r for r in rows if r["method"] == m), key=lambda r: r["seed"]):
-            saved = out / "trajectories" / f"{m}-K{r['K']}-seed{r['seed']}.npz"
+            saved = out / "trajectories" / f"{spellings.get(m, m)}-K{r['K']}-seed{r['seed']}.npz"
             if not saved.is_file():
                 continue
             with np.load(saved) as f:
@@ -287,6 +303,6 @@ def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario) -> dic
     if rows:
         box_plots(out / "loop.png", rows, ["latency_p99_ms", "compute_p50_ms", "missed_deadlines"],
                   labels={"latency_p99_ms": "latency p99 [ms]", "compute_p50_ms": "compute time p50 [ms]",
-                          "missed_deadlines": "missed deadlines per run"}, methods=methods)
+                          "missed_deadlines": "missed deadlines per run"}, methods=methods, names=spellings)
         written["loop"] = out / "loop.png"
     return written

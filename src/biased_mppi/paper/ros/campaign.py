@@ -139,7 +139,7 @@ def _save_trajectory(path: Path, episode: dict) -> None:
     tmp.replace(path)
 
 
-def run_thrown_box(out: str | Path, runs: int, methods: Sequence[str] = ("biased", "classic"), num_samples: int = 300,
+def run_thrown_box(out: str | Path, runs: int, methods: Sequence[str] = ("biased", "mppi"), num_samples: int = 300,
                    sampling: str = "white", rate_hz: float = 10.0, mocap_hz: float = 100.0, pose_noise: float = 0.0,
                    watchdog_s: float = 0.3, num_steps: int = 100, domain_id: int | None = None,
                    on_row: Callable[[dict, int, int], None] | None = None,
@@ -213,7 +213,9 @@ def run_thrown_box(out: str | Path, runs: int, methods: Sequence[str] = ("biased
                     summary = summaries.wait(activation, 10.0)
                     if summary is None:
                         raise RuntimeError(f"{name} sent no loop summary after seed {spec.seed}")
-                    _save_trajectory(trajectory_path(out, method, num_samples, spec.seed), episode)
+                    # named as the folder names the method (``ResultsStore.spellings``)
+                    _save_trajectory(trajectory_path(out, store.spellings.get(method, method), num_samples, spec.seed),
+                                     episode)
                     row = _row(scenario, spec, episode, summary, time.perf_counter() - t0)
                     store.append(row)
                     written.append(row)

@@ -34,7 +34,8 @@ WALL_CLEARANCE of land, or "joint"), the noise (``sampling``, default "knots10")
            (which only it knows) and the others from their last second (HISTORY states) and the map.
            ``learned=False``: the four only. The trackers (Braking, Go-to-Goal, the learned one) start
            every plan as ``tracker_start`` says (``ancillary.hinf.STARTS``, default "motion").
-  classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
+  ia-mppi: IA-MPPI: the same with Gaussian samples around the previous plan only (results files
+           written before this name hold it as "classic": ``legacy_methods``).
   biased-no-learned (ABLATION): Biased-IA-MPPI without the learned ancillary.
 ``describe()`` reads these settings from the planner that runs and the scenario's objects.
 Cost: ``ia_mppi`` plus the static-obstacle term obstacle(p) = [sdf(p) < WALL_CLEARANCE] (a vessel's
@@ -222,7 +223,8 @@ class CanalScenario(VesselScenario):
     learned: bool = True
     map_name: str = "herengracht_standin"
     name: str = "canal"
-    methods: tuple[str, ...] = ("biased", "classic", ABLATION)
+    methods: tuple[str, ...] = ("biased", "ia-mppi", ABLATION)
+    legacy_methods: ClassVar[dict[str, str]] = {"classic": "ia-mppi"}
 
     @property
     def canal(self) -> CanalMap:

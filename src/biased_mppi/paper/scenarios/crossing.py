@@ -27,7 +27,8 @@ costs (``costs``: a variant of ``ia_mppi.COST_VARIANTS``, default "ours"), built
            vessel on it), one joint sample per controller with one joint stage. The trackers of Braking
            and Go-to-Goal start every plan as ``tracker_start`` says (``ancillary.hinf.STARTS``:
            "motion", the default, from the thrust that holds the vessel's velocity; "rest", from zero).
-  classic: IA-MPPI: the same with Gaussian samples around the previous plan only.
+  ia-mppi: IA-MPPI: the same with Gaussian samples around the previous plan only (results files
+           written before this name hold it as "classic": ``legacy_methods``).
 ``describe()`` reads these settings from the planner that runs and the scenario's cost objects (and
 records ``tracker_start`` for the methods with trackers).
 Episodes last until both vessels have arrived, a collision, or ``num_steps`` = NUM_STEPS (300 steps,
@@ -167,7 +168,8 @@ class CrossingScenario(VesselScenario):
     num_steps: int = NUM_STEPS
     coriolis: bool = False
     name: str = "crossing"
-    methods: tuple[str, ...] = ("biased", "classic")
+    methods: tuple[str, ...] = ("biased", "ia-mppi")
+    legacy_methods: ClassVar[dict[str, str]] = {"classic": "ia-mppi"}
 
     @property
     def model(self) -> roboat.RoboatParams:
@@ -177,7 +179,7 @@ class CrossingScenario(VesselScenario):
     # ------------------------------------------------------------------ recipes
     def _ancillary_recipe(self, method: str) -> tuple:
         """The four of ``vessel_base.ancillary_recipe`` for biased (per vessel for the two-stage sampler,
-        joint for one joint stage), none for classic."""
+        joint for one joint stage), none for ia-mppi."""
         return ancillary_recipe(self.stages, NUM_AGENTS, start=self.tracker_start,
                                 slow_radius=self.cost_settings()[1].slow_radius) if method == "biased" else ()
 

@@ -15,7 +15,8 @@ method), fold_in 1 the controller's initial state (its sampling noise).
 Methods (``describe()`` records what each ran with):
   biased:    Biased-MPPI: T = 50, Sigma_s = 0.5, lambda_0 = 0.1, eta in [2, 5], the paper's weighting,
              ancillary samples LQR, LQI and EBC (``ANCILLARY``; closed-loop policies in the rollout).
-  classic:   the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
+  mppi:      the same MPPI with Gaussian samples only (the paper's "MPPI" baseline; results files
+             written before this name hold it as "classic": ``legacy_methods``).
   switching: the paper's switching controller EBC -> LQR -> LQI (``SWITCHING``; no sampling, no K).
 
 Record: ``loop.Episode`` (states [N + 1, 4], controls [N, 1], fallback [N], ...; the switching run has
@@ -33,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -73,11 +75,12 @@ class QubeScenario(SingleAgentOptions):
     eta_min: float = 2.0
     eta_max: float = 5.0
     name: str = "pendulum"
-    methods: tuple[str, ...] = ("biased", "classic", "switching")
+    methods: tuple[str, ...] = ("biased", "mppi", "switching")
+    legacy_methods: ClassVar[dict[str, str]] = {"classic": "mppi"}
 
     # ------------------------------------------------------------------ recipes
     def uses_samples(self, method: str) -> bool:
-        return method in ("biased", "classic")
+        return method in ("biased", "mppi")
 
     def check(self, method: str, num_samples: int | None) -> None:
         """ValueError (one line) unless (method, K) can run; builds nothing. switching ignores K."""

@@ -24,7 +24,8 @@ Methods (both: T = 50, Sigma_s = 0.5 I, lambda_0 = 0.1, eta in [5, 10], the pape
 the same sampler and plan filter: ``sampling``, a preset of ``core.presets``, default "white";
 ``describe()`` records the preset's name and the repr of the very objects the controllers got):
   biased:  Biased-MPPI with one ancillary sample, braking (the zero-velocity sequence, ``ANCILLARY``).
-  classic: the same MPPI with Gaussian samples only (the paper's "MPPI" baseline).
+  mppi:    the same MPPI with Gaussian samples only (the paper's "MPPI" baseline; results files
+           written before this name hold it as "classic": ``legacy_methods``).
 
 Loop: ``loop="in-process"`` (this module: one ``lax.scan``, the box seen exactly) or ``"ros2"`` (the
 controller as a ROS 2 node and a simulated base whose motion capture publishes both poses, as separate
@@ -52,7 +53,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -212,7 +213,8 @@ class ThrownBoxScenario(SingleAgentOptions):
     pose_noise: float = 0.0
     watchdog_s: float = 0.3
     name: str = "thrown-box"
-    methods: tuple[str, ...] = ("biased", "classic")
+    methods: tuple[str, ...] = ("biased", "mppi")
+    legacy_methods: ClassVar[dict[str, str]] = {"classic": "mppi"}
     _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
