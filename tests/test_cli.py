@@ -80,7 +80,7 @@ def test_pendulum_campaign_end_to_end_and_resume(tmp_path):
     for name in ("results.jsonl", "table.md", "boxplots.png", "influence.png"):
         assert (out / name).exists(), name
     rows = (out / "results.jsonl").read_text().splitlines()
-    assert len(rows) == 1 + 3  # header + biased, classic (K = 16) and switching
+    assert len(rows) == 1 + 3  # header + biased, mppi (K = 16) and switching
     res = runner.invoke(app, args)
     assert res.exit_code == 0 and "3 already in" in flat(res.output)
     assert len((out / "results.jsonl").read_text().splitlines()) == 4

@@ -18,9 +18,9 @@ runner = CliRunner()
 
 TABLES_AND_FIGURES = {
     "pendulum": ["table.md", "boxplots.png", "influence.png"],
-    "thrown-box": ["table.md", "fig8.png", "run_biased.gif", "run_classic.gif"],
-    "crossing": ["table.md", "crossing.png", "run_biased.gif", "run_classic.gif"],
-    "canal": ["table.md", "canal.png", "run_biased.gif", "run_classic.gif"],
+    "thrown-box": ["table.md", "fig8.png", "run_biased.gif", "run_mppi.gif"],
+    "crossing": ["table.md", "crossing.png", "run_biased.gif", "run_ia-mppi.gif"],
+    "canal": ["table.md", "canal.png", "run_biased.gif", "run_ia-mppi.gif"],
 }
 SAVES_REPLAY_DATA = ("pendulum", "thrown-box", "canal")  # their figures re-render without any simulation
 RENDERED = [(name, f) for name, files in TABLES_AND_FIGURES.items() for f in files]
@@ -127,7 +127,7 @@ def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_pat
     assert res.exit_code == 0, res.output
     assert "1 to run" in flat(res.output)
     rows = rows_of(results)
-    assert len(rows) == 2 and {(r["method"], r["seed"]) for r in rows} == {("biased", 0), ("classic", 0)}
+    assert len(rows) == 2 and {(r["method"], r["seed"]) for r in rows} == {("biased", 0), ("mppi", 0)}
     assert results.read_text().splitlines(keepends=True)[1] == kept  # the finished run was kept, not redone
     assert (out / "pendulum" / "results.jsonl").read_text() == pendulum_before
     assert len(json.loads((out / "reproduction.json").read_text())["sessions"]) == 2

@@ -116,3 +116,47 @@ def test_a_read_only_store_creates_nothing_cuts_nothing_and_refuses_appends(tmp_
     store = ResultsStore(path, "toy", read_only=True)
     assert len(store.rows) == 1 and store.torn_tail and path.read_bytes() == torn  # reported, not cut
     assert ResultsStore(path, "toy").torn_tail and path.read_bytes() != torn  # a writer cuts it
+
+
+# ---------------------------------------------------------------------- renamed methods
+ALIASES = {"classic": "mppi"}  # {legacy name: method}, as a scenario's legacy_methods
+
+
+def _legacy_file(path, seeds=(0, 1)):
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "experiment": "toy"}
+    rows = [{"scenario": "toy", "method": m, "K": 16, "seed": s} for m in ("biased", "classic") for s in seeds]
+    path.write_text("".join(dumps_line(v) + "\n" for v in [header, *rows]))
+    return path.read_bytes()
+
+
+def test_legacy_method_names_are_read_under_the_new_name_and_count_as_done(tmp_path):
+    path = tmp_path / "r.jsonl"
+    before = _legacy_file(path)
+    store = ResultsStore(path, "toy", read_only=True, aliases=ALIASES)
+    assert [(r["method"], r["seed"]) for r in store.rows] == [("biased", 0), ("biased", 1), ("mppi", 0), ("mppi", 1)]
+    assert store.done(("toy", "mppi", 16, 1)) and not store.done(("toy", "classic", 16, 1))
+    assert store.spellings == {"mppi": "classic"}
+    assert path.read_bytes() == before  # the file is never rewritten
+    assert ResultsStore(path, "toy", read_only=True).rows[2]["method"] == "classic"  # without aliases: as written
+
+
+def test_a_folder_that_spells_a_method_the_legacy_way_keeps_that_spelling(tmp_path):
+    path = tmp_path / "r.jsonl"
+    _legacy_file(path, seeds=(0,))
+    with ResultsStore(path, "toy", aliases=ALIASES) as store:
+        store.append({"scenario": "toy", "method": "mppi", "K": 16, "seed": 1})
+        with pytest.raises(ResultsError, match="already in"):  # the legacy row is that run: no duplicate
+            store.append({"scenario": "toy", "method": "mppi", "K": 16, "seed": 0})
+        assert store.rows[-1]["method"] == "mppi"
+    written = [loads_line(line)["method"] for line in path.read_text().splitlines()[1:]]
+    assert written == ["biased", "classic", "classic"]  # one name per method in one file
+    assert [r["method"] for r in ResultsStore(path, "toy", aliases=ALIASES).rows] == ["biased", "mppi", "mppi"]
+
+
+def test_a_new_folder_gets_the_new_names(tmp_path):
+    path = tmp_path / "r.jsonl"
+    with ResultsStore(path, "toy", aliases=ALIASES) as store:
+        store.append({"scenario": "toy", "method": "mppi", "K": 16, "seed": 0})
+        store.append({"scenario": "toy", "method": "classic", "K": 16, "seed": 1})  # a legacy name given: renamed
+        assert store.spellings == {} and [r["method"] for r in store.rows] == ["mppi", "mppi"]
+    assert [loads_line(line)["method"] for line in path.read_text().splitlines()[1:]] == ["mppi", "mppi"]

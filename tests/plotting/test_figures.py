@@ -153,7 +153,7 @@ def _panel(k, rng, method="biased"):
                                            (80, 50, "the 50 lowest-cost of K = 80 samples")])
 def test_fig8_says_which_samples_it_draws(tmp_path, k, top, shown):
     rng = np.random.default_rng(k)
-    fig = fig8(tmp_path / "fig8.png", [_panel(k, rng), _panel(k, rng, "classic")], goal=np.array([4.0, 0.0]),
+    fig = fig8(tmp_path / "fig8.png", [_panel(k, rng), _panel(k, rng, "mppi")], goal=np.array([4.0, 0.0]),
                robot_radius=0.2, box_radius=0.15, cost_radius=0.3, top=top)
     assert samples_shown(top, k) == shown
     panels = [ax for ax in fig.axes if ax.get_title()]

@@ -14,15 +14,15 @@ def _row(method, k, seed, outcome, time=math.nan, distance=math.nan, violation=F
 
 
 ROWS = [
-    _row("biased", 50, 0, "success", 90.0, 60.0), _row("classic", 50, 0, "success", 100.0, 70.0, violation=True),
-    _row("biased", 50, 1, "success", 95.0, 65.0), _row("classic", 50, 1, "collision", wall=True),
-    _row("biased", 50, 2, "deadlock"), _row("classic", 50, 2, "deadlock", violation=True),
+    _row("biased", 50, 0, "success", 90.0, 60.0), _row("ia-mppi", 50, 0, "success", 100.0, 70.0, violation=True),
+    _row("biased", 50, 1, "success", 95.0, 65.0), _row("ia-mppi", 50, 1, "collision", wall=True),
+    _row("biased", 50, 2, "deadlock"), _row("ia-mppi", 50, 2, "deadlock", violation=True),
 ]
 
 
 def test_paired_rows_keep_only_seeds_successful_with_both():
     paired = paired_rows(ROWS)
-    assert {(r["method"], r["seed"]) for r in paired} == {("biased", 0), ("classic", 0)}
+    assert {(r["method"], r["seed"]) for r in paired} == {("biased", 0), ("ia-mppi", 0)}
 
 
 def test_table_two_counts_and_the_papers_numbers():

@@ -19,8 +19,8 @@ pytestmark = pytest.mark.xdist_group("ros-campaign")
 
 def test_throws_over_ros_make_a_results_folder_that_resumes_and_renders(tmp_path):
     out = tmp_path / "ros-thrown-box"
-    rows = run_thrown_box(out, runs=1, methods=("biased", "classic"), num_samples=32, num_steps=15)
-    assert [(r["method"], r["seed"]) for r in rows] == [("biased", 0), ("classic", 0)]
+    rows = run_thrown_box(out, runs=1, methods=("biased", "mppi"), num_samples=32, num_steps=15)
+    assert [(r["method"], r["seed"]) for r in rows] == [("biased", 0), ("mppi", 0)]
     for r in rows:
         assert set(LOOP_METRICS) <= set(r) and r["cycles"] >= 15
         assert r["config"]["loop"] == {"kind": "ros2", "rate_hz": 10.0, "mocap_hz": 100.0, "pose_noise": 0.0,
@@ -33,7 +33,7 @@ def test_throws_over_ros_make_a_results_folder_that_resumes_and_renders(tmp_path
     store = ResultsStore(out / "results.jsonl", "thrown-box")
     assert store.header["options"]["loop"] == "ros2" and len(store.rows) == 2
     # Resumed: nothing left to run, nothing started.
-    assert run_thrown_box(out, runs=1, methods=("biased", "classic"), num_samples=32, num_steps=15) == []
+    assert run_thrown_box(out, runs=1, methods=("biased", "mppi"), num_samples=32, num_steps=15) == []
     # One folder, one loop: an in-process campaign is refused there.
     scenario = ThrownBoxScenario(num_steps=15)
     with pytest.raises(SettingsMismatch, match="options"):

@@ -37,17 +37,17 @@ def test_the_shared_bases_keep_every_options_name_and_default():
     # results headers hold options by name; a default moved into a base must stay what it was
     assert option_defaults(QubeScenario) == {
         "num_steps": 250, "horizon": 50, "noise_cov": 0.5, "eta_min": 2.0, "eta_max": 5.0, "temperature": 0.1,
-        "name": "pendulum", "methods": ["biased", "classic", "switching"]}
+        "name": "pendulum", "methods": ["biased", "mppi", "switching"]}
     assert option_defaults(ThrownBoxScenario) == {
         "num_steps": 100, "horizon": 50, "noise_cov": 0.5, "eta_min": 5.0, "eta_max": 10.0, "temperature": 0.1,
         "sampling": "white", "loop": "in-process", "rate_hz": 10.0, "mocap_hz": 100.0, "pose_noise": 0.0,
-        "watchdog_s": 0.3, "name": "thrown-box", "methods": ["biased", "classic"]}
+        "watchdog_s": 0.3, "name": "thrown-box", "methods": ["biased", "mppi"]}
     vessel = {"horizon": 100, "eta_min": 5.0, "eta_max": 10.0, "temperature": 10.0, "chunk": 50, "lookahead": 20.0,
               "sampling": "knots10", "costs": "ours", "stages": "two-stage", "tracker_start": "rest", "planners": "vmap"}
     assert option_defaults(CrossingScenario) == {**vessel, "num_steps": 300, "coriolis": False, "name": "crossing",
-                                                 "methods": ["biased", "classic"]}
+                                                 "methods": ["biased", "ia-mppi"]}
     assert option_defaults(CanalScenario) == {**vessel, "num_steps": 1200, "learned": True,
                                               "map_name": "herengracht_standin", "name": "canal",
-                                              "methods": ["biased", "classic", "biased-no-learned"]}
+                                              "methods": ["biased", "ia-mppi", "biased-no-learned"]}
     assert issubclass(CrossingScenario, VesselScenario) and issubclass(CanalScenario, VesselScenario)
     assert (CrossingScenario.num_agents, CanalScenario.num_agents) == (2, 4)

@@ -18,9 +18,9 @@ from biased_mppi.paper.scenarios.vessel_base import ancillary_recipe
 SCENARIOS = {"pendulum": QubeScenario(), "thrown-box": ThrownBoxScenario(), "crossing": CrossingScenario(),
              "crossing-joint": CrossingScenario(stages="joint"), "canal": CanalScenario(),
              "canal-no-learned": CanalScenario(learned=False)}
-J = {"pendulum": {"biased": 3, "classic": 0}, "thrown-box": {"biased": 1, "classic": 0},
-     "crossing": {"biased": 4, "classic": 0}, "crossing-joint": {"biased": 4, "classic": 0},
-     "canal": {"biased": 5, "classic": 0, ABLATION: 4}, "canal-no-learned": {"biased": 4, "classic": 0, ABLATION: 4}}
+J = {"pendulum": {"biased": 3, "mppi": 0}, "thrown-box": {"biased": 1, "mppi": 0},
+     "crossing": {"biased": 4, "ia-mppi": 0}, "crossing-joint": {"biased": 4, "ia-mppi": 0},
+     "canal": {"biased": 5, "ia-mppi": 0, ABLATION: 4}, "canal-no-learned": {"biased": 4, "ia-mppi": 0, ABLATION: 4}}
 
 
 def _builds(scenario, method, k) -> bool:
@@ -58,9 +58,9 @@ def test_check_says_what_to_fix_in_one_line():
     assert str(err.value) == "pendulum: biased needs K >= 4 (3 ancillary samples + 1 for the plan); got K = 2"
     with pytest.raises(ValueError) as err:
         sc.check("biassed", 16)
-    assert str(err.value) == "pendulum: unknown method 'biassed'; choose from ['biased', 'classic', 'switching']"
+    assert str(err.value) == "pendulum: unknown method 'biassed'; choose from ['biased', 'mppi', 'switching']"
     with pytest.raises(ValueError, match="integer K >= 1"):
-        SCENARIOS["crossing"].check("classic", None)
+        SCENARIOS["crossing"].check("ia-mppi", None)
     sc.check("switching", None)  # no sampling: K does not apply
 
 

@@ -280,7 +280,7 @@ def test_the_planners_follow_local_goals_on_straight_global_paths():
         rel = paths[a] - start[a]
         np.testing.assert_allclose(rel[:, 0] * d[1] - rel[:, 1] * d[0], 0.0, atol=1e-4)
         assert np.all(np.diff(rel @ d) >= -1e-6)
-    _, run = sc.episode_fn("classic", 64)
+    _, run = sc.episode_fn("ia-mppi", 64)
     rec = run(1)
     own = rec.estimated_goals[:, np.arange(2), np.arange(2)]  # [N, A, 2]: each planner's own (true) goal
     for k in (0, len(own) - 1):
@@ -291,4 +291,4 @@ def test_the_planners_follow_local_goals_on_straight_global_paths():
             assert abs(np.linalg.norm(own[k, a] - nearest) - 4.0) < 1e-3
     travelled = np.linalg.norm(rec.states[-2].reshape(2, 6)[0, :2] - start[0])
     assert travelled > 1.0 and abs(np.linalg.norm(own[-1, 0] - own[0, 0]) - travelled) < 0.6  # moved with it
-    assert CrossingScenario(lookahead=4.0).describe("classic", 16)["lookahead"] == 4.0
+    assert CrossingScenario(lookahead=4.0).describe("ia-mppi", 16)["lookahead"] == 4.0

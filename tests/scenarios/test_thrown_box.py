@@ -1,5 +1,5 @@
 """The thrown-box experiment: the box's motion, the cost's prediction, the collision metric, braking
-against classic MPPI (the mechanism and a seeded closed loop), the sampling presets, and the CLI."""
+against MPPI (the mechanism and a seeded closed loop), the sampling presets, and the CLI."""
 
 import json
 import math
@@ -120,7 +120,7 @@ def test_collision_metric_on_hand_made_trajectories():
     assert sc.metrics(_record(states, landed))["collision"]
 
 
-# ---------------------------------------------------------------------- braking against classic MPPI
+# ---------------------------------------------------------------------- braking against MPPI
 def test_braking_sample_gets_the_weight_once_every_other_sample_collides():
     # Robot 1.6 m before the box, planning to drive on at full speed: every Gaussian sample (and the
     # plan) enters the 1 m the cost penalises, braking does not. Once for a box at rest on the path,
@@ -130,7 +130,7 @@ def test_braking_sample_gets_the_weight_once_every_other_sample_collides():
     full_speed = np.tile([2.0, 0.0], (sc.horizon, 1))
     boxes = (BoxEstimate(jnp.array([0.0, 0.0]), jnp.array([0.0, 0.0])),
              BoxEstimate(jnp.array([0.0, 1.5]), jnp.array([0.0, -2.0])))
-    for method in ("biased", "classic"):
+    for method in ("biased", "mppi"):
         ctrl = sc.controller(method, 300)
         for box in boxes:
             state = ctrl.init(jax.random.key(0), plan=full_speed)._replace(temperature=jnp.float32(10.0))
@@ -146,17 +146,17 @@ def test_braking_sample_gets_the_weight_once_every_other_sample_collides():
                 np.testing.assert_allclose(np.asarray(u), 0.0, atol=1e-6)
 
 
-def test_seeded_run_braking_avoids_a_box_that_classic_mppi_hits():
+def test_seeded_run_braking_avoids_a_box_that_mppi_hits():
     # Seed 4 (white noise): the box lands ~1.2 m in front of the robot 2.7 s in. Measured (the same with
-    # XLA on one thread or several): classic MPPI overlaps the box by 0.61 m and reaches the goal at
+    # XLA on one thread or several): MPPI overlaps the box by 0.61 m and reaches the goal at
     # 4.8 s, Biased-MPPI stops 0.28 m clear and reaches it at 8.0 s.
     sc = ThrownBoxScenario()
-    biased, classic = (sc.metrics(sc.episode_fn(method, 300)[1](4)) for method in ("biased", "classic"))
-    assert classic["collision"] and classic["min_clearance"] < -0.3, classic
+    biased, mppi = (sc.metrics(sc.episode_fn(method, 300)[1](4)) for method in ("biased", "mppi"))
+    assert mppi["collision"] and mppi["min_clearance"] < -0.3, mppi
     assert not biased["collision"] and biased["min_clearance"] > 0.1, biased
-    assert biased["reached"] and classic["reached"]
-    assert biased["time_to_goal"] > classic["time_to_goal"]  # the price of braking
-    assert biased["fallbacks"] == 0 and classic["fallbacks"] == 0
+    assert biased["reached"] and mppi["reached"]
+    assert biased["time_to_goal"] > mppi["time_to_goal"]  # the price of braking
+    assert biased["fallbacks"] == 0 and mppi["fallbacks"] == 0
 
 
 # ---------------------------------------------------------------------- sampling presets
@@ -169,10 +169,10 @@ def test_sampling_presets_give_both_methods_the_same_sampler_and_filter():
     }
     assert set(expected) <= set(tb.SAMPLING)
     assert ThrownBoxScenario().sampling == "white"  # the default: what every run before the option used
-    assert ThrownBoxScenario().controller("classic", 16).config.sampler == samplers.white()
+    assert ThrownBoxScenario().controller("mppi", 16).config.sampler == samplers.white()
     for name, (sampler, plan_filter) in expected.items():
         sc = ThrownBoxScenario(sampling=name)
-        for method in ("biased", "classic"):
+        for method in ("biased", "mppi"):
             cfg = sc.controller(method, 16).config
             assert cfg.sampler == sampler and cfg.plan_filter == plan_filter, (name, method)
             # describe() records the objects the controller got, not a name alone
@@ -187,7 +187,7 @@ def test_descriptions_differ_between_presets_and_unknown_presets_are_refused():
     described = {name: ThrownBoxScenario(sampling=name).describe("biased", 300) for name in tb.SAMPLING}
     assert len({json.dumps(d, sort_keys=True) for d in described.values()}) == len(tb.SAMPLING)
     for name in tb.SAMPLING:  # the two methods of one preset differ only in their ancillary samples
-        b, c = (ThrownBoxScenario(sampling=name).describe(m, 300) for m in ("biased", "classic"))
+        b, c = (ThrownBoxScenario(sampling=name).describe(m, 300) for m in ("biased", "mppi"))
         assert {k for k in b if b[k] != c[k]} == {"ancillary"}
     with pytest.raises(ValueError) as err:
         ThrownBoxScenario(sampling="pink")
@@ -247,12 +247,12 @@ def test_cli_writes_the_table_the_figure_and_the_animations(tmp_path):
     res = CliRunner().invoke(app, ["thrown-box", "--runs", "1", "--out", str(out), "--jobs", "1", "--frames", "6"])
     assert res.exit_code == 0, res.output
     table = (out / "table.md").read_text()
-    assert "| biased | 300 |" in table and "| classic | 300 |" in table and "6/10" in table and "0/10" in table
+    assert "| biased | 300 |" in table and "| mppi | 300 |" in table and "6/10" in table and "0/10" in table
     assert "sampling white" in table.splitlines()[0]  # the default, named in the title
     header = json.loads((out / "results.jsonl").read_text().splitlines()[0])
     assert header["options"] == {"sampling": "white"}
     assert (out / "fig8.png").stat().st_size > 20_000
-    for method in ("biased", "classic"):
+    for method in ("biased", "mppi"):
         gif = out / f"run_{method}.gif"
         assert 5_000 < gif.stat().st_size < 1_500_000
 

@@ -68,7 +68,7 @@ def test_the_trackers_start_from_rest_by_default_and_from_the_motion_on_request(
     # what ran is recorded for the methods that have trackers when it is not the start every older run had
     assert motion.describe("biased", 16)["tracker_start"] == "motion"
     assert "tracker_start" not in rest.describe("biased", 16)
-    assert "tracker_start" not in motion.describe("classic", 16)
+    assert "tracker_start" not in motion.describe("ia-mppi", 16)
     with pytest.raises(ValueError, match="rest"):
         make(tracker_start="cold")
 
@@ -77,12 +77,12 @@ def test_runs_made_before_the_tracker_start_existed_mix_only_with_rest():
     # A folder of runs from before (their config has no tracker_start: their trackers started from rest)
     # resumes with rest and is refused for Biased-IA-MPPI with motion; its IA-MPPI runs stay compatible.
     rest, motion = crossing.CrossingScenario(), crossing.CrossingScenario(tracker_start="motion")
-    old = {m: rest.describe(m, 16) for m in ("biased", "classic")}
+    old = {m: rest.describe(m, 16) for m in ("biased", "ia-mppi")}
     store = types.SimpleNamespace(rows=[{"method": m, "config": old[m]} for m in old])
     assert settings_conflict(store, rest, [RunSpec("crossing", "biased", 16, 0)]) is None
     why = settings_conflict(store, motion, [RunSpec("crossing", "biased", 16, 0)])
     assert why and "tracker_start" in why
-    assert settings_conflict(store, motion, [RunSpec("crossing", "classic", 16, 0)]) is None
+    assert settings_conflict(store, motion, [RunSpec("crossing", "ia-mppi", 16, 0)]) is None
 
 
 def test_the_slow_down_ramp_follows_the_cost_variant_in_the_cost_and_in_go_to_goal():
@@ -119,7 +119,7 @@ def test_the_planners_traced_one_by_one_plan_what_the_vmapped_ones_plan():
     a = vmapped.episode_fn("biased", 32)[1](3)
     b = unrolled.episode_fn("biased", 32)[1](3)
     np.testing.assert_allclose(np.asarray(b.states), np.asarray(a.states), rtol=1e-3, atol=1e-3)
-    assert unrolled.describe("classic", 32)["planners"] == "unrolled"
-    assert "planners" not in vmapped.describe("classic", 32)
+    assert unrolled.describe("ia-mppi", 32)["planners"] == "unrolled"
+    assert "planners" not in vmapped.describe("ia-mppi", 32)
     with pytest.raises(ValueError, match="unrolled"):
         crossing.CrossingScenario(planners="loop")
