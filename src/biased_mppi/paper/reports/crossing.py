@@ -10,12 +10,13 @@ collisions / violations) and the campaign's median [IQR] summary.
 crossing.png and the GIFs replay one seed with both methods at the largest K in the results: the
 lowest seed where IA-MPPI collides or breaks a rule and Biased-IA-MPPI does neither, else the
 lowest seed where IA-MPPI does, else the first. The replayed records are saved in replay.npz
-(``reports.replay``), so ``biased-mppi report`` redraws the figures without simulating. Methods are
-named by id (``ia-mppi``, ``biased``), or as a folder written before the rename names them
-(``spellings``: ``run_classic.gif``, ``classic`` in the summary). The figure shows three instants per method: when the
-right-of-way rule first applies, the closest approach, and 3 s later; each with both vessels' hulls,
-trails, own plans (solid), their predictions of the other (dashed), the true local goals (circles)
-and the estimated goals (dots).
+(``reports.replay``), so ``biased-mppi report`` redraws the figures without simulating. The figure
+shows three instants per method: when the right-of-way rule first applies, the closest approach, and
+3 s later; each with both vessels' hulls, trails, own plans (solid), their predictions of the other
+(dashed), the true local goals (circles) and the estimated goals (dots).
+
+Methods are named by id (``ia-mppi``, ``biased``), or as a folder written before the rename names them
+(``spellings``: ``run_classic.gif``, ``classic`` in the summary).
 """
 
 from __future__ import annotations
