@@ -468,7 +468,8 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
         methods = [m for m in experiment.methods if any(r["method"] == m for r in rows)]
         variant = f": `{rel.rstrip('/')}`" if experiment.name in repeated else ""
         md += ["", f"## {number}. {experiment.title} (paper {experiment.where}){variant}", "",
-               f"**Paper**: {experiment.paper_numbers}", "", experiment.compare(rows, spellings) if rows else "No runs yet.", "",
+               f"**Paper**: {experiment.paper_numbers}", "",
+               experiment.compare(rows, spellings) if rows else "No runs yet.", "",
                "### Settings", "",
                f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
                "randomness, the same for every method and K)",

@@ -18,7 +18,8 @@ def _compare_canal(rows, spellings=None):
             cells = [f"{sum(bool(r[c]) for r in g)}/{len(g)}" for c in COLUMNS]
             paper = PAPER_TABLE_II.get(k, {}).get(m)
             name = (spellings or {}).get(m, m)  # as the folder names it
-            lines.append(f"| {k} | {name} | " + " | ".join(cells) + f" | {', '.join(map(str, paper)) if paper else '-'} |")
+            lines.append(f"| {k} | {name} | " + " | ".join(cells)
+                         + f" | {', '.join(map(str, paper)) if paper else '-'} |")
     return ("Ours beside the paper's Table II (travel distance and time are in our table below):\n\n"
             + "\n".join(lines) + "\n\n" + _verdict_canal(rows))
 

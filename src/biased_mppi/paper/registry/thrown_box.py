@@ -19,7 +19,8 @@ def _compare_thrown_box(rows, spellings=None):
         for m, paper in (("mppi", "6/10"), ("biased", "0/10")):
             g = [r for r in rows if r["method"] == m and r["K"] == k]
             if g:  # the method as the folder names it
-                cells.append(f"{(spellings or {}).get(m, m)} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
+                name = (spellings or {}).get(m, m)
+                cells.append(f"{name} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
         parts.append(f"K = {k}: collisions " + ", ".join(cells))
     return f"Ours (sampling {', '.join(sorted(sampling_of(rows)))}): " + "; ".join(parts) + "."
 

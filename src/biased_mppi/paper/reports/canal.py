@@ -97,8 +97,8 @@ def table_two(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
                          f"p = {_fisher(count(b, 'success'), count(c, 'success'), 'greater'):.2g}")
     paired = paired_rows(rows)
     biased, baseline = (spellings.get(m, m) for m in ("biased", "ia-mppi"))
-    travel = [f"| K | runs successful with both | distance [m]: {biased} | {baseline} | time [s]: {biased} | {baseline} |",
-              "|---|---|---|---|---|---|"]
+    travel = [f"| K | runs successful with both | distance [m]: {biased} | {baseline} | time [s]: {biased} "
+              f"| {baseline} |", "|---|---|---|---|---|---|"]
     for k in sorted({r["K"] for r in paired}):
         cells = [str(k), str(len({r['seed'] for r in paired if r['K'] == k}))]
         for metric in METRICS[::-1]:
