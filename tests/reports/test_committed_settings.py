@@ -25,7 +25,8 @@ def test_committed_results_agree_with_what_would_run_now(folder):
     options = header.get("options", {})
     rows = [loads_line(line) for line in lines[1:]]
     scenario = experiment.build(options)
-    methods = sorted({r["method"] for r in rows})
+    legacy = experiment.legacy_methods()  # a folder from before a rename: its methods by their current names
+    methods = sorted({legacy.get(r["method"], r["method"]) for r in rows})
     ks = sorted({r["K"] for r in rows if r["K"] is not None})
     specs = grid(scenario, methods, ks, range(1))
     # raises SettingsMismatch; read-only: a torn tail would be reported, never cut from the committed file
