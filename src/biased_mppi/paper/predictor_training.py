@@ -51,7 +51,7 @@ Planner episodes (``PlannerConfig``, ``generate_planner_trajectories``; goal-dir
 traffic): ``episodes`` = 40 canal episodes of
 ``scenarios.canal.CanalScenario(learned=False, costs="hulls", tracker_start="motion",
 planners="unrolled").episode_fn(method, K = 200)`` (the settings of the Table I / II rerun),
-alternating IA-MPPI ("classic") and Biased-IA-MPPI ("biased"), seeds 100000 + 10000 seed + i
+alternating IA-MPPI ("ia-mppi") and Biased-IA-MPPI ("biased"), seeds 100000 + 10000 seed + i
 (disjoint from the evaluation seeds 0..999). Only goal-directed episodes are kept: every vessel
 arrived (within 1 m of its goal) and none came within 0.3 m of land or turned non-finite; the
 others (deadlocks at the time limit, a vessel ashore) are skipped and counted, and seeds run on
@@ -164,7 +164,7 @@ class PlannerConfig(NamedTuple):
     """The planner-episode part of the dataset (module docstring)."""
 
     episodes: int = 40  # goal-directed episodes kept
-    methods: tuple = ("classic", "biased")  # alternated, episode i uses methods[i % len]
+    methods: tuple = ("ia-mppi", "biased")  # alternated, episode i uses methods[i % len]
     num_samples: int = 200  # K
     costs: str = "hulls"  # the scenario settings of the episodes: the Table I / II rerun's
     tracker_start: str = "motion"
