@@ -11,8 +11,9 @@ ROOT = Path(biased_mppi.__file__).parent
 # Bottom first. A module belongs to the first entry that is a prefix of its dotted name (after biased_mppi).
 LAYERS = [
     # the library
-    ["_version", "numerics", "options"],  # options: command options as data (stdlib only)
-    ["core"],  # core.presets: named sampling settings (sampler + plan filter)
+    ["_version", "numerics", "options", "sampling_presets"],  # options: command options as data; sampling_presets:
+    # the sampling presets' table (both stdlib only)
+    ["core"],  # core.presets: builds the named sampling settings (sampler + plan filter)
     ["loop", "models", "maps", "robot"],  # robot: the control cycle on a robot (no ROS)
     ["ancillary"],
     ["predictors"],  # trajectory: the learned predictor's model and loading (its training is the paper's)
@@ -133,8 +134,8 @@ def test_the_package_root_imports_nothing_of_the_paper():
     assert not [n for n in biased_mppi.__all__ if "paper" in n]
 
 
-LIBRARY_PACKAGES = ["core", "models", "ancillary", "maps", "loop", "numerics", "options", "robot", "demos", "envs",
-                    "predictors", "plotting", "experiments", "benchmarking", "ros"]
+LIBRARY_PACKAGES = ["core", "models", "ancillary", "maps", "loop", "numerics", "options", "sampling_presets", "robot",
+                    "demos", "envs", "predictors", "plotting", "experiments", "benchmarking", "ros"]
 
 
 def test_importing_the_library_loads_no_paper_module():

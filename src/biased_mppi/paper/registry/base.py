@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from biased_mppi import sampling_presets
 from biased_mppi.options import Option
 
 __all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_OPTIONS", "register", "unregister"]
@@ -116,8 +117,8 @@ def _planner_forms():
 
 
 VESSEL_OPTIONS = (
-    Option("sampling", str, None, "How both methods sample (a preset of core/presets.py: white, knots, knots10, "
-                                  "halton, halton-sg); default: the scenario's.", choices=_vessel_sampling),
+    Option("sampling", str, None, f"How both methods sample: {sampling_presets.describe()}; default: the "
+                                  "scenario's.", choices=_vessel_sampling),
     Option("costs", str, None, "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged "
                                "only above the reference), hulls (waiting with a hard hull-contact term, a "
                                "soft centre-distance margin and the paper's 1 m slow-down ramp) or authors (the authors' code's); "

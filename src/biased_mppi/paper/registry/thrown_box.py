@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from biased_mppi import sampling_presets
 from biased_mppi.paper.registry.base import Experiment, Option, Preset, register
 
 
@@ -58,9 +59,8 @@ register(Experiment(
     methods_help="biased (Biased-MPPI with a braking ancillary), classic (MPPI with Gaussian samples only, the "
                  "same weighting).",
     options=(Option("sampling", str, THROWN_BOX_SAMPLING,
-                    "How both methods sample: white (white noise, no filter), halton-sg (the authors' Halton-spline "
-                    "noise + Savitzky-Golay filter), halton (without the filter) or knots (a knot every 5 steps, "
-                    "linear). Give each its own --out (docs/thrown-box.md).", choices=_thrown_box_sampling),),
+                    f"How both methods sample: {sampling_presets.describe()}. Give each its own --out "
+                    "(docs/thrown-box.md).", choices=_thrown_box_sampling),),
     presets={
         "tiny": Preset(1, (16,), {"num_steps": 40, "sampling": THROWN_BOX_SAMPLING}, {"frames": 4}),
         "quick": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 40}),

@@ -28,17 +28,11 @@ from biased_mppi.paper.scenarios.thrown_box import (
     BOX_RADIUS, COST_MARGIN, GOAL, METRICS, RATE_METRICS, ROBOT_RADIUS, SUBSTEPS, BoxEstimate, ThrownBoxScenario,
     box_state, clearances,
 )
+from biased_mppi.sampling_presets import PRESETS
 
 __all__ = ["render", "render_loop", "loop_table", "LOOP_FIGURES", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
 
 PAPER_COLLISIONS = {"classic": "6/10", "biased": "0/10"}
-SAMPLING_TEXT = {
-    "white": "white noise redrawn every step, no plan filter",
-    "halton-sg": "the authors' Halton-spline noise, computed once and reused at every step, and a Savitzky-Golay "
-                 "filter on every new plan (their Jackal example's setting)",
-    "halton": "the authors' Halton-spline noise, computed once and reused at every step, no plan filter",
-    "knots": "white noise at a knot every 5 steps, linearly interpolated, no plan filter",
-}
 METHOD_ORDER = ("biased", "classic")
 # The figures of a folder run through ROS 2 (``ThrownBoxScenario(loop="ros2")``), in report order.
 LOOP_FIGURES = (("paths.png", "Every throw's robot path (the simulator's ground truth) per method; runs that hit "
@@ -173,7 +167,7 @@ def render(out: Path, rows: list[dict], scenario: ThrownBoxScenario | None = Non
     sampler, plan_filter = scenario.sampler_and_filter()
     header = (
         f"# Thrown box (paper Sec. VI), simulated unicycle: sampling {scenario.sampling}\n\n"
-        f"Both methods sample with `{scenario.sampling}`: {SAMPLING_TEXT.get(scenario.sampling, '')} "
+        f"Both methods sample with `{scenario.sampling}`: {PRESETS[scenario.sampling].description} "
         f"(`{sampler!r}`, plan filter `{plan_filter!r}`).\n\n"
         f"Collision: the robot disc (radius {ROBOT_RADIUS} m) overlaps the true box (radius {BOX_RADIUS} m). "
         f"The cost penalises being within {BOX_RADIUS + COST_MARGIN:.1f} m of the *predicted* box "
