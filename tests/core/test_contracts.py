@@ -23,7 +23,7 @@ import pytest
 from biased_mppi.core import (AgentFeedbackPolicy, AgentOpenLoop, Controller, EtaBand, FeedbackPolicy,
                               FeedbackProposal, FixedTemperature, MPPIConfig, OpenLoop, OpenLoopProposal, PlanFilter,
                               SavitzkyGolay, TemperatureRule, TwoStageController, Weighting, agent_constant, coloured,
-                              constant)
+                              constant, for_each_agent)
 from biased_mppi.core.proposals import is_open_loop
 from biased_mppi.core.stepping import check_conforms
 from test_extension_points import Halving, SquaredInputs  # a custom rule and weighting, from the protocols alone
@@ -258,12 +258,41 @@ class AgentHold:
         return 0.4 * (agent + 1.0) * jnp.ones(M_A)
 
 
+class Spring:
+    """A joint feedback proposal for one point mass, written from the protocol alone: u = -2 x."""
+
+    name = "spring"
+    init = None
+
+    def policy(self, x, t, params):
+        return -2.0 * x
+
+
+def goal_of(params, agent):
+    """The params as a one-agent proposal sees them: its goal [2]."""
+    return params["goals"][agent]
+
+
+def pi_to(x, t, goal, integral):  # a joint PI controller for one point mass, towards ``goal``
+    err = goal - x
+    integral = integral + DT * err
+    return 1.5 * err + 0.5 * integral, integral
+
+
 AGENT_PROPOSALS = {
     "feedback": AgentFeedbackPolicy(to_goal, "to_goal"),
     "feedback-stateful": AgentFeedbackPolicy(pi_to_goal, "pi", init=lambda x0, agent, params: jnp.zeros(M_A)),
     "open-loop": AgentOpenLoop(lambda x0, agent, params: jnp.linspace(-1.5, 1.5, T2)[:, None] * jnp.ones(M_A), "line"),
     "constant": agent_constant([0.0, 0.5], "hold"),
     "custom-open-loop": AgentHold(),
+    # derived from joint proposals built for one agent (for_each_agent)
+    "derived-feedback": for_each_agent(FeedbackPolicy(lambda x, t, goal: 2.0 * (goal - x), "to_goal"), goal_of),
+    "derived-feedback-stateful": for_each_agent(FeedbackPolicy(pi_to, "pi", init=lambda x0, goal: jnp.zeros(M_A)),
+                                                goal_of),
+    "derived-open-loop": for_each_agent(OpenLoop(lambda x0, goal: jnp.linspace(-1.5, 1.5, T2)[:, None] * goal, "line"),
+                                        goal_of),
+    "derived-constant": for_each_agent(constant([0.0, 0.5], "hold")),
+    "derived-custom-feedback": for_each_agent(Spring()),  # a protocol-only joint proposal, params unchanged
 }
 
 
@@ -342,6 +371,24 @@ def test_a_two_stage_controller_refuses_joint_proposals():
     for proposal in (FeedbackPolicy(pd, "pd"), Ramp()):
         with pytest.raises(TypeError, match=f"got the joint {type(proposal).__name__} '{proposal.name}'"):
             two_stage((proposal,))
+
+
+def test_a_derived_proposal_calls_the_joint_one_with_the_selected_params_and_refuses_a_per_agent_one():
+    for name, reference in (("feedback", "to_goal"), ("feedback-stateful", "pi"), ("open-loop", "line")):
+        derived = AGENT_PROPOSALS[f"derived-{name}"]
+        assert derived.per_agent and derived.name == reference
+        x0, agent, params = XA0[N_A:], jnp.int32(1), {"goals": GOALS}
+        if is_open_loop(derived):
+            np.testing.assert_array_equal(derived.sequence(x0, agent, params),
+                                          jnp.linspace(-1.5, 1.5, T2)[:, None] * GOALS[1])
+        elif derived.init is None:
+            np.testing.assert_array_equal(derived.policy(x0, jnp.int32(0), agent, params), 2.0 * (GOALS[1] - x0))
+        else:
+            state = derived.init(x0, agent, params)
+            np.testing.assert_array_equal(derived.policy(x0, jnp.int32(0), agent, params, state)[0],
+                                          pi_to(x0, 0, GOALS[1], state)[0])
+    with pytest.raises(TypeError, match="AgentHold 'agent-hold' already serves one agent"):
+        for_each_agent(AgentHold())
 
 
 # ---------------------------------------------------------------------------------------------- plan filters

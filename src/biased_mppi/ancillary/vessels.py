@@ -32,10 +32,12 @@ the paper's four (go_slow, go_fast, braking, go_to_goal).
 
 Per-vessel versions for the two-stage planner (``core.multiagent``): ``agent_go_slow``,
 ``agent_go_fast``, ``agent_braking``, ``agent_go_to_goal``, ``agent_track_prediction`` (and
-``agent_ancillaries``, the paper's four; ``agent_velocity_tracking``, any reference) are the same
-controllers for one vessel: they act on that vessel's state s [6] alone, output its thrusts [4], and
-read their vessel's row of the params (``params.goals[agent]``, ``params.predicted[agent]``); a
-tracker keeps one H-infinity state [5] (``HinfTracker.order``).
+``agent_ancillaries``, the paper's four; ``agent_velocity_tracking``, any reference) are the joint
+controllers built for one vessel and derived by ``core.proposals.for_each_agent``: they act on that
+vessel's state s [6] alone, output its thrusts [4], and read their vessel's row of the params
+(``params.goals[agent]``, ``params.predicted[agent]``); a tracker keeps one H-infinity state [1, nk]
+(``HinfTracker.order``). Adding a vessel controller is its joint version; the per-vessel one is
+``for_each_agent`` of it.
 
 Every tracker-based controller (braking, go_to_goal, track_prediction and their per-vessel versions)
 takes ``start`` (``hinf.STARTS``): "motion" (the default) starts each plan's tracker bumplessly, from
@@ -53,10 +55,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from biased_mppi import numerics
-from biased_mppi.ancillary.hinf import (STARTS, HinfTracker, check_start, start_state, synthesize, tracker_update,
-                                        velocity_tracking_policy)
-from biased_mppi.core.multiagent import AgentFeedbackPolicy, AgentOpenLoop, agent_constant
-from biased_mppi.core.proposals import FeedbackPolicy, OpenLoop, constant
+from biased_mppi.ancillary.hinf import STARTS, HinfTracker, velocity_tracking_policy
+from biased_mppi.core.proposals import (AgentFeedbackPolicy, AgentOpenLoop, FeedbackPolicy, OpenLoop, constant,
+                                        for_each_agent)
 from biased_mppi.models import roboat
 
 __all__ = ["go_slow", "go_fast", "braking", "go_to_goal", "goal_reference", "vessel_ancillaries", "track_prediction",
@@ -170,69 +171,54 @@ def track_prediction(num_agents: int, predicted_of: Callable | None = None, star
 
 
 # ------------------------------------------------------------------ per vessel (two-stage planner)
+# Each is the joint controller for one vessel (``core.proposals.for_each_agent``), fed its vessel's row of
+# the params.
 def agent_go_slow(thrust: float = GO_SLOW_THRUST) -> AgentOpenLoop:
-    """One vessel: constant small forward thrust."""
-    return agent_constant(jnp.asarray(_surge(1, thrust)), name="go_slow")
+    """One vessel: constant small forward thrust (``go_slow`` for one vessel)."""
+    return for_each_agent(go_slow(1, thrust))
 
 
 def agent_go_fast(thrust: float = GO_FAST_THRUST) -> AgentOpenLoop:
-    """One vessel: constant large forward thrust."""
-    return agent_constant(jnp.asarray(_surge(1, thrust)), name="go_fast")
+    """One vessel: constant large forward thrust (``go_fast`` for one vessel)."""
+    return for_each_agent(go_fast(1, thrust))
 
 
 def agent_velocity_tracking(reference: Callable, name: str, tracker: HinfTracker | None = None,
                             start: str = STARTS[0]) -> AgentFeedbackPolicy:
     """One vessel tracking ``reference(s [6], t, agent, params) -> nu_ref [3]`` with its own H-infinity
-    controller (state [nk], set at the plan's start as ``start`` says: ``hinf.start_state``); returns
-    thrusts [4]."""
-    tracker = tracker or synthesize()
-    start = check_start(start)
+    controller (``hinf.velocity_tracking_policy`` for one vessel: state [1, nk], set at the plan's start as
+    ``start`` says); returns thrusts [4]."""
 
-    def init(s0, agent, params):
-        error = jnp.asarray(reference(s0, jnp.zeros((), jnp.int32), agent, params), s0.dtype) - s0[3:]
-        return start_state(tracker, start, s0[3:], error)
+    def one_vessel(x, t, selected):
+        agent, params = selected
+        return jnp.asarray(reference(x, t, agent, params))[None]
 
-    def policy(s, t, agent, params, xc):
-        error = jnp.asarray(reference(s, t, agent, params), s.dtype) - s[3:]
-        return tracker_update(tracker, xc, error)
-
-    return AgentFeedbackPolicy(policy=policy, name=name, init=init)
+    joint = velocity_tracking_policy(one_vessel, 1, name, tracker=tracker, start=start)
+    return for_each_agent(joint, lambda params, agent: (agent, params))
 
 
 def agent_braking(start: str = STARTS[0]) -> AgentFeedbackPolicy:
-    """One vessel: track nu_ref = 0 (the tracker started as ``start`` says)."""
-
-    def reference(s, t, agent, params):
-        del t, agent, params
-        return jnp.zeros((3,), s.dtype)
-
-    return agent_velocity_tracking(reference, "braking", start=start)
+    """One vessel: track nu_ref = 0 (``braking`` for one vessel; the tracker started as ``start`` says)."""
+    return for_each_agent(braking(1, start))
 
 
 def agent_go_to_goal(goals_of: Callable | None = None, start: str = STARTS[0],
                      slow_radius: float = SLOW_RADIUS) -> AgentFeedbackPolicy:
     """One vessel: towards its goal ``goals_of(params)[agent]`` (default ``params.goals``), re-aimed at every
-    horizon step, slowing down inside ``slow_radius``; the tracker starts as ``start`` says."""
+    horizon step, slowing down inside ``slow_radius`` (``go_to_goal`` for one vessel); the tracker starts as
+    ``start`` says."""
     goals_of = goals_of or (lambda params: params.goals)
-
-    def reference(s, t, agent, params):
-        del t
-        goal = jnp.asarray(goals_of(params), s.dtype)[agent]
-        return goal_reference(s, goal[None], slow_radius=slow_radius)[0]
-
-    return agent_velocity_tracking(reference, "go_to_goal", start=start)
+    joint = go_to_goal(1, goals_of=lambda goal: goal, start=start, slow_radius=slow_radius)
+    return for_each_agent(joint, lambda params, agent: jnp.asarray(goals_of(params))[agent][None])
 
 
 def agent_track_prediction(predicted_of: Callable | None = None, start: str = STARTS[0]) -> AgentFeedbackPolicy:
     """One vessel: track its learned predicted trajectory ``predicted_of(params)[agent]`` [T + 1, 2]
-    (default ``params.predicted``); the tracker starts as ``start`` says."""
+    (default ``params.predicted``; ``track_prediction`` for one vessel); the tracker starts as ``start``
+    says."""
     predicted_of = predicted_of or (lambda params: params.predicted)
-
-    def reference(s, t, agent, params):
-        predicted = jnp.asarray(predicted_of(params), s.dtype)[agent]
-        return prediction_reference(s, t, predicted[None])[0]
-
-    return agent_velocity_tracking(reference, "learned", start=start)
+    joint = track_prediction(1, predicted_of=lambda predicted: predicted, start=start)
+    return for_each_agent(joint, lambda params, agent: jnp.asarray(predicted_of(params))[agent][None])
 
 
 def agent_ancillaries(goals_of: Callable | None = None, start: str = STARTS[0]) -> tuple:

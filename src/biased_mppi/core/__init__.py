@@ -14,6 +14,7 @@ from biased_mppi.core.proposals import (
     OpenLoopProposal,
     agent_constant,
     constant,
+    for_each_agent,
 )
 from biased_mppi.core.samplers import Sampler, coloured, halton_spline, knots, white
 from biased_mppi.core.temperature import EtaBand, FixedTemperature, TemperatureRule
@@ -32,5 +33,5 @@ __all__ = [
     "SavitzkyGolay",
     "EtaBand", "FixedTemperature", "TemperatureRule", "Weighting", "BiasedWeighting", "ClassicWeighting",
     "classic_control_cost", "normalized_weights", "sanitize_costs",
-    "TwoStageController", "TwoStageInfo", "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant",
+    "TwoStageController", "TwoStageInfo", "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant", "for_each_agent",
 ]

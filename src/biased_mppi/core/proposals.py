@@ -15,7 +15,8 @@ A proposal serves either the joint problem (``Controller``; calls without an age
 agent of a ``TwoStageController`` (calls with the agent index after t or x0); a per-agent one says so
 with ``per_agent = True`` (absent: joint). Built-ins: ``FeedbackPolicy`` / ``OpenLoop`` (joint),
 ``AgentFeedbackPolicy`` / ``AgentOpenLoop`` (per agent), and the constants ``constant`` /
-``agent_constant``.
+``agent_constant``. ``for_each_agent`` derives a per-agent proposal from a joint one built for one agent,
+so that a controller written for the joint problem serves the two-stage one unchanged.
 
 Shapes: x [n] one state, u [m] one input, sequence [T, m] (per agent: x_a [n_a], u_a [m_a], [T, m_a]).
 ``params`` is whatever the user passes to ``step`` (a pytree, or None).
@@ -31,7 +32,7 @@ import jax.numpy as jnp
 
 __all__ = ["FeedbackProposal", "OpenLoopProposal", "Proposal", "FeedbackPolicy", "OpenLoop", "constant",
            "AgentFeedbackPolicy", "AgentOpenLoop", "agent_constant", "Ancillary", "AgentAncillary",
-           "is_open_loop", "is_per_agent"]
+           "is_open_loop", "is_per_agent", "for_each_agent"]
 
 
 @runtime_checkable
@@ -169,3 +170,39 @@ def agent_constant(u, name: str = "constant") -> AgentOpenLoop:
 
 
 AgentAncillary = AgentFeedbackPolicy | AgentOpenLoop
+
+
+def for_each_agent(proposal, select: Callable[[Any, Any], Any] | None = None) -> AgentAncillary:
+    """The per-agent proposal of a joint one built for a single agent (A = 1): agent a's call is
+    ``proposal``'s on the agent's own state x_a with ``select(params, a)``, the params as that one-agent
+    controller sees them (e.g. its goal alone, ``goals[a][None]``; default: ``params`` unchanged).
+
+    Feedback (``FeedbackProposal``): ``policy(x_a, t, a, params[, state]) = proposal.policy(x_a, t,
+    select(params, a)[, state])`` and ``init(x_a0, a, params) = proposal.init(x_a0, select(params, a))``;
+    the policy state is the joint one's for one agent. Open loop (``OpenLoopProposal``):
+    ``sequence(x_a0, a, params) = proposal.sequence(x_a0, select(params, a))``. The name is kept. A
+    proposal that already serves one agent is refused (TypeError).
+    """
+    if is_per_agent(proposal):
+        raise TypeError(f"{type(proposal).__name__} {getattr(proposal, 'name', '?')!r} already serves one agent; "
+                        "for_each_agent derives a per-agent proposal from a joint one built for a single agent")
+    select = select or (lambda params, agent: params)
+    name = proposal.name
+    if is_open_loop(proposal):
+        def sequence(x0, agent, params):
+            return proposal.sequence(x0, select(params, agent))
+
+        return AgentOpenLoop(sequence=sequence, name=name)
+    if proposal.init is None:
+        def policy(x, t, agent, params):
+            return proposal.policy(x, t, select(params, agent))
+
+        return AgentFeedbackPolicy(policy=policy, name=name)
+
+    def stateful_policy(x, t, agent, params, state):
+        return proposal.policy(x, t, select(params, agent), state)
+
+    def init(x0, agent, params):
+        return proposal.init(x0, select(params, agent))
+
+    return AgentFeedbackPolicy(policy=stateful_policy, name=name, init=init)
