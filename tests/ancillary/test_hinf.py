@@ -200,8 +200,9 @@ def test_the_per_vessel_trackers_start_as_the_joint_ones():
         for joint, per in ((vessels.go_to_goal(1, start=start), vessels.agent_go_to_goal(start=start)),
                            (vessels.braking(1, start=start), vessels.agent_braking(start=start)),
                            (vessels.track_prediction(1, start=start), vessels.agent_track_prediction(start=start))):
+            # the per-vessel tracker is the joint one for one vessel: the same state [1, nk]
             np.testing.assert_allclose(np.asarray(per.init(x, jnp.int32(0), params)),
-                                       np.asarray(joint.init(x, params))[0], atol=1e-6)
+                                       np.asarray(joint.init(x, params)), atol=1e-6, strict=True)
 
 
 def test_the_start_runs_under_jit_as_without():
