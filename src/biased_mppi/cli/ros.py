@@ -144,5 +144,5 @@ def thrown_box(
 
         scenario, _ = thrown_box_scenario(sampling, rate, mocap_hz, pose_noise, watchdog, steps)
         store = ResultsStore(out / "results.jsonl", scenario.name, read_only=True, aliases=scenario.legacy_methods)
-        written = EXPERIMENTS[scenario.name].render(out, store.rows, scenario, spellings=store.spellings)
+        written = EXPERIMENTS[scenario.name].draw(out, store.rows, scenario, store.spellings)
         console.print(f"{out}: " + ", ".join(p.name for p in written.values()))

@@ -246,8 +246,8 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
         else:
             listener.rendering(item)
             t0 = time.perf_counter()
-            files = item.experiment.render(item.folder, rows, item.scenario, replay=True,
-                                           spellings=item.store.spellings, **item.preset.render)
+            files = item.experiment.draw(item.folder, rows, item.scenario, item.store.spellings, replay=True,
+                                         **item.preset.render)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["rendered"] = rendered
         session["seconds"] = round(time.perf_counter() - t_start, 1)
@@ -375,7 +375,7 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None, fram
             scenario = experiment.build(options)
         except (TypeError, ValueError) as e:
             raise ReproductionError(f"{sub / RESULTS}: its options {json.dumps(options)} cannot be used: {e}") from None
-        written[label] = experiment.render(sub, rows, scenario, replay=replay, spellings=spellings, **render_options)
+        written[label] = experiment.draw(sub, rows, scenario, spellings, replay=replay, **render_options)
     return write_report(folder, sections, manifest, unknown=unknown), written
 
 
@@ -469,7 +469,7 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
         variant = f": `{rel.rstrip('/')}`" if experiment.name in repeated else ""
         md += ["", f"## {number}. {experiment.title} (paper {experiment.where}){variant}", "",
                f"**Paper**: {experiment.paper_numbers}", "",
-               experiment.compare(rows, spellings) if rows else "No runs yet.", "",
+               experiment.compared(rows, spellings) if rows else "No runs yet.", "",
                "### Settings", "",
                f"- {len(rows)} runs: {cells} per method and K; seeds {_span(seeds)} (seed s fixes the run's "
                "randomness, the same for every method and K)",

@@ -212,7 +212,7 @@ def run_command(experiment: Experiment, kw: dict) -> None:
         store.close()
         executor.close()
     with console.status("rendering the table and figures..."):
-        written = experiment.render(out, rows, scenario, replay=True, frames=kw["frames"], spellings=store.spellings)
+        written = experiment.draw(out, rows, scenario, store.spellings, replay=True, frames=kw["frames"])
     show_markdown((out / "table.md").read_text())
     for name, path in written.items():
         console.print(f"{name}: [bold]{escape(str(path))}[/bold]")

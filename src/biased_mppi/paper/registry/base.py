@@ -11,6 +11,7 @@ rename renders as it did (``run_classic.gif``, ``classic`` in its tables)."""
 from __future__ import annotations
 
 import dataclasses
+import importlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,8 @@ from typing import Any
 from biased_mppi import sampling_presets
 from biased_mppi.options import Option
 
-__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_OPTIONS", "register", "unregister"]
+__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_OPTIONS", "register", "unregister",
+           "imported", "forwarded", "choices_of"]
 
 PRESETS = ("tiny", "quick", "full")
 
@@ -44,8 +46,9 @@ class Experiment:
     scenario: Callable[[], Callable[..., Any]]  # () -> the scenario factory (its class), imported when called
     methods: tuple[str, ...]  # reproduced by default; the scenario may have more
     presets: dict[str, Preset]
-    render: Callable[..., dict[str, Path]]  # render(out, rows, scenario, replay=..., frames=..., spellings=...)
-    compare: Callable[..., str]  # compare(rows, spellings=...): our numbers beside the paper's (Markdown)
+    # render(out, rows, scenario, replay=..., frames=...[, spellings=...]): called through ``draw``
+    render: Callable[..., dict[str, Path]]
+    compare: Callable[..., str]  # compare(rows[, spellings]): our numbers beside the paper's (Markdown); ``compared``
     figures: tuple[tuple[str, str], ...]  # (file name, caption), in report order
     summary: str  # the command's help
     methods_help: str = ""
@@ -83,6 +86,16 @@ class Experiment:
         """The scenario with these options (ValueError or TypeError if they are not valid)."""
         return self.factory()(**(options or {}))
 
+    def draw(self, out: Path, rows: list[dict], scenario, spellings: dict[str, str] | None = None,
+             **options) -> dict[str, Path]:
+        """``render(out, rows, scenario, **options)``, given the folder's legacy ``spellings`` only where it
+        has some (a new experiment's render need not know of them)."""
+        return self.render(out, rows, scenario, **options, **({"spellings": spellings} if spellings else {}))
+
+    def compared(self, rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+        """``compare(rows)``, given the folder's legacy ``spellings`` only where it has some."""
+        return self.compare(rows, spellings) if spellings else self.compare(rows)
+
 
 EXPERIMENTS: dict[str, Experiment] = {}
 
@@ -99,52 +112,54 @@ def unregister(name: str) -> None:
     EXPERIMENTS.pop(name, None)
 
 
+# ---------------------------------------------------------------------- imported when used
+# An entry names its scenario, render function and option choices by "module:attribute", imported when
+# called, so that the CLI's --help stays instant (it imports no JAX).
+def imported(target: str) -> Callable[[], Any]:
+    """A function that imports ``"module:attribute"`` and returns the attribute (e.g. a scenario class)."""
+    module, attribute = target.split(":")
+
+    def load():
+        return getattr(importlib.import_module(module), attribute)
+
+    load.__qualname__ = f"imported({target!r})"
+    return load
+
+
+def forwarded(target: str) -> Callable[..., Any]:
+    """A function that imports ``"module:function"`` and calls it with its own arguments (e.g. a render)."""
+    load = imported(target)
+
+    def call(*args, **kwargs):
+        return load()(*args, **kwargs)
+
+    call.__qualname__ = f"forwarded({target!r})"
+    return call
+
+
+def choices_of(target: str) -> Callable[[], tuple]:
+    """An ``Option``'s choices: the names of ``"module:collection"`` (a tuple or a dict's keys), imported when asked."""
+    load = imported(target)
+    return lambda: tuple(load())
+
+
 # ---------------------------------------------------------------------- the vessel experiments' options
-# Their choices are read when asked for, so that the CLI's --help stays instant.
-def _vessel_sampling():
-    from biased_mppi.core.presets import SAMPLING_PRESETS
-
-    return tuple(SAMPLING_PRESETS)
-
-
-def _cost_variants():
-    from biased_mppi.paper.scenarios.ia_mppi import COST_VARIANTS
-
-    return tuple(COST_VARIANTS)
-
-
-def _stages():
-    from biased_mppi.paper.scenarios.ia_mppi import SAMPLING
-
-    return tuple(SAMPLING)
-
-
-def _tracker_starts():
-    from biased_mppi.ancillary.hinf import STARTS
-
-    return STARTS
-
-
-def _planner_forms():
-    from biased_mppi.paper.scenarios.vessel_base import PLANNER_FORMS
-
-    return PLANNER_FORMS
-
-
-VESSEL_OPTIONS = (
-    Option("sampling", str, None, f"How both methods sample: {sampling_presets.describe()}; default: the "
-                                  "scenario's.", choices=_vessel_sampling),
-    Option("costs", str, None, "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged "
-                               "only above the reference), hulls (waiting with a hard hull-contact term, a "
-                               "soft centre-distance margin and the paper's 1 m slow-down ramp) or authors (the authors' code's); "
-                               "default: the scenario's.", choices=_cost_variants),
-    Option("stages", str, None, "Sampling stages of both methods: joint (one stage over the joint state) or "
-                                "two-stage (IA-MPPI's); default: the scenario's.", choices=_stages),
-    Option("tracker_start", str, None, "How Biased-IA-MPPI's H-infinity trackers (Braking, Go-to-Goal, the learned "
-                                       "one) start every plan: motion (bumpless, from the thrust that holds the "
-                                       "vessel's velocity) or rest (from zero, the old start); default: the "
-                                       "scenario's.", choices=_tracker_starts),
-    Option("planners", str, None, "How the vessels' planners of one control period run: vmap (batched over the "
-                                  "vessels) or unrolled (one by one in the compiled period: the same plans up to "
-                                  "float rounding, less CPU time); default: the scenario's.", choices=_planner_forms),
+# (name, where its choices are, help): every one a string whose default is the scenario's.
+_VESSEL_CHOICES = (
+    ("sampling", "biased_mppi.core.presets:SAMPLING_PRESETS",
+     f"How both methods sample: {sampling_presets.describe()}"),
+    ("costs", "biased_mppi.paper.scenarios.ia_mppi:COST_VARIANTS",
+     "Cost weights and ranges of both methods: ours, waiting (ours with the speed charged only above the "
+     "reference), hulls (waiting with a hard hull-contact term, a soft centre-distance margin and the paper's 1 m "
+     "slow-down ramp) or authors (the authors' code's)"),
+    ("stages", "biased_mppi.paper.scenarios.ia_mppi:SAMPLING",
+     "Sampling stages of both methods: joint (one stage over the joint state) or two-stage (IA-MPPI's)"),
+    ("tracker_start", "biased_mppi.ancillary.hinf:STARTS",
+     "How Biased-IA-MPPI's H-infinity trackers (Braking, Go-to-Goal, the learned one) start every plan: motion "
+     "(bumpless, from the thrust that holds the vessel's velocity) or rest (from zero, the old start)"),
+    ("planners", "biased_mppi.paper.scenarios.vessel_base:PLANNER_FORMS",
+     "How the vessels' planners of one control period run: vmap (batched over the vessels) or unrolled (one by one "
+     "in the compiled period: the same plans up to float rounding, less CPU time)"),
 )
+VESSEL_OPTIONS = tuple(Option(name, str, None, f"{text}; default: the scenario's.", choices=choices_of(target))
+                       for name, target, text in _VESSEL_CHOICES)

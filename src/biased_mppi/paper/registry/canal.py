@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from biased_mppi.paper.registry.base import VESSEL_OPTIONS, Experiment, Option, Preset, register
+from biased_mppi.paper.registry.base import (VESSEL_OPTIONS, Experiment, Option, Preset, choices_of, forwarded, imported,
+                                             register)
 
 
 def _compare_canal(rows, spellings=None):
@@ -43,24 +44,6 @@ def _verdict_canal(rows) -> str:
             f"collisions per K against 3-16).")
 
 
-def _canal():
-    from biased_mppi.paper.scenarios.canal import CanalScenario
-
-    return CanalScenario
-
-
-def _render_canal(out, rows, scenario, replay=True, frames=60, spellings=None):
-    from biased_mppi.paper.reports.canal import render
-
-    return render(out, rows, scenario, replay=replay, frames=frames, spellings=spellings)
-
-
-def _predictors():
-    from biased_mppi.predictors.trajectory import SHIPPED
-
-    return tuple(SHIPPED)
-
-
 def _canal_steps(seconds: float) -> dict:
     from biased_mppi.paper.scenarios.canal import CHUNK, CanalScenario
 
@@ -72,7 +55,7 @@ register(Experiment(
     name="canal", title="Four vessels in an urban canal (Herengracht)", where="Sec. V-B, Table II",
     paper_numbers="50 runs per K: Biased 40/46/49/50/49 successes at K = 50/200/500/1000/2000 vs 34/43/47/45/47 for "
                   "IA-MPPI; Biased has 10 deadlocks at K = 50 (conservative) and 0-3 collisions vs 3-16.",
-    scenario=_canal, methods=("biased", "ia-mppi"),
+    scenario=imported("biased_mppi.paper.scenarios.canal:CanalScenario"), methods=("biased", "ia-mppi"),
     summary="Four vessels in an urban canal (Sec. V-B): campaign, Table II beside the paper's, the travel distance / "
             "time box plots, a map figure with one run's trajectories and one GIF per method.",
     methods_help="biased (Biased-IA-MPPI), ia-mppi (IA-MPPI: Gaussian samples only, the same weighting; formerly "
@@ -83,7 +66,7 @@ register(Experiment(
                     to_options=lambda v: {} if v else {"learned": False}),
              Option("predictor", str, None, "The learned ancillary's shipped weights: v2 (route-conditioned) or v3 "
                                             "(interaction-aware, trained on goal-directed episodes); default: the "
-                                            "scenario's (docs/predictor.md).", choices=_predictors),
+                                            "scenario's (docs/predictor.md).", choices=choices_of("biased_mppi.predictors.trajectory:SHIPPED")),
              Option("time_limit", float, 120.0, "Seconds per run before it counts as a deadlock.",
                     to_options=_canal_steps, minimum=1.0),
              *VESSEL_OPTIONS),
@@ -92,7 +75,7 @@ register(Experiment(
         "quick": Preset(4, (50,), {}, {"frames": 40}),
         "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 60}),
     },
-    render=_render_canal, compare=_compare_canal,
+    render=forwarded("biased_mppi.paper.reports.canal:render"), compare=_compare_canal,
     missing_figures={"boxplots.png": "no seed succeeded with both methods at the same K"},
     figures=(("boxplots.png", "Travel distance per vessel and time until all arrived, over the runs that "
                               "succeeded with both methods (the paper's travel figure)."),

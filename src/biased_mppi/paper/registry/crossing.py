@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from biased_mppi.paper.registry.base import VESSEL_OPTIONS, Experiment, Preset, register
+from biased_mppi.paper.registry.base import VESSEL_OPTIONS, Experiment, Preset, forwarded, imported, register
 
 
 def _compare_crossing(rows, spellings=None):
@@ -50,24 +50,12 @@ def _verdict_crossing(rows) -> str:
             f"than IA-MPPI's at {len(sooner)} of {len(ks)} K values.")
 
 
-def _crossing():
-    from biased_mppi.paper.scenarios.crossing import CrossingScenario
-
-    return CrossingScenario
-
-
-def _render_crossing(out, rows, scenario, replay=True, frames=50, spellings=None):
-    from biased_mppi.paper.reports.crossing import render
-
-    return render(out, rows, scenario, replay=replay, frames=frames, spellings=spellings)
-
-
 register(Experiment(
     name="crossing", title="Two vessels crossing (Biased-IA-MPPI vs IA-MPPI)", where="Sec. V-A, Table I",
     paper_numbers="50 runs per K (K = 50, 200, 500, 1000, 2000): Biased-IA-MPPI 0 collisions and 0 runs with rule "
                   "violations at every K; IA-MPPI 4-10 collisions and 4-15 runs with violations; Biased travels less "
                   "distance (17.3-19.1 m vs 18.7-21.9 m) with a lower variance of the arrival time.",
-    scenario=_crossing, methods=("biased", "ia-mppi"),
+    scenario=imported("biased_mppi.paper.scenarios.crossing:CrossingScenario"), methods=("biased", "ia-mppi"),
     summary="The paper's two-vessel crossing (Sec. V-A): campaign, Table I beside the paper's, the crossing figure "
             "and one GIF per method.",
     methods_help="biased (Biased-IA-MPPI), ia-mppi (IA-MPPI: Gaussian samples only, the same weighting; formerly "
@@ -78,7 +66,7 @@ register(Experiment(
         "quick": Preset(10, (50, 200, 500), {}, {"frames": 40}),
         "full": Preset(50, (50, 200, 500, 1000, 2000), {}, {"frames": 50}),
     },
-    render=_render_crossing, compare=_compare_crossing,
+    render=forwarded("biased_mppi.paper.reports.crossing:render"), compare=_compare_crossing,
     figures=(("crossing.png", "One seed with both methods at the largest K: three instants each (the paper's "
                               "crossing figure)."),
              ("run_biased.gif", "Biased-IA-MPPI, the replayed run."),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from biased_mppi.paper.registry.base import Experiment, Option, Preset, register
+from biased_mppi.paper.registry.base import Experiment, Option, Preset, forwarded, imported, register
 
 
 def _median(rows, method, k, metric):
@@ -34,23 +34,11 @@ def _compare_pendulum(rows, spellings=None):
     return "Median total cost per method and K:\n\n" + "\n".join(lines) + "\n\n" + verdict
 
 
-def _qube():
-    from biased_mppi.paper.scenarios.qube import QubeScenario
-
-    return QubeScenario
-
-
-def _render_pendulum(out, rows, scenario, replay=True, frames=None, spellings=None):
-    from biased_mppi.paper.reports.pendulum import render
-
-    return render(out, rows, scenario, replay=replay, frames=frames, spellings=spellings)
-
-
 register(Experiment(
     name="pendulum", title="Rotary inverted pendulum (QUBE-Servo 2): swing-up and tracking", where="Sec. IV, Figs. 5-6",
     paper_numbers="Biased-MPPI has a lower total cost than both MPPI and the switching controller for every K "
                   "(50 runs per K; K = 50, 100, 200, 500, 1000; box plots of total cost and effort).",
-    scenario=_qube, methods=("biased", "mppi", "switching"),
+    scenario=imported("biased_mppi.paper.scenarios.qube:QubeScenario"), methods=("biased", "mppi", "switching"),
     summary="The paper's rotary-pendulum experiment (Sec. IV): campaign, table, box plots and Fig. 6.",
     methods_help="biased (Biased-MPPI), mppi (MPPI with Gaussian samples only, the paper's weighting; formerly "
                  "classic), switching (the energy / LQR / LQI switching controller, no samples).",
@@ -61,7 +49,7 @@ register(Experiment(
         "quick": Preset(20, (50, 200, 1000), {"num_steps": 250}),
         "full": Preset(50, (50, 100, 200, 500, 1000), {"num_steps": 250}),
     },
-    render=_render_pendulum, compare=_compare_pendulum,
+    render=forwarded("biased_mppi.paper.reports.pendulum:render"), compare=_compare_pendulum,
     figures=(("boxplots.png", "Total cost and total effort per method and K (the paper's Fig. 5)."),
              ("influence.png", "One Biased-MPPI episode: samples, plan and the most influential ancillary "
                                "controller at three instants (the paper's Fig. 6).")),
