@@ -46,7 +46,7 @@ def test_the_shared_bases_keep_every_options_name_and_default():
               "sampling": "knots10", "costs": "ours", "stages": "two-stage", "tracker_start": "rest", "planners": "vmap"}
     assert option_defaults(CrossingScenario) == {**vessel, "num_steps": 300, "coriolis": False, "name": "crossing",
                                                  "methods": ["biased", "ia-mppi"]}
-    assert option_defaults(CanalScenario) == {**vessel, "num_steps": 1200, "learned": True,
+    assert option_defaults(CanalScenario) == {**vessel, "num_steps": 1200, "learned": True, "predictor": "v2",
                                               "map_name": "herengracht_standin", "name": "canal",
                                               "methods": ["biased", "ia-mppi", "biased-no-learned"]}
     assert issubclass(CrossingScenario, VesselScenario) and issubclass(CanalScenario, VesselScenario)
