@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.paper.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.paper.reports.replay import REPLAY_FILE, replay_key, replayed_runs
 from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, median_iqr
 from biased_mppi.paper.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.paper.scenarios.vessel_base import vessel_hits
@@ -230,7 +230,8 @@ def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay:
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
     seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
     return replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
-                         half=("plans", "predicted"), replay=replay, spellings=spellings)
+                         half=("plans", "predicted"), replay=replay, spellings=spellings,
+                         keys={m: replay_key(rows, m, k, seed) for m in methods})
 
 
 def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, replay: bool = True,

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biased_mppi.paper.reports.replay import REPLAY_FILE, replayed_runs
+from biased_mppi.paper.reports.replay import REPLAY_FILE, replay_key, replayed_runs
 from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_table
 from biased_mppi.paper.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
 from biased_mppi.paper.scenarios.vessel_base import hulls_overlap
@@ -149,7 +149,8 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
     seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
     runs, replayed = replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
-                                   half=("planned",), replay=replay, spellings=spellings)
+                                   half=("planned",), replay=replay, spellings=spellings,
+                                   keys={m: replay_key(rows, m, k, seed) for m in methods})
     if runs is None:
         return written
     seed, k = runs[0]["seed"], runs[0]["K"]

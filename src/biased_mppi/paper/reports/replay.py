@@ -4,20 +4,24 @@ can redraw the figures from the files alone, without simulating again.
 A replayed run is a dict of arrays (states, plans, ...) and small JSON-able values (method, seed, K,
 metrics, ...). Arrays named in ``half`` are stored as float16 (plans and predictions: ~5 cm at 100 m,
 the same figures, files several times smaller). While the file is there and covers the same methods
-it is reused; delete it to choose and replay a run again. A folder whose results file spells a method
+it is reused, unless it was made of another run than the figures ask for: each saved run keeps the key
+of what it replayed (``replay_key``: its seed, K and the settings its results row records), and a run
+whose key differs from the one asked for is replayed again (files written before the keys existed are
+reused as they are). Delete the file to replay anyway. A folder whose results file spells a method
 by a legacy name (``spellings``, {method: name}: ``experiments.store.ResultsStore.spellings``) holds its
 replays under that name too: they are read back under the method's id and written with the folder's name.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["REPLAY_FILE", "save_replays", "load_replays", "replayed_runs"]
+__all__ = ["REPLAY_FILE", "save_replays", "load_replays", "replayed_runs", "replay_key"]
 
 REPLAY_FILE = "replay.npz"
 
@@ -49,21 +53,35 @@ def load_replays(path: Path, arrays: Sequence[str]) -> list[dict]:
     return runs
 
 
+def replay_key(rows: Sequence[Mapping], method: str, num_samples: int, seed: int) -> str | None:
+    """What a replay of (method, K, seed) is made of, as 12 hex digits: the seed, K and the settings the
+    results row of that run records (``config``); None if ``rows`` hold no such run."""
+    for r in rows:
+        if r["method"] == method and r["K"] == num_samples and r["seed"] == seed:
+            text = json.dumps({"seed": seed, "K": num_samples, "config": r.get("config")}, sort_keys=True)
+            return hashlib.sha256(text.encode()).hexdigest()[:12]
+    return None
+
+
 def replayed_runs(out: Path, methods: Sequence[str], run: Callable[[str], dict], arrays: Sequence[str],
-                  half: Sequence[str] = (), replay: bool = True,
-                  spellings: Mapping[str, str] | None = None) -> tuple[list[dict] | None, bool]:
+                  half: Sequence[str] = (), replay: bool = True, spellings: Mapping[str, str] | None = None,
+                  keys: Mapping[str, str | None] | None = None) -> tuple[list[dict] | None, bool]:
     """(the runs the figures show, whether they were replayed now): those saved in ``out/REPLAY_FILE``
-    when they cover ``methods``, else, if ``replay``, ``run(method)`` for each method, saved;
-    else (None, False). The runs hold the methods by id; the file by the folder's ``spellings``."""
+    when they cover ``methods`` and, where ``keys`` ({method: ``replay_key``}) name a key and the saved
+    run has one, were made of that run; else, if ``replay``, ``run(method)`` for each method, saved
+    with its key; else (None, False). The runs hold the methods by id; the file by the folder's
+    ``spellings``."""
     spellings = spellings or {}
+    keys = keys or {}
     ids = {name: method for method, name in spellings.items()}
     cache = Path(out) / REPLAY_FILE
     if cache.exists():
         runs = [{**r, "method": ids.get(r["method"], r["method"])} for r in load_replays(cache, arrays)]
-        if [r["method"] for r in runs] == list(methods):
+        current = all(r.get("replay_key") is None or keys.get(r["method"]) in (None, r["replay_key"]) for r in runs)
+        if [r["method"] for r in runs] == list(methods) and current:
             return runs, False
     if not (replay and methods):
         return None, False
-    runs = [run(m) for m in methods]
+    runs = [{**run(m), **({"replay_key": keys[m]} if keys.get(m) else {})} for m in methods]
     save_replays(cache, [{**r, "method": spellings.get(r["method"], r["method"])} for r in runs], arrays, half)
     return runs, True
