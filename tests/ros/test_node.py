@@ -35,11 +35,12 @@ LIMIT_MS = STALE_PERIODS * 1000 / RATE
 
 
 def assert_cycles_planned_on_fresh_states(diags):
-    """Every cycle planned unless the state it read was older than the stale limit (then the safe action):
-    the rule on the node's own clock, whatever a loaded machine does to when the cycles come."""
+    """Every cycle planned unless the state it read was older than the stale limit, or a reading was missing
+    (age "nan"; then the safe action): the rule on the node's own clock, whatever a loaded machine does to
+    when the cycles and the messages come."""
     assert diags
     for d in diags:
-        stale = float(d["state_age_ms"]) > LIMIT_MS
+        stale = not float(d["state_age_ms"]) <= LIMIT_MS
         assert (d["source"] == "stale") if stale else (d["source"] in PLANNING), d
 
 
