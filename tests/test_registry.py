@@ -68,3 +68,30 @@ def test_merge_gathers_a_registered_experiments_campaigns_and_report_draws_the_m
                               "--no-estimate"])
     res = runner.invoke(app, ["merge", str(tmp_path / "slow"), "--into", str(tmp_path / "all")])
     assert res.exit_code == 2 and "cannot be merged" in " ".join(res.output.split()) and "Traceback" not in res.output
+
+
+def test_a_folder_is_up_to_date_by_the_content_of_what_it_was_drawn_from(toy, tmp_path):
+    """The campaign records the digests of its inputs and outputs (``drawn.json``): times alone (a fresh clone)
+    do not make it stale, a changed table or results file does, and ``report`` draws it again."""
+    import os
+
+    from biased_mppi.paper.reproduce import DRAWN, _sections, up_to_date
+
+    runner, app = CliRunner(), make_app()
+    out = tmp_path / "toy"
+    res = runner.invoke(app, ["toy", "--out", str(out), "--runs", "1", "--jobs", "1", "--no-estimate"])
+    assert res.exit_code == 0, res.output
+    record = json.loads((out / DRAWN).read_text())
+    assert set(record["inputs"]) == {"results.jsonl"} and "table.md" in record["outputs"]
+    fresh = lambda: [up_to_date(s) for s in _sections(out)[0]]  # noqa: E731
+    assert fresh() == [True]
+    os.utime(out / "results.jsonl", ns=(4 * 10**18, 4 * 10**18))  # newer than every output, the same content
+    assert fresh() == [True]
+    (out / "table.md").write_text("edited by hand\n")
+    assert fresh() == [False]
+    res = runner.invoke(app, ["report", str(out)])
+    assert res.exit_code == 0, res.output
+    assert fresh() == [True] and "edited by hand" not in (out / "table.md").read_text()
+    lines = (out / "results.jsonl").read_text().splitlines()
+    (out / "results.jsonl").write_text("\n".join(lines[:-1]) + "\n")  # a run less: drawn from other rows
+    assert fresh() == [False]

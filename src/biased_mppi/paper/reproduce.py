@@ -10,7 +10,15 @@ preset, the executor and the time each invocation took.
 ``render_folder(dir)`` re-renders tables, figures and the report from the results files (and the
 replay data saved beside the figures) alone: ``dir`` is one experiment's folder or a reproduction's
 (its direct sub-folders and the registered variant folders such as ``thrown-box/white``; deeper only
-when asked), and a folder whose figures are newer than its results is left as it is.
+when asked), and a folder whose table and figures are drawn from its inputs as they are is left as it
+is (``up_to_date``).
+
+Freshness by content: every drawing of a folder (a campaign command, ``reproduce``, ``render_folder``)
+writes ``DRAWN`` (``drawn.json``) beside it, the SHA-256 digests of what it was drawn from (results.jsonl
+and the replay data, ``*.npz``) and of what it drew (table.md and the figures). A folder is up to date
+while both still match, whatever the files' modification times say (a fresh clone gives every file the
+same). A folder drawn before these records existed is judged by modification times: no output older
+than an input.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime
+import hashlib
 import importlib.metadata
 import json
 import os
@@ -36,10 +45,11 @@ from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
 from biased_mppi.paper.reports.html import markdown_to_html
 
 __all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener",
-           "ReproductionError", "machine_info", "up_to_date", "MANIFEST"]
+           "ReproductionError", "machine_info", "up_to_date", "mark_drawn", "MANIFEST", "DRAWN"]
 
 MANIFEST = "reproduction.json"
 RESULTS = "results.jsonl"
+DRAWN = "drawn.json"  # a folder's record of what its table and figures were drawn from (module docstring)
 
 
 class ReproductionError(RuntimeError):
@@ -248,6 +258,7 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
             t0 = time.perf_counter()
             files = item.experiment.draw(item.folder, rows, item.scenario, item.store.spellings, replay=True,
                                          **item.preset.render)
+            mark_drawn(item.experiment, item.folder, item.store.header.get("options", {}), item.store.spellings)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["rendered"] = rendered
         session["seconds"] = round(time.perf_counter() - t_start, 1)
@@ -330,16 +341,48 @@ def _label(root: Path, sub: Path) -> str:
     return Path(os.path.relpath(sub, root)).as_posix()
 
 
+def _outputs(experiment: Experiment, folder: Path, options: dict, spellings: dict) -> list[Path]:
+    """table.md and every figure of the folder (but those that may be absent by nature and are)."""
+    return [folder / "table.md", *(folder / name for name, _ in experiment.figures_of(options, spellings)
+                                   if name not in experiment.missing_figures or (folder / name).exists())]
+
+
+def _digests(folder: Path, paths) -> dict[str, str]:
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest() for p in paths if p.is_file()}
+
+
+def _inputs(folder: Path) -> list[Path]:
+    return [folder / RESULTS, *sorted(folder.glob("*.npz"))]
+
+
+def mark_drawn(experiment: Experiment, folder: Path, options: dict | None = None,
+               spellings: dict | None = None) -> Path:
+    """Record in ``folder/DRAWN`` what its table and figures were just drawn from and what they are (module
+    docstring); returns the record's path."""
+    folder = Path(folder)
+    record = {"inputs": _digests(folder, _inputs(folder)),
+              "outputs": _digests(folder, _outputs(experiment, folder, dict(options or {}), dict(spellings or {})))}
+    (folder / DRAWN).write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return folder / DRAWN
+
+
 def up_to_date(section: Section) -> bool:
     """Whether ``section``'s table and figures are drawn from its inputs as they are now: table.md and every
-    figure (but those that may be absent by nature, ``Experiment.missing_figures``) exist, none older than
-    results.jsonl or the replay data (``*.npz``) beside it. A missing figure or a newer input: not."""
+    figure (but those that may be absent by nature, ``Experiment.missing_figures``) exist and, by the
+    folder's ``DRAWN`` record, its inputs and outputs are what they were when drawn; a folder without the
+    record: no output older than results.jsonl or the replay data (``*.npz``) beside it."""
     experiment, folder, _, options, spellings = section
-    outputs = [folder / "table.md", *(folder / name for name, _ in experiment.figures_of(options, spellings)
-                                      if name not in experiment.missing_figures or (folder / name).exists())]
+    outputs = _outputs(experiment, folder, options, spellings)
     if not all(p.is_file() for p in outputs):
         return False
-    newest_input = max(p.stat().st_mtime_ns for p in [folder / RESULTS, *folder.glob("*.npz")])
+    if (folder / DRAWN).is_file():
+        try:
+            record = json.loads((folder / DRAWN).read_text())
+        except (OSError, ValueError):
+            return False
+        return record.get("inputs") == _digests(folder, _inputs(folder)) and record.get("outputs") == _digests(
+            folder, outputs)
+    newest_input = max(p.stat().st_mtime_ns for p in _inputs(folder) if p.is_file())
     return min(p.stat().st_mtime_ns for p in outputs) >= newest_input
 
 
@@ -376,6 +419,7 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None, fram
         except (TypeError, ValueError) as e:
             raise ReproductionError(f"{sub / RESULTS}: its options {json.dumps(options)} cannot be used: {e}") from None
         written[label] = experiment.draw(sub, rows, scenario, spellings, replay=replay, **render_options)
+        mark_drawn(experiment, sub, options, spellings)
     return write_report(folder, sections, manifest, unknown=unknown), written
 
 

@@ -213,6 +213,9 @@ def run_command(experiment: Experiment, kw: dict) -> None:
         executor.close()
     with console.status("rendering the table and figures..."):
         written = experiment.draw(out, rows, scenario, store.spellings, replay=True, frames=kw["frames"])
+        from biased_mppi.paper.reproduce import mark_drawn
+
+        mark_drawn(experiment, out, options, store.spellings)
     show_markdown((out / "table.md").read_text())
     for name, path in written.items():
         console.print(f"{name}: [bold]{escape(str(path))}[/bold]")

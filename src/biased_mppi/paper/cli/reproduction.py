@@ -126,11 +126,11 @@ def report(
     frames: int | None = typer.Option(None, min=2, help="Frames per animation (default: the reproduction's, else "
                                                         "each experiment's)."),
     recursive: bool = typer.Option(False, "--recursive", help="Every results folder below DIR, at any depth."),
-    force: bool = typer.Option(False, "--force", help="Redraw every table and figure, even those newer than their "
-                                                      "results."),
+    force: bool = typer.Option(False, "--force", help="Redraw every table and figure, even those drawn from "
+                                                      "their results as they are."),
 ):
     """Re-render tables, figures and DIR/report.md + report.html from the results files alone (a folder whose
-    figures are newer than its results is left as it is)."""
+    table and figures were drawn from its results as they are, by its drawn.json, is left as it is)."""
     from biased_mppi.paper.reproduce import ReproductionError, render_folder
 
     def drawing(label, index, total):
