@@ -248,9 +248,8 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
         entry["campaign_seconds"] = round(time.perf_counter() - t0, 1)
         rows = item.rows()
         rendered = {"runs": len(rows), "render": item.preset.render}
-        present = (item.folder / "table.md").is_file() and all(
-            (item.folder / name).is_file() for name, _ in item.experiment.figures_of(spellings=item.store.spellings)
-            if name not in item.experiment.missing_figures)
+        options = item.store.header.get("options", {})
+        present = all(p.is_file() for p in _outputs(item.experiment, item.folder, options, item.store.spellings))
         if not written and entry.get("rendered") == rendered and present:
             files = {}  # nothing new since its table and figures were drawn: not drawn again
         else:
@@ -258,7 +257,7 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
             t0 = time.perf_counter()
             files = item.experiment.draw(item.folder, rows, item.scenario, item.store.spellings, replay=True,
                                          **item.preset.render)
-            mark_drawn(item.experiment, item.folder, item.store.header.get("options", {}), item.store.spellings)
+            mark_drawn(item.experiment, item.folder, options, item.store.spellings)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["rendered"] = rendered
         session["seconds"] = round(time.perf_counter() - t_start, 1)
