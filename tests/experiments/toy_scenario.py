@@ -44,7 +44,7 @@ class ToyScenario:
         return {"total_cost": record.total_cost, "ok": record.ok}
 
 
-def toy_render(out, rows, scenario, replay=True, frames=None):
+def render(out, rows, scenario, replay=True, frames=None):
     """The toy experiment's report: one Markdown table of every row."""
     from pathlib import Path
 
@@ -54,13 +54,19 @@ def toy_render(out, rows, scenario, replay=True, frames=None):
     return {"table": Path(out) / "table.md"}
 
 
+def compare(rows):
+    """The toy's report beside its (absent) paper (``Experiment.report`` names this module)."""
+    return f"{len(rows)} toy runs."
+
+
 def toy_experiment(presets=None):
     """A registry entry for the toy scenario (register it with ``paper.registry.register``)."""
     from biased_mppi.paper.registry import Experiment, Option, Preset
 
     return Experiment(
         name="toy", title="A toy experiment", where="nowhere", paper_numbers="none",
-        scenario=lambda: ToyScenario, methods=("good", "fixed"), summary="The toy campaign.",
-        methods_help="good, bad, fixed.", options=(Option("delay", float, 0.0, "Seconds each run sleeps."),),
+        scenario=lambda: ToyScenario, methods={"good": "", "fixed": ""}, more_methods={"bad": ""},
+        summary="The toy campaign.",
+        options=(Option("delay", float, 0.0, "Seconds each run sleeps."),),
         presets=presets or {"tiny": Preset(2, (10,)), "quick": Preset(2, (10,)), "full": Preset(3, (10, 20))},
-        render=toy_render, compare=lambda rows: f"{len(rows)} toy runs.", figures=())
+        report="toy_scenario", figures=())

@@ -79,9 +79,23 @@ def is_per_agent(proposal) -> bool:
     return bool(getattr(proposal, "per_agent", False))
 
 
+@dataclasses.dataclass(frozen=True)
+class _Feedback:
+    """The fields of both closed-loop built-ins (``FeedbackPolicy``, ``AgentFeedbackPolicy``: their
+    docstrings give the call signatures)."""
+
+    policy: Callable[..., Any]
+    name: str = "feedback"
+    init: Callable[..., Any] | None = None
+
+    @property
+    def stateful(self) -> bool:
+        return self.init is not None
+
+
 # ---------------------------------------------------------------------------------------------- joint
 @dataclasses.dataclass(frozen=True)
-class FeedbackPolicy:
+class FeedbackPolicy(_Feedback):
     """A closed-loop ancillary controller.
 
     Stateless: ``policy(x, t, params) -> u``.
@@ -92,14 +106,7 @@ class FeedbackPolicy:
     u: [m], clipped to the controller's bounds before it is applied.
     """
 
-    policy: Callable[..., Any]
-    name: str = "feedback"
-    init: Callable[[Any, Any], Any] | None = None
     per_agent: ClassVar[bool] = False
-
-    @property
-    def stateful(self) -> bool:
-        return self.init is not None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,7 +134,7 @@ Ancillary = FeedbackPolicy | OpenLoop
 
 # ---------------------------------------------------------------------------------------------- per agent
 @dataclasses.dataclass(frozen=True)
-class AgentFeedbackPolicy:
+class AgentFeedbackPolicy(_Feedback):
     """A closed-loop ancillary controller for one agent, evaluated on that agent's own rollout.
 
     Stateless: ``policy(x_a, t, agent, params) -> u_a``.
@@ -138,14 +145,7 @@ class AgentFeedbackPolicy:
     (index into the params' per-agent data, e.g. its goal); u_a: [m_a], clipped to the agent's bounds.
     """
 
-    policy: Callable[..., Any]
-    name: str = "feedback"
-    init: Callable[[Any, Any, Any], Any] | None = None
     per_agent: ClassVar[bool] = True
-
-    @property
-    def stateful(self) -> bool:
-        return self.init is not None
 
 
 @dataclasses.dataclass(frozen=True)

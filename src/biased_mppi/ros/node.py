@@ -108,42 +108,35 @@ class ControllerSpec:
     pose_of: Callable[[np.ndarray], tuple[float, float, float]] | None = None
 
 
-# name: (type, description); the controller's own defaults fill in num_samples .. temperature
-PARAMETERS = {
-    "rate_hz": (float, "control rate [Hz]; the deadline of a cycle is deadline_fraction / rate_hz"),
-    "num_samples": (int, "K, samples per step (at least the ancillary count + 1)"),
-    "horizon": (int, "T, inputs per plan"),
-    "eta_min": (float, "lower end of the eta band (0 with eta_max 0: a fixed temperature)"),
-    "eta_max": (float, "upper end of the eta band"),
-    "temperature": (float, "the initial lambda (> 0)"),
-    "sampler": (str, f"a sampling preset: {', '.join(SAMPLING_PRESETS)} ('' keeps the controller's own)"),
-    "seed": (int, "the controller's PRNG seed, applied at every activation"),
-    "stale_periods": (int, "a reading older than this many periods gives the safe action"),
-    "deadline_fraction": (float, "fraction of the period a step may take before its cycle is a miss (0, 1]"),
-    "overrun_hold": (int, "missed deadlines in a row served from the shifted plan before the safe action"),
-    "delay_compensation": (bool, "roll the state forward by its age with the model before planning"),
-    "markers": (int, "lowest-cost samples drawn on ~/samples (0: none, and no sample recording)"),
-}
-_CONTROLLER_KEYS = ("num_samples", "horizon", "eta_min", "eta_max", "temperature", "sampler", "markers")
+def _parameter(default, description: str, *, controller: bool = False):
+    """A node parameter: its default, its description, and whether a new value rebuilds the controller."""
+    return dataclasses.field(default=default, metadata={"description": description, "controller": controller})
 
 
 @dataclasses.dataclass(frozen=True)
 class NodeSettings:
-    """The node's parameters, checked (``check``)."""
+    """The node's parameters, checked (``check``); the controller's own defaults fill in num_samples ..
+    temperature (``of``)."""
 
-    rate_hz: float = 10.0
-    num_samples: int = 100
-    horizon: int = 30
-    eta_min: float = 0.0
-    eta_max: float = 0.0
-    temperature: float = 0.1
-    sampler: str = ""
-    seed: int = 0
-    stale_periods: int = 3
-    deadline_fraction: float = 0.9
-    overrun_hold: int = 3
-    delay_compensation: bool = False
-    markers: int = 20
+    rate_hz: float = _parameter(10.0, "control rate [Hz]; the deadline of a cycle is deadline_fraction / rate_hz")
+    num_samples: int = _parameter(100, "K, samples per step (at least the ancillary count + 1)", controller=True)
+    horizon: int = _parameter(30, "T, inputs per plan", controller=True)
+    eta_min: float = _parameter(0.0, "lower end of the eta band (0 with eta_max 0: a fixed temperature)",
+                                controller=True)
+    eta_max: float = _parameter(0.0, "upper end of the eta band", controller=True)
+    temperature: float = _parameter(0.1, "the initial lambda (> 0)", controller=True)
+    sampler: str = _parameter("", f"a sampling preset: {', '.join(SAMPLING_PRESETS)} ('' keeps the controller's "
+                                  "own)", controller=True)
+    markers: int = _parameter(20, "lowest-cost samples drawn on ~/samples (0: none, and no sample recording)",
+                              controller=True)
+    seed: int = _parameter(0, "the controller's PRNG seed, applied at every activation")
+    stale_periods: int = _parameter(3, "a reading older than this many periods gives the safe action")
+    deadline_fraction: float = _parameter(0.9, "fraction of the period a step may take before its cycle is a "
+                                               "miss (0, 1]")
+    overrun_hold: int = _parameter(3, "missed deadlines in a row served from the shifted plan before the safe "
+                                      "action")
+    delay_compensation: bool = _parameter(False, "roll the state forward by its age with the model before "
+                                                 "planning")
 
     @classmethod
     def of(cls, controller, **overrides) -> NodeSettings:
@@ -178,6 +171,12 @@ class NodeSettings:
                              f"controller's own)")
         if (self.eta_min, self.eta_max) != (0.0, 0.0):
             EtaBand(self.eta_min, self.eta_max).validate()
+
+
+_TYPES = {"float": float, "int": int, "str": str, "bool": bool}
+# name: (type, description), in declaration order: what the node declares and ``biased-mppi ros`` accepts
+PARAMETERS = {f.name: (_TYPES[f.type], f.metadata["description"]) for f in dataclasses.fields(NodeSettings)}
+_CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(NodeSettings) if f.metadata["controller"])
 
 
 def reconfigured(controller, settings: NodeSettings):

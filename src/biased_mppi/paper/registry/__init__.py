@@ -4,9 +4,10 @@ and ``report``.
 An entry binds an experiment's name (the results header's ``experiment``, the folder's and the
 command's name), the paper's section and numbers, its scenario factory, the methods reproduced, the
 command's own options (``Option``: flags mapped to scenario options), the grid of each preset
-(``tiny`` for the tests, ``quick``, ``full`` = the paper's size), the render function of its report
-(``render(out, rows, scenario, replay, frames) -> {name: path}``), the figures in report order and a
-``compare(rows)`` that puts our numbers beside the paper's. Adding an experiment is a scenario module,
+(``tiny`` for the tests, ``quick``, ``full`` = the paper's size), its report module (under
+``paper.reports``: ``render(out, rows, scenario, replay, frames) -> {name: path}`` and ``compare(rows)``,
+our numbers beside the paper's, which the module also holds) and the figures in report order. Adding an
+experiment is a scenario module,
 its report module and one ``register(Experiment(...))`` in a module of this package (one per
 experiment; ``base`` holds what they share), imported below in the order the commands and
 ``reproduce`` list them.

@@ -19,8 +19,8 @@ from typing import Any
 from biased_mppi import sampling_presets
 from biased_mppi.options import Option
 
-__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_OPTIONS", "register", "unregister",
-           "imported", "forwarded", "choices_of"]
+__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_METHODS", "VESSEL_OPTIONS", "register", "unregister",
+           "imported", "choices_of"]
 
 PRESETS = ("tiny", "quick", "full")
 
@@ -44,20 +44,27 @@ class Experiment:
     where: str  # section, table, figure of the paper
     paper_numbers: str  # Markdown: what the paper reports
     scenario: Callable[[], Callable[..., Any]]  # () -> the scenario factory (its class), imported when called
-    methods: tuple[str, ...]  # reproduced by default; the scenario may have more
+    methods: dict[str, str]  # {method: what it is}, reproduced by default, in order
     presets: dict[str, Preset]
-    # render(out, rows, scenario, replay=..., frames=...[, spellings=...]): called through ``draw``
-    render: Callable[..., dict[str, Path]]
-    compare: Callable[..., str]  # compare(rows[, spellings]): our numbers beside the paper's (Markdown); ``compared``
+    # The experiment's report: a module name (imported when used) or a module-like object, with
+    # render(out, rows, scenario, replay=..., frames=...[, spellings=...]) -> {name: path} (``draw``) and
+    # compare(rows[, spellings]) -> our numbers beside the paper's, Markdown (``compared``)
+    report: str | Any
     figures: tuple[tuple[str, str], ...]  # (file name, caption), in report order
     summary: str  # the command's help
-    methods_help: str = ""
+    more_methods: dict[str, str] = dataclasses.field(default_factory=dict)  # {method: what it is}, run when asked
     options: tuple[Option, ...] = ()
     missing_figures: dict[str, str] = dataclasses.field(default_factory=dict)  # why a figure can be absent
     local_jobs: int | None = None  # cap on local worker processes (None: all asked for)
     frames: int = 60  # frames per animation by default
     subfolder: Callable[[dict], str] | None = None  # options -> its folder under results/ (default: the name)
     variant_figures: Callable[[dict], tuple] | None = None  # options -> the figures of that variant (default: figures)
+
+    @property
+    def methods_help(self) -> str:
+        """Every method named with what it is (``methods``, then ``more_methods``): the ``--methods`` help."""
+        named = {**self.methods, **self.more_methods}
+        return ", ".join(f"{m} ({what})" if what else m for m, what in named.items()) + "." if named else ""
 
     def folder_name(self, options: dict | None = None) -> str:
         """The folder (relative, under a results or reproduction folder) of a campaign with these scenario
@@ -86,15 +93,21 @@ class Experiment:
         """The scenario with these options (ValueError or TypeError if they are not valid)."""
         return self.factory()(**(options or {}))
 
+    def reporter(self):
+        """The report module (``report``, imported if named)."""
+        return importlib.import_module(self.report) if isinstance(self.report, str) else self.report
+
     def draw(self, out: Path, rows: list[dict], scenario, spellings: dict[str, str] | None = None,
              **options) -> dict[str, Path]:
         """``render(out, rows, scenario, **options)``, given the folder's legacy ``spellings`` only where it
         has some (a new experiment's render need not know of them)."""
-        return self.render(out, rows, scenario, **options, **({"spellings": spellings} if spellings else {}))
+        return self.reporter().render(out, rows, scenario, **options,
+                                      **({"spellings": spellings} if spellings else {}))
 
     def compared(self, rows: list[dict], spellings: dict[str, str] | None = None) -> str:
         """``compare(rows)``, given the folder's legacy ``spellings`` only where it has some."""
-        return self.compare(rows, spellings) if spellings else self.compare(rows)
+        compare = self.reporter().compare
+        return compare(rows, spellings) if spellings else compare(rows)
 
 
 EXPERIMENTS: dict[str, Experiment] = {}
@@ -113,7 +126,7 @@ def unregister(name: str) -> None:
 
 
 # ---------------------------------------------------------------------- imported when used
-# An entry names its scenario, render function and option choices by "module:attribute", imported when
+# An entry names its scenario, its report and its option choices by "module:attribute", imported when
 # called, so that the CLI's --help stays instant (it imports no JAX).
 def imported(target: str) -> Callable[[], Any]:
     """A function that imports ``"module:attribute"`` and returns the attribute (e.g. a scenario class)."""
@@ -126,24 +139,16 @@ def imported(target: str) -> Callable[[], Any]:
     return load
 
 
-def forwarded(target: str) -> Callable[..., Any]:
-    """A function that imports ``"module:function"`` and calls it with its own arguments (e.g. a render)."""
-    load = imported(target)
-
-    def call(*args, **kwargs):
-        return load()(*args, **kwargs)
-
-    call.__qualname__ = f"forwarded({target!r})"
-    return call
-
-
 def choices_of(target: str) -> Callable[[], tuple]:
     """An ``Option``'s choices: the names of ``"module:collection"`` (a tuple or a dict's keys), imported when asked."""
     load = imported(target)
     return lambda: tuple(load())
 
 
-# ---------------------------------------------------------------------- the vessel experiments' options
+# ---------------------------------------------------------------------- the vessel experiments' methods, options
+VESSEL_METHODS = {"biased": "Biased-IA-MPPI",
+                  "ia-mppi": "IA-MPPI: Gaussian samples only, the same weighting; formerly classic"}
+
 # (name, where its choices are, help): every one a string whose default is the scenario's.
 _VESSEL_CHOICES = (
     ("sampling", "biased_mppi.core.presets:SAMPLING_PRESETS",

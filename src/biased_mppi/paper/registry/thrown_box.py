@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from biased_mppi import sampling_presets
-from biased_mppi.paper.registry.base import Experiment, Option, Preset, choices_of, forwarded, imported, register
+from biased_mppi.paper.registry.base import Experiment, Option, Preset, choices_of, imported, register
 
 
 # The sampling both methods use in a reproduction and the thrown-box command's default (docs/thrown-box.md
@@ -11,30 +11,16 @@ from biased_mppi.paper.registry.base import Experiment, Option, Preset, choices_
 THROWN_BOX_SAMPLING = "white"
 
 
-def _compare_thrown_box(rows, spellings=None):
-    from biased_mppi.paper.reports.thrown_box import sampling_of
-
-    parts = []
-    for k in sorted({r["K"] for r in rows}):
-        cells = []
-        for m, paper in (("mppi", "6/10"), ("biased", "0/10")):
-            g = [r for r in rows if r["method"] == m and r["K"] == k]
-            if g:  # the method as the folder names it
-                name = (spellings or {}).get(m, m)
-                cells.append(f"{name} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
-        parts.append(f"K = {k}: collisions " + ", ".join(cells))
-    return f"Ours (sampling {', '.join(sorted(sampling_of(rows)))}): " + "; ".join(parts) + "."
-
-
 register(Experiment(
     name="thrown-box", title="Thrown box (Jackal, unicycle model), simulated", where="Sec. VI, Fig. 8",
-    paper_numbers="10 runs on the real robot at K = 300: MPPI collided with the box in 6/10, Biased-MPPI "
-                  "in 0/10.",
-    scenario=imported("biased_mppi.paper.scenarios.thrown_box:ThrownBoxScenario"), methods=("biased", "mppi"),
+    paper_numbers="10 runs on the real robot at K = 300: MPPI collided with the box in 6/10, Biased-MPPI in 0/10.",
+    scenario=imported("biased_mppi.paper.scenarios.thrown_box:ThrownBoxScenario"),
+    methods={
+        "biased": "Biased-MPPI with a braking ancillary",
+        "mppi": "MPPI with Gaussian samples only, the same weighting; formerly classic",
+    },
     summary="The paper's thrown-box experiment (Sec. VI) in simulation: campaign, table, Fig. 8 and one GIF per "
             "method.",
-    methods_help="biased (Biased-MPPI with a braking ancillary), mppi (MPPI with Gaussian samples only, the "
-                 "same weighting; formerly classic).",
     options=(Option("sampling", str, THROWN_BOX_SAMPLING,
                     f"How both methods sample: {sampling_presets.describe()}. Give each its own --out "
                     "(docs/thrown-box.md).", choices=choices_of("biased_mppi.paper.scenarios.thrown_box:SAMPLING")),),
@@ -43,10 +29,10 @@ register(Experiment(
         "quick": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 40}),
         "full": Preset(10, (300,), {"sampling": THROWN_BOX_SAMPLING}, {"frames": 60}),
     },
-    render=forwarded("biased_mppi.paper.reports.thrown_box:render"), compare=_compare_thrown_box, local_jobs=1,
+    report="biased_mppi.paper.reports.thrown_box", local_jobs=1,
     subfolder=lambda options: f"thrown-box/{options.get('sampling', THROWN_BOX_SAMPLING)}",
-    variant_figures=lambda options: imported("biased_mppi.paper.reports.thrown_box:LOOP_FIGURES")() if options.get("loop", "in-process") != "in-process"
-    else None,
+    variant_figures=lambda options: (imported("biased_mppi.paper.reports.thrown_box:LOOP_FIGURES")()
+                                     if options.get("loop", "in-process") != "in-process" else None),
     figures=(("fig8.png", "The lowest-cost sampled trajectories (at most 50) when the box lands, per method (the "
                           "paper's Fig. 8)."),
              ("run_biased.gif", "Biased-MPPI, the replayed run."),

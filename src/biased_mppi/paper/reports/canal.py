@@ -33,7 +33,7 @@ from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, media
 from biased_mppi.paper.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.paper.scenarios.vessel_base import vessel_hits
 
-__all__ = ["render", "table_two", "ablation_table", "paired_rows", "predictor_table", "choose_seed", "replay_run", "PAPER_TABLE_II"]
+__all__ = ["render", "compare", "table_two", "ablation_table", "paired_rows", "predictor_table", "choose_seed", "replay_run", "PAPER_TABLE_II"]
 
 # Paper Table II (50 runs): successes, deadlocks, collisions, runs with rule violations.
 PAPER_TABLE_II = {
@@ -306,3 +306,42 @@ def render(out: Path, rows: list[dict], scenario: CanalScenario | None = None, r
                       collision_step=r["collision_step"])
         written[f"run_{name}"] = path
     return written
+
+
+# ---------------------------------------------------------------------- beside the paper
+def compare(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """Ours beside the paper's Table II: successes, deadlocks, collisions and runs with rule violations per K
+    and method with the paper's counts of 50 (Markdown), then a one-line verdict; methods as the folder names them."""
+    lines = ["| K | method | successes | deadlocks | collisions | runs with rule violations "
+             "| paper (of 50): S, D, C, V |", "|---|---|---|---|---|---|---|"]
+    for k in sorted({r["K"] for r in rows}):
+        for m in ("ia-mppi", "biased"):
+            g = [r for r in rows if r["method"] == m and r["K"] == k]
+            if not g:
+                continue
+            cells = [f"{sum(bool(r[c]) for r in g)}/{len(g)}" for c in COLUMNS]
+            paper = PAPER_TABLE_II.get(k, {}).get(m)
+            name = (spellings or {}).get(m, m)  # as the folder names it
+            lines.append(f"| {k} | {name} | " + " | ".join(cells)
+                         + f" | {', '.join(map(str, paper)) if paper else '-'} |")
+    return ("Ours beside the paper's Table II (travel distance and time are in our table below):\n\n"
+            + "\n".join(lines) + "\n\n" + _verdict_canal(rows))
+
+
+def _verdict_canal(rows) -> str:
+    """One line: the paper's claim (Biased-IA-MPPI succeeds more often than IA-MPPI at every K, with fewer
+    collisions) measured on ``rows``."""
+    ks = sorted({r["K"] for r in rows if r["method"] == "biased"} & {r["K"] for r in rows if r["method"] == "ia-mppi"})
+    if not ks:
+        return "Ours: both methods are needed for a verdict."
+    group = {m: [r for r in rows if r["method"] == m and r["K"] in ks] for m in ("biased", "ia-mppi")}
+
+    def count(m, metric, k=None):
+        return sum(bool(r[metric]) for r in group[m] if k is None or r["K"] == k)
+
+    more = [k for k in ks if count("biased", "success", k) > count("ia-mppi", "success", k)]
+    return (f"Ours: Biased-IA-MPPI succeeded in more runs than IA-MPPI at {len(more)} of {len(ks)} K values "
+            f"({count('biased', 'success')} of {len(group['biased'])} runs against {count('ia-mppi', 'success')} of "
+            f"{len(group['ia-mppi'])}), with {count('biased', 'collision')} collisions against "
+            f"{count('ia-mppi', 'collision')} (the paper: more at every K, 234 against 216 of 250, with 0-3 "
+            f"collisions per K against 3-16).")

@@ -30,7 +30,7 @@ from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_tabl
 from biased_mppi.paper.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
 from biased_mppi.paper.scenarios.vessel_base import hulls_overlap
 
-__all__ = ["render", "table_one", "choose_seed", "replay_run", "PAPER_TABLE_I"]
+__all__ = ["render", "compare", "table_one", "choose_seed", "replay_run", "PAPER_TABLE_I"]
 
 # Paper Table I (50 runs): collisions, runs with rule violations, time to arrival [s] mean, std,
 # distance travelled [m] mean, std (successful runs).
@@ -169,3 +169,47 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
                          collision_step=r["collision_step"])
         written[f"run_{name}"] = path
     return written
+
+
+# ---------------------------------------------------------------------- beside the paper
+def compare(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """Ours beside the paper's Table I: collisions and runs with rule violations per K and method, the
+    paper's counts of 50 beside them (Markdown), then a one-line verdict; methods named as the folder names them."""
+    b, c = ((spellings or {}).get(m, m) for m in ("biased", "ia-mppi"))  # as the folder names them
+    lines = [f"| K | collisions: {b} | {c} | paper (of 50): {b}, {c} | rule violations: {b} | {c} "
+             f"| paper (of 50): {b}, {c} |", "|---|---|---|---|---|---|---|"]
+    for k in sorted({r["K"] for r in rows}):
+        cells = []
+        for i, metric in enumerate(("collision", "rule_violation")):
+            for m in ("biased", "ia-mppi"):
+                g = [r for r in rows if r["method"] == m and r["K"] == k]
+                cells.append(f"{sum(bool(r[metric]) for r in g)}/{len(g)}" if g else "-")
+            paper = PAPER_TABLE_I.get(k)
+            cells.append(f"{paper['biased'][i]}, {paper['ia-mppi'][i]}" if paper else "-")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return ("Ours beside the paper's Table I (time and distance are in our table below):\n\n" + "\n".join(lines)
+            + "\n\n" + _verdict_crossing(rows))
+
+
+def _median_arrival(rows, method, k):
+    t = [r["time_to_arrival"] for r in rows if r["method"] == method and r["K"] == k and r.get("success")]
+    return float(np.median(t)) if t else float("nan")
+
+
+def _verdict_crossing(rows) -> str:
+    """One line: the paper's claims (Biased-IA-MPPI never collides nor breaks a rule, IA-MPPI does; arrival)
+    measured on ``rows``."""
+    n = {m: [r for r in rows if r["method"] == m] for m in ("biased", "ia-mppi")}
+    if not n["biased"] or not n["ia-mppi"]:
+        return "Ours: both methods are needed for a verdict."
+
+    def count(m, metric):
+        return sum(bool(r[metric]) for r in n[m])
+
+    ks = sorted({r["K"] for r in n["biased"]} & {r["K"] for r in n["ia-mppi"]})
+    sooner = [k for k in ks if _median_arrival(rows, "biased", k) <= _median_arrival(rows, "ia-mppi", k)]
+    return (f"Ours: Biased-IA-MPPI collided in {count('biased', 'collision')} and broke a rule in "
+            f"{count('biased', 'rule_violation')} of {len(n['biased'])} runs, IA-MPPI in "
+            f"{count('ia-mppi', 'collision')} and {count('ia-mppi', 'rule_violation')} of {len(n['ia-mppi'])} "
+            f"(the paper: 0 and 0 of 250 against 38 and 54 of 250); Biased-IA-MPPI's median arrival is no later "
+            f"than IA-MPPI's at {len(sooner)} of {len(ks)} K values.")

@@ -11,6 +11,7 @@ names them (``spellings``: ``classic`` in the tables and the box plots' legends)
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from biased_mppi.paper.plotting.pendulum import influence_figure
 from biased_mppi.paper.reports.stats import markdown_table
 from biased_mppi.paper.scenarios.qube import METRICS, RATE_METRICS, QubeScenario
 
-__all__ = ["render", "influence_data"]
+__all__ = ["render", "compare", "influence_data"]
 
 LABELS = {"total_cost": "total cost  sum C_p", "total_effort": "total effort  sum |u| [V]"}
 
@@ -98,3 +99,31 @@ def render(out: Path, rows: list[dict], scenario: QubeScenario | None = None, re
                            "planned input (blue), most influential ancillary controller (dashed)")
     written["influence"] = out / "influence.png"
     return written
+
+
+# ---------------------------------------------------------------------- beside the paper
+def _median(rows, method, k, metric):
+    v = np.asarray([r[metric] for r in rows if r["method"] == method and r["K"] == k], float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else math.nan
+
+
+def compare(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """The paper's claim (Biased-MPPI has the lowest total cost at every K) beside ours: the median total cost
+    per method and K (Markdown), then a one-line verdict; methods named as the folder names them."""
+    ks = sorted({r["K"] for r in rows if r["K"] is not None and r["method"] == "biased"})
+    has = {r["method"] for r in rows}
+    ours, mppi, switching = ((spellings or {}).get(m, m) for m in ("biased", "mppi", "switching"))  # the folder's names
+    lines = [f"| K | {ours} | {mppi} | {switching} | {ours} lowest (paper: yes) |", "|---|---|---|---|---|"]
+    held = []
+    for k in ks:
+        b, c = _median(rows, "biased", k, "total_cost"), _median(rows, "mppi", k, "total_cost")
+        s = _median(rows, "switching", None, "total_cost")
+        others = [x for m, x in (("mppi", c), ("switching", s)) if m in has]
+        lowest = bool(others) and all(b < x for x in others if not math.isnan(x))
+        held.append(lowest)
+        cell = lambda x: "-" if math.isnan(x) else f"{x:.0f}"  # noqa: E731
+        lines.append(f"| {k} | {cell(b)} | {cell(c)} | {cell(s)} | {'yes' if lowest else 'no'} |")
+    verdict = (f"Ours: Biased-MPPI has the lowest median total cost at {sum(held)} of {len(held)} K values."
+               if held else "Ours: no Biased-MPPI runs.")
+    return "Median total cost per method and K:\n\n" + "\n".join(lines) + "\n\n" + verdict

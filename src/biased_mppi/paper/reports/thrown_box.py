@@ -34,7 +34,7 @@ from biased_mppi.paper.scenarios.thrown_box import (
 )
 from biased_mppi.sampling_presets import PRESETS
 
-__all__ = ["render", "render_loop", "loop_table", "LOOP_FIGURES", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
+__all__ = ["render", "compare", "render_loop", "loop_table", "LOOP_FIGURES", "collision_table", "sampling_of", "choose_seed", "replay_run", "save_replay", "load_replay"]
 
 PAPER_COLLISIONS = {"mppi": "6/10", "biased": "0/10"}
 METHOD_ORDER = ("biased", "mppi")
@@ -300,3 +300,19 @@ def render_loop(out: Path, rows: list[dict], scenario: ThrownBoxScenario,
                           "missed_deadlines": "missed deadlines per run"}, methods=methods, names=spellings)
         written["loop"] = out / "loop.png"
     return written
+
+
+# ---------------------------------------------------------------------- beside the paper
+def compare(rows: list[dict], spellings: dict[str, str] | None = None) -> str:
+    """Ours beside the paper's collisions (MPPI 6/10, Biased-MPPI 0/10 on the robot) per K, in one line;
+    methods named as the folder names them."""
+    parts = []
+    for k in sorted({r["K"] for r in rows}):
+        cells = []
+        for m, paper in (("mppi", "6/10"), ("biased", "0/10")):
+            g = [r for r in rows if r["method"] == m and r["K"] == k]
+            if g:  # the method as the folder names it
+                name = (spellings or {}).get(m, m)
+                cells.append(f"{name} {sum(bool(r['collision']) for r in g)}/{len(g)} (paper {paper})")
+        parts.append(f"K = {k}: collisions " + ", ".join(cells))
+    return f"Ours (sampling {', '.join(sorted(sampling_of(rows)))}): " + "; ".join(parts) + "."
