@@ -2,7 +2,8 @@
 
 import math
 
-from biased_mppi.paper.reports.canal import ablation_table, paired_rows, predictor_table, table_two
+from biased_mppi.paper.reports.canal import ablation_table, choose_seed, paired_rows, predictor_table, table_two
+from biased_mppi.paper.reports.stats import shown_k
 from biased_mppi.paper.scenarios.canal import ABLATION
 
 
@@ -54,3 +55,15 @@ def test_ablation_table_compares_with_and_without_the_learned_ancillary_on_commo
                      "| 50 | 3 | without | - | 1/3 | 2/3 | 0/3 | 0/3 | 80.0 [80.0, 80.0] | 61.0 [61.0, 61.0] |"]
     assert "| 200 |" not in text and "Mann-Whitney" in text and "success p = 1" in text
     assert ablation_table([r for r in rows if r["method"] != ABLATION]) == ""
+
+
+def test_an_unfinished_campaign_shows_both_methods_at_a_k_both_ran():
+    # Biased-IA-MPPI has reached K = 500, IA-MPPI only K = 200 (seed 1 fails there, seed 0 does not)
+    rows = ([_row("biased", 200, s, "success") for s in (0, 1)]
+            + [_row("ia-mppi", 200, 0, "success"), _row("ia-mppi", 200, 1, "deadlock")]
+            + [_row("biased", 500, s, "success") for s in (0, 1)])
+    assert shown_k(rows, ("ia-mppi", "biased")) == 200
+    assert choose_seed(rows, 200) == 1
+    rows += [_row("ia-mppi", 500, 0, "collision")]  # one IA-MPPI run at 500 is enough
+    assert shown_k(rows, ("ia-mppi", "biased")) == 500 and choose_seed(rows, 500) == 0
+    assert shown_k(rows, ("biased",)) == 500 and shown_k(rows[:2], ("ia-mppi", "biased")) == 200

@@ -11,7 +11,7 @@ succeeded with both methods at the same K and seed, the median travel distance a
 boxplots.png: the distance travelled per vessel (mean over the four) and the time until all
 arrived, per K and method, over the seeds that succeeded with **both** methods at that K.
 
-canal.png and the GIFs replay one seed with both methods at the largest K in the results: the
+canal.png and the GIFs replay one seed with both methods at the largest K both have runs at: the
 lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest where IA-MPPI fails,
 else the first. The replayed records are saved in replay.npz (the states, each vessel's own plans
 and the learned predictions, float16), so that a later render (e.g. ``biased-mppi report DIR``)
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from biased_mppi.paper.reports.replay import REPLAY_FILE, replay_key, replayed_runs
-from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, median_iqr
+from biased_mppi.paper.reports.stats import contrast_seed, markdown_table, median_iqr, shown_k
 from biased_mppi.paper.scenarios.canal import ABLATION, METRICS, RATE_METRICS, CanalScenario, wall_hits
 from biased_mppi.paper.scenarios.vessel_base import vessel_hits
 
@@ -200,10 +200,10 @@ def predictor_table(rows: list[dict] | None = None) -> str:
     return "\n".join(lines)
 
 
-def choose_seed(rows: list[dict]) -> int:
-    """At the largest K: the lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds, else the lowest
-    where IA-MPPI fails, else the first (``contrast_seed``)."""
-    top = max(r["K"] for r in rows)
+def choose_seed(rows: list[dict], k: int | None = None) -> int:
+    """At K = k (default: the largest): the lowest seed where IA-MPPI fails and Biased-IA-MPPI succeeds,
+    else the lowest where IA-MPPI fails, else the first (``contrast_seed``)."""
+    top = max(r["K"] for r in rows) if k is None else k
     return contrast_seed([r for r in rows if r["K"] == top], lambda r: not r["success"], baseline="ia-mppi")
 
 
@@ -226,9 +226,10 @@ def replay_run(scenario: CanalScenario, method: str, num_samples: int, seed: int
 
 def _replayed_runs(out: Path, rows: list[dict], scenario: CanalScenario, replay: bool, spellings: dict[str, str]):
     """The runs the figures show (``reports.replay``): the ``choose_seed`` run of every method at the
-    largest K."""
+    largest K they all have runs at (``shown_k``)."""
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
-    seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
+    k = shown_k(rows, methods) if rows else 0
+    seed = choose_seed(rows, k) if rows else 0
     return replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
                          half=("plans", "predicted"), replay=replay, spellings=spellings,
                          keys={m: replay_key(rows, m, k, seed) for m in methods})

@@ -7,7 +7,7 @@ time to arrival and the distance travelled as mean +- standard deviation over th
 each beside the paper's number; then one-sided Fisher exact tests (Biased-IA-MPPI has fewer
 collisions / violations) and the campaign's median [IQR] summary.
 
-crossing.png and the GIFs replay one seed with both methods at the largest K in the results: the
+crossing.png and the GIFs replay one seed with both methods at the largest K both have runs at: the
 lowest seed where IA-MPPI collides or breaks a rule and Biased-IA-MPPI does neither, else the
 lowest seed where IA-MPPI does, else the first. The replayed records are saved in replay.npz
 (``reports.replay``), so ``biased-mppi report`` redraws the figures without simulating. The figure
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from biased_mppi.paper.reports.replay import REPLAY_FILE, replay_key, replayed_runs
-from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_table
+from biased_mppi.paper.reports.stats import contrast_seed, finite, markdown_table, shown_k
 from biased_mppi.paper.scenarios.crossing import GOALS, METRICS, RATE_METRICS, CrossingScenario
 from biased_mppi.paper.scenarios.vessel_base import hulls_overlap
 
@@ -147,7 +147,7 @@ def render(out: Path, rows: list[dict], scenario: CrossingScenario | None = None
     (out / "table.md").write_text(header + table_one(rows) + "\n\nMedian [IQR] over all runs:\n\n" + summary + "\n")
     written["table"] = out / "table.md"
     methods = [m for m in METHOD_ORDER if any(r["method"] == m for r in rows)]
-    seed, k = (choose_seed(rows), max(r["K"] for r in rows)) if rows else (0, 0)
+    seed, k = (choose_seed(rows), shown_k(rows, methods)) if rows else (0, 0)
     runs, replayed = replayed_runs(out, methods, lambda m: replay_run(scenario, m, k, seed), REPLAY_ARRAYS,
                                    half=("planned",), replay=replay, spellings=spellings,
                                    keys={m: replay_key(rows, m, k, seed) for m in methods})

@@ -22,6 +22,14 @@ def group_rows(rows: Sequence[dict]) -> dict[tuple, list[dict]]:
     return groups
 
 
+def shown_k(rows: Sequence[dict], methods: Sequence[str]) -> int:
+    """The K a figure replays: the largest at which every one of ``methods`` has a run (so an unfinished
+    campaign never shows a method at a K it has no rows for); the largest K of all if there is none."""
+    by_method = [{r["K"] for r in rows if r["method"] == m} for m in methods]
+    common = set.intersection(*by_method) if by_method else set()
+    return max(common) if common else max(r["K"] for r in rows)
+
+
 def contrast_seed(rows: Sequence[dict], failed, baseline: str, method: str = "biased") -> int:
     """The seed to show in a figure: the lowest where ``baseline`` fails and ``method`` does not; else
     the lowest where ``baseline`` fails; else the lowest seed. ``failed(row) -> bool``."""
