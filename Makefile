@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench bench-peers clean
+.PHONY: demo test test-integration bench bench-peers clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,9 +19,15 @@ $(STAMP): $(BIN)/python pyproject.toml
 demo: $(STAMP)
 	$(BIN)/biased-mppi demo --out demo.png
 
-# loadgroup: each ROS process test module (tests/ros, xdist_group) runs on one worker, beside the rest
+# test: the unit, property and task-level tests (a few minutes on 2 cores).
+# test-integration: the end-to-end ones (campaigns and reproduce through the command line, ROS 2 node
+# processes, Ray clusters, the report in a browser); CI runs both. loadgroup: each ROS process test module
+# (tests/ros, xdist_group) runs on one worker, beside the rest.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not docs"
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not docs and not integration"
+
+test-integration: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "integration"
 
 # docs: the documentation site into site/ (strict: a broken link or reference fails; runs the tutorials)
 DOCS_STAMP := $(VENV)/.installed-docs

@@ -1,5 +1,6 @@
 """The command line: the demo writes its figure; bad arguments give one clear line."""
 
+import pytest
 import json
 
 from typer.testing import CliRunner
@@ -48,6 +49,7 @@ def test_bench_json(tmp_path):
     assert json.loads((tmp_path / "b.json").read_text())["rows"][0]["mode"] == "biased"
 
 
+@pytest.mark.integration
 def test_bench_json_prints_only_json_and_times_samplers(tmp_path):
     # A real process: the JSON must be the whole of stdout (notes such as the thread warning go to stderr).
     import os
@@ -72,6 +74,7 @@ def test_bench_rejects_bad_samples():
     assert res.exit_code != 0 and "unknown sampler" in flat(res.output)
 
 
+@pytest.mark.integration
 def test_pendulum_campaign_end_to_end_and_resume(tmp_path):
     out = tmp_path / "pendulum"
     args = ["pendulum", "--runs", "1", "--samples", "16", "--steps", "30", "--jobs", "1", "--out", str(out)]
@@ -92,6 +95,7 @@ def test_pendulum_campaign_end_to_end_and_resume(tmp_path):
     assert {q: q.stat().st_mtime_ns for q in out.iterdir()} == before  # not a file touched
 
 
+@pytest.mark.integration
 def test_dry_runs_write_nothing(tmp_path):
     res = runner.invoke(app, ["crossing", "--runs", "2", "--samples", "500", "--out", str(tmp_path / "c"), "--dry-run"])
     assert res.exit_code == 0, res.output
@@ -172,6 +176,7 @@ def test_too_few_samples_are_refused_before_any_run(tmp_path):
         assert not (out / "results.jsonl").exists()  # nothing was written, not even a header
 
 
+@pytest.mark.integration
 def test_every_campaign_refuses_to_mix_settings(tmp_path):
     # pendulum at 30 steps, then asked for 20 steps in the same folder: refused, the folder is untouched
     out = tmp_path / "p"

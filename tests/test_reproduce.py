@@ -89,6 +89,7 @@ def assert_rows_unchanged(out):
         same_value(got, want["rows"], name)
 
 
+@pytest.mark.integration
 def test_tiny_reproduction_end_to_end_resumes_and_rerenders_from_results(tmp_path, monkeypatch):
     out = tmp_path / "repro"
     args = ["reproduce", "--tiny", "--jobs", "1", "--out", str(out)]

@@ -24,6 +24,7 @@ def toy_specs(runs=3):
     return grid(TOY(), ["good", "bad", "fixed"], [10, 20], range(runs))
 
 
+@pytest.mark.integration
 def test_ray_executor_gives_the_local_rows_and_resumes_a_local_campaign(tmp_path):
     pytest.importorskip("ray", reason="ray is not installed (pip install biased-mppi[cluster] or [test])")
     from biased_mppi.experiments.executors import RayExecutor

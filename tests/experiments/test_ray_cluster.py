@@ -62,7 +62,7 @@ def toy():
     registry.unregister("toy")
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 def test_a_two_node_cluster_loses_its_worker_node_and_no_row_is_lost(toy, tmp_path, monkeypatch):
     pytest.importorskip("ray", reason="ray is not installed (pip install biased-mppi[cluster] or [test])")
     from biased_mppi.cli import make_app

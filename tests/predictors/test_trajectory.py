@@ -338,6 +338,7 @@ def test_only_goal_directed_planner_episodes_are_kept(monkeypatch, canal):
     assert every.skipped == 0 and sorted(set(every.group)) == [0, 1, 2]
 
 
+@pytest.mark.integration
 def test_tiny_training_runs_end_to_end_deterministically(tmp_path):
     meta = training.train(tmp_path / "a", trajectories=TINY, steps=40, seed=3, planner_episodes=0)
     for suffix in (".npz", ".json"):

@@ -20,7 +20,7 @@ from biased_mppi.paper.registry import EXPERIMENTS
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from browser import NO_CHROMIUM, check_page, find_chromium, inside, png_size
 
-pytestmark = pytest.mark.skipif(find_chromium() is None, reason=NO_CHROMIUM)
+pytestmark = [pytest.mark.skipif(find_chromium() is None, reason=NO_CHROMIUM), pytest.mark.integration]
 
 REPO = Path(__file__).resolve().parents[2]
 # Committed results with their replay data: `report` re-renders every table and figure from them, simulating

@@ -23,7 +23,7 @@ from biased_mppi.paper.ros.thrown_box import BOX_TOPIC, COMMAND_TOPIC, ROBOT_TOP
 from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
 
-pytestmark = pytest.mark.xdist_group("ros-node")
+pytestmark = [pytest.mark.xdist_group("ros-node"), pytest.mark.integration]  # ROS processes
 
 NODE = "thrown_box_controller"
 RATE, STALE_PERIODS, WATCHDOG = 10.0, 3, 0.3

@@ -14,7 +14,7 @@ from biased_mppi.paper.reproduce import render_folder
 from biased_mppi.paper.ros.campaign import LOOP_METRICS, run_thrown_box, trajectory_path
 from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 
-pytestmark = pytest.mark.xdist_group("ros-campaign")
+pytestmark = [pytest.mark.xdist_group("ros-campaign"), pytest.mark.integration]  # ROS processes
 
 
 def test_throws_over_ros_make_a_results_folder_that_resumes_and_renders(tmp_path):

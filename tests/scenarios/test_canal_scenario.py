@@ -201,7 +201,6 @@ def test_the_canal_planners_step_estimated_goals_back_off_land():
 
 
 # ---------------------------------------------------------------------- a short episode
-@pytest.mark.slow
 def test_a_short_seeded_episode_runs_and_is_deterministic():
     sc = CanalScenario(num_steps=30, chunk=15, horizon=20)
     _, run = sc.episode_fn("biased", 16, record_plans=True)

@@ -242,6 +242,7 @@ def test_same_options_counts_an_option_at_its_default_as_left_out():
 
 
 # ---------------------------------------------------------------------- CLI
+@pytest.mark.integration
 def test_cli_writes_the_table_the_figure_and_the_animations(tmp_path):
     out = tmp_path / "tb"
     res = CliRunner().invoke(app, ["thrown-box", "--runs", "1", "--out", str(out), "--jobs", "1", "--frames", "6"])

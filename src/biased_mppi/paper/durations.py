@@ -40,9 +40,11 @@ def load_table() -> dict:
     return json.loads(resources.files("biased_mppi.paper").joinpath("data", TABLE).read_text())
 
 
+@functools.cache
 def probe(steps: int = 100) -> float:
     """Seconds of one closed-loop step of the crossing (both planners, Biased-IA-MPPI, K = 200), after
-    compiling: the machine-speed probe the table is scaled by."""
+    compiling: the machine-speed probe the table is scaled by. Measured once per process (a compile and
+    100 steps: seconds), so a second estimate in the same process is free."""
     from biased_mppi.paper.scenarios.crossing import CrossingScenario
 
     return CrossingScenario().step_seconds("biased", 200, steps=steps)[0]

@@ -160,6 +160,7 @@ def _rotation(psi):
     return numerics.cos(psi), numerics.sin(psi)
 
 
+@jax.jit  # called op by op (tests, data preparation) it would compile every primitive
 def route_features(current, routes=None, known=None):
     """The route part [A, ROUTE_DIM] of the features (module docstring) of vessels in state current
     [A, 6] with global paths routes [A, P, 2] (padded with their last point) or None (nobody's route
@@ -196,6 +197,7 @@ def _world_velocity(state):
     return jnp.stack([c * u - s * v, s * u + c * v], axis=-1)
 
 
+@jax.jit  # called op by op (tests, data preparation) it would compile every primitive
 def neighbour_features(current, others=None, present=None):
     """The neighbour part [A, NEIGHBOUR_DIM] of the features (module docstring) of vessels in state
     current [A, 6] seeing others [A, M, 6] (row a: the vessels that vessel a sees; None: nobody), of
