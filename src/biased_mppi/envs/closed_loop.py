@@ -199,9 +199,8 @@ def run_gym(
 
 
 def _stack_host(leaves, like):
-    """Leaves of one kind stacked on the host: NumPy arrays, PRNG keys as one key array. (``jnp.stack`` of
-    N arrays compiles a new program for every N: 5.7 s once, then 15-17 ms per step for episodes of
-    changing length.)"""
+    """Leaves of one kind stacked on the host: NumPy arrays, PRNG keys as one key array (``jnp.stack`` of
+    N arrays would compile a new program for every episode length N)."""
     if jax.dtypes.issubdtype(like.dtype, jax.dtypes.prng_key):
         data = np.stack([np.asarray(jax.random.key_data(k)) for k in leaves]) if leaves else \
             np.zeros((0, *np.shape(jax.random.key_data(like))), np.uint32)

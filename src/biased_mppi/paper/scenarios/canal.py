@@ -108,7 +108,7 @@ SUBSTEPS = 10
 NUM_STEPS = 1200  # 120 s
 PATH_SPACING = 0.5  # m
 PATH_POINTS = 320  # global paths are padded to this many points (160 m)
-TYPICAL_STEPS = 1000  # measured (two stages, knots every 10 steps): successes 75-100 s, time-outs 120 s
+TYPICAL_STEPS = 1000  # the typical episode length of the committed Table II campaign (for duration estimates)
 
 ABLATION = "biased-no-learned"  # Biased-IA-MPPI without the learned ancillary (the ablation's method)
 METRICS = ("time_to_arrival", "distance_travelled")
