@@ -1,3 +1,4 @@
+import jax
 import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings
@@ -5,6 +6,8 @@ from hypothesis import strategies as st
 
 from biased_mppi.core.weighting import classic_control_cost, normalized_weights
 
+# The property tests draw many lengths K: jitted, each K compiles one program (op by op, every primitive).
+jitted_weights = jax.jit(normalized_weights)
 costs_strategy = st.lists(st.floats(-1e3, 1e3, allow_nan=False, width=32), min_size=1, max_size=64)
 
 
@@ -24,9 +27,9 @@ def test_hand_derived_weights_for_three_costs():
 @settings(max_examples=60, deadline=None)
 @given(costs=costs_strategy, temperature=st.floats(1e-2, 1e3), shift=st.floats(-1e3, 1e3))
 def test_weights_are_a_distribution_invariant_to_a_constant(costs, temperature, shift):
-    c = jnp.asarray(costs, jnp.float32)
-    w, eta, ok = normalized_weights(c, temperature)
-    w2, _, _ = normalized_weights(c + shift, temperature)
+    c = np.asarray(costs, np.float32)
+    w, eta, ok = jitted_weights(c, temperature)
+    w2, _, _ = jitted_weights(c + np.float32(shift), temperature)
     assert bool(ok)
     assert np.all(np.asarray(w) >= 0)
     np.testing.assert_allclose(float(jnp.sum(w)), 1.0, rtol=1e-5)
@@ -40,10 +43,10 @@ def test_limits_argmin_and_uniform(costs):
     c = np.asarray(costs, np.float32)
     if np.sort(c)[1] - np.sort(c)[0] < 1e-2:
         return  # a near-tie has no single argmin
-    w_cold, _, _ = normalized_weights(jnp.asarray(c), 1e-4)
+    w_cold, _, _ = jitted_weights(c, 1e-4)
     assert int(np.argmax(w_cold)) == int(np.argmin(c))
     np.testing.assert_allclose(float(w_cold.max()), 1.0, atol=1e-4)
-    w_hot, eta, _ = normalized_weights(jnp.asarray(c), 1e8)
+    w_hot, eta, _ = jitted_weights(c, 1e8)
     np.testing.assert_allclose(w_hot, np.full(len(c), 1 / len(c)), rtol=1e-4)
     np.testing.assert_allclose(eta, len(c), rtol=1e-4)
 
