@@ -142,11 +142,9 @@ def thrown_box(
         from biased_mppi.paper.registry import EXPERIMENTS
         from biased_mppi.paper.ros.campaign import thrown_box_scenario
 
-        from biased_mppi.paper.reproduce import mark_drawn
+        from biased_mppi.paper.reproduce import draw_folder
 
         scenario, options = thrown_box_scenario(sampling, rate, mocap_hz, pose_noise, watchdog, steps)
         store = ResultsStore(out / "results.jsonl", scenario.name, read_only=True, aliases=scenario.legacy_methods)
-        experiment = EXPERIMENTS[scenario.name]
-        written = experiment.draw(out, store.rows, scenario, store.spellings)
-        mark_drawn(experiment, out, options, store.spellings)  # what they were drawn from: report skips them
+        written = draw_folder(EXPERIMENTS[scenario.name], out, store.rows, scenario, options, store.spellings)
         console.print(f"{out}: " + ", ".join(p.name for p in written.values()))

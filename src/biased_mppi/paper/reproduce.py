@@ -45,7 +45,7 @@ from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
 from biased_mppi.paper.reports.html import markdown_to_html
 
 __all__ = ["reproduce", "render_folder", "write_report", "plan", "estimate_duration", "PlanItem", "Listener",
-           "ReproductionError", "machine_info", "up_to_date", "mark_drawn", "MANIFEST", "DRAWN"]
+           "ReproductionError", "machine_info", "up_to_date", "draw_folder", "mark_drawn", "MANIFEST", "DRAWN"]
 
 MANIFEST = "reproduction.json"
 RESULTS = "results.jsonl"
@@ -255,9 +255,8 @@ def _reproduce(out: Path, preset: str, executor: Executor, listener: Listener, i
         else:
             listener.rendering(item)
             t0 = time.perf_counter()
-            files = item.experiment.draw(item.folder, rows, item.scenario, item.store.spellings, replay=True,
-                                         **item.preset.render)
-            mark_drawn(item.experiment, item.folder, options, item.store.spellings)
+            files = draw_folder(item.experiment, item.folder, rows, item.scenario, options, item.store.spellings,
+                                replay=True, **item.preset.render)
             entry["render_seconds"] = round(time.perf_counter() - t0, 1)
             entry["rendered"] = rendered
         session["seconds"] = round(time.perf_counter() - t_start, 1)
@@ -354,6 +353,15 @@ def _inputs(folder: Path) -> list[Path]:
     return [folder / RESULTS, *sorted(folder.glob("*.npz"))]
 
 
+def draw_folder(experiment: Experiment, folder: Path, rows: list[dict], scenario, options: dict | None = None,
+                spellings: dict | None = None, **render) -> dict[str, Path]:
+    """Draw ``folder``'s table and figures from ``rows`` (``Experiment.draw``, ``render``: its options such as
+    replay and frames) and record what they were drawn from (``mark_drawn``); returns what was written."""
+    written = experiment.draw(folder, rows, scenario, spellings, **render)
+    mark_drawn(experiment, folder, options, spellings)
+    return written
+
+
 def mark_drawn(experiment: Experiment, folder: Path, options: dict | None = None,
                spellings: dict | None = None) -> Path:
     """Record in ``folder/DRAWN`` what its table and figures were just drawn from and what they are (module
@@ -417,8 +425,8 @@ def render_folder(folder: str | Path, replay: bool = False, on_render=None, fram
             scenario = experiment.build(options)
         except (TypeError, ValueError) as e:
             raise ReproductionError(f"{sub / RESULTS}: its options {json.dumps(options)} cannot be used: {e}") from None
-        written[label] = experiment.draw(sub, rows, scenario, spellings, replay=replay, **render_options)
-        mark_drawn(experiment, sub, options, spellings)
+        written[label] = draw_folder(experiment, sub, rows, scenario, options, spellings, replay=replay,
+                                     **render_options)
     return write_report(folder, sections, manifest, unknown=unknown), written
 
 

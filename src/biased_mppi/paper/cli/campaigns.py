@@ -212,10 +212,10 @@ def run_command(experiment: Experiment, kw: dict) -> None:
         store.close()
         executor.close()
     with console.status("rendering the table and figures..."):
-        written = experiment.draw(out, rows, scenario, store.spellings, replay=True, frames=kw["frames"])
-        from biased_mppi.paper.reproduce import mark_drawn
+        from biased_mppi.paper.reproduce import draw_folder
 
-        mark_drawn(experiment, out, options, store.spellings)
+        written = draw_folder(experiment, out, rows, scenario, options, store.spellings, replay=True,
+                              frames=kw["frames"])
     show_markdown((out / "table.md").read_text())
     for name, path in written.items():
         console.print(f"{name}: [bold]{escape(str(path))}[/bold]")

@@ -19,8 +19,8 @@ from typing import Any
 from biased_mppi import sampling_presets
 from biased_mppi.options import Option
 
-__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_METHODS", "VESSEL_OPTIONS", "register", "unregister",
-           "imported", "choices_of"]
+__all__ = ["Option", "Preset", "Experiment", "EXPERIMENTS", "PRESETS", "VESSEL_METHODS", "VESSEL_OPTIONS", "register",
+           "unregister", "imported", "choices_of"]
 
 PRESETS = ("tiny", "quick", "full")
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from biased_mppi.paper.registry.base import (VESSEL_METHODS, VESSEL_OPTIONS, Experiment, Option, Preset, choices_of, imported,
-                                             register)
+from biased_mppi.paper.registry.base import (VESSEL_METHODS, VESSEL_OPTIONS, Experiment, Option, Preset, choices_of,
+                                             imported, register)
 
 
 def _canal_steps(seconds: float) -> dict:
