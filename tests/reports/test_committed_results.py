@@ -36,7 +36,7 @@ def _rerender(experiment: str, scenario_class, tmp_path, monkeypatch) -> tuple[P
     return folder, table
 
 
-@pytest.mark.parametrize("experiment", ["crossing", "crossing-authors-costs", "crossing-warm-hulls"])
+@pytest.mark.parametrize("experiment", ["crossing", "crossing-authors-costs", "crossing-from-rest"])
 def test_committed_results_rerender_without_simulating(experiment, tmp_path, monkeypatch):
     folder, table = _rerender(experiment, CrossingScenario, tmp_path, monkeypatch)
     assert "Biased-IA-MPPI" in table and "| 2000 |" in table  # every K of the paper's Table I

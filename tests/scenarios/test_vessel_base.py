@@ -57,9 +57,11 @@ def _first_tracker_states(scenario, method="biased"):
 
 
 @pytest.mark.parametrize("make", [crossing.CrossingScenario, canal.CanalScenario])
-def test_the_trackers_start_from_rest_by_default_and_from_the_motion_on_request(make):
-    # The experiments keep the committed tables' start (rest) until they are rerun; motion is asked for.
-    rest, motion = make(), make(tracker_start="motion")
+def test_the_trackers_start_from_the_motion_or_from_rest_as_asked(make):
+    # The crossing starts them from the motion by default (Table I's rerun), the canal from rest until Table II's
+    # rerun is complete; either start is asked for by name.
+    assert make().tracker_start == ("rest" if make is canal.CanalScenario else "motion")
+    rest, motion = make(tracker_start="rest"), make(tracker_start="motion")
     trackers = 3 if make is canal.CanalScenario else 2  # braking, go_to_goal (and the learned one)
     started = _first_tracker_states(motion)
     assert len(started) == trackers and all(np.abs(xc).max() > 0.5 for xc in started)
@@ -76,7 +78,7 @@ def test_the_trackers_start_from_rest_by_default_and_from_the_motion_on_request(
 def test_runs_made_before_the_tracker_start_existed_mix_only_with_rest():
     # A folder of runs from before (their config has no tracker_start: their trackers started from rest)
     # resumes with rest and is refused for Biased-IA-MPPI with motion; its IA-MPPI runs stay compatible.
-    rest, motion = crossing.CrossingScenario(), crossing.CrossingScenario(tracker_start="motion")
+    rest, motion = crossing.CrossingScenario(tracker_start="rest"), crossing.CrossingScenario(tracker_start="motion")
     old = {m: rest.describe(m, 16) for m in ("biased", "ia-mppi")}
     store = types.SimpleNamespace(rows=[{"method": m, "config": old[m]} for m in old])
     assert settings_conflict(store, rest, [RunSpec("crossing", "biased", 16, 0)]) is None
@@ -104,7 +106,7 @@ def test_the_slow_down_ramp_follows_the_cost_variant_in_the_cost_and_in_go_to_go
     assert geometry.slow_radius == 1.0 and ia_mppi.cost_variant("ours")[1].slow_radius == 3.0
     # recorded only where it differs from what the committed folders ran (3 m)
     assert crossing.CrossingScenario(costs="hulls").describe_costs()["geometry"]["slow_radius"] == 1.0
-    assert "slow_radius" not in crossing.CrossingScenario().describe_costs()["geometry"]
+    assert "slow_radius" not in crossing.CrossingScenario(costs="ours").describe_costs()["geometry"]
     # the scenario hands its ramp to Go-to-Goal: its first reference from 2 m out is at full speed
     scen = crossing.CrossingScenario(costs="hulls", tracker_start="motion")
     recipe = vessel_base.ancillary_recipe("joint", 2, slow_radius=1.0)
@@ -114,8 +116,8 @@ def test_the_slow_down_ramp_follows_the_cost_variant_in_the_cost_and_in_go_to_go
 
 def test_the_planners_traced_one_by_one_plan_what_the_vmapped_ones_plan():
     options = dict(num_steps=20, horizon=20)
-    vmapped = crossing.CrossingScenario(**options)
-    unrolled = crossing.CrossingScenario(planners="unrolled", **options)
+    vmapped = crossing.CrossingScenario(planners="vmap", **options)
+    unrolled = crossing.CrossingScenario(**options)  # the crossing's default
     a = vmapped.episode_fn("biased", 32)[1](3)
     b = unrolled.episode_fn("biased", 32)[1](3)
     np.testing.assert_allclose(np.asarray(b.states), np.asarray(a.states), rtol=1e-3, atol=1e-3)

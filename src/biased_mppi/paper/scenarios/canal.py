@@ -221,6 +221,12 @@ class CanalScenario(VesselScenario):
     num_agents: ClassVar[int] = NUM_AGENTS
     num_steps: int = NUM_STEPS
     learned: bool = True
+    # Until Table II's rerun at the paper's size is complete (results/canal-warm-hulls), the canal keeps the
+    # settings its committed folder ran with, so that ``reproduce --full`` resumes that folder; the rerun's are
+    # asked for by name (docs/vessels.md)
+    costs: str = "ours"
+    tracker_start: str = "rest"
+    planners: str = "vmap"
     # The learned ancillary's weights: "v2" (route-conditioned, what the committed folders ran, so that they
     # resume) or "v3" (interaction-aware, trained on goal-directed episodes: the Table II rerun's; docs/predictor.md)
     predictor: str = "v2"

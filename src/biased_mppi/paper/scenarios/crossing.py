@@ -19,7 +19,7 @@ Planners (``scenarios.ia_mppi``): every vessel plans for both and applies its ow
 other vessel's goal is estimated at constant velocity, clipped at ``RuleGeometry.goal_clip``. Both
 methods share the sampling stages (``stages``: "two-stage", IA-MPPI's, ``core.multiagent``, or
 "joint"), the noise (``sampling``: a preset of ``core.presets``, default "knots10") and the
-costs (``costs``: a variant of ``ia_mppi.COST_VARIANTS``, default "ours"), built once per scenario:
+costs (``costs``: a variant of ``ia_mppi.COST_VARIANTS``, default "hulls"), built once per scenario:
   biased:  Biased-IA-MPPI: T = 100, Sigma_s = diag(6, 6, 0.12, 0.12) per vessel, lambda_0 = 10,
            eta in [5, 10], the paper's weighting, plus the four ancillary controllers Go-Slow,
            Go-Fast, Braking, Go-to-Goal (``vessel_base.ancillary_recipe``): per vessel with two stages

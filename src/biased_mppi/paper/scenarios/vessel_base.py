@@ -54,16 +54,17 @@ class VesselScenario:
     chunk: int = CHUNK
     lookahead: float = LOOKAHEAD
     sampling: str = "knots10"  # a preset of ``core.presets``, the same for every method
-    costs: str = "ours"  # a cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), every method
+    # A cost variant of ``ia_mppi.COST_VARIANTS`` (weights and ranges), every method: "hulls", the one Tables I and
+    # II were rerun with (docs/vessels.md); the folders made before it name theirs ("ours" or "authors")
+    costs: str = "hulls"
     stages: str = "two-stage"  # "two-stage" (IA-MPPI's) or "joint" (one joint sampling stage), every method
-    # How the ancillary trackers start a plan (hinf.STARTS). The library's trackers start from the motion; the
-    # experiments keep "rest" until Tables I and II are rerun with "motion" (the committed folders ran with rest,
-    # and a folder never mixes the two): ``--tracker-start motion`` asks for it now (docs/vessels.md).
-    tracker_start: str = "rest"
-    # How the vessels' planners of one control period run in the compiled episode (PLANNER_FORMS): "vmap"
-    # (batched over the egos, what the committed folders ran) or "unrolled" (traced one by one: the same
-    # plans up to float rounding, cheaper in CPU time; docs/vessels.md)
-    planners: str = "vmap"
+    # How the ancillary trackers start a plan (hinf.STARTS): "motion" (bumpless, as the library's do) or "rest"
+    # (from zero, what the folders made before the rerun ran: their headers say so)
+    tracker_start: str = "motion"
+    # How the vessels' planners of one control period run in the compiled episode (PLANNER_FORMS): "unrolled"
+    # (traced one by one, cheaper in CPU time) or "vmap" (batched over the egos, what the folders made before the
+    # rerun ran): the same plans up to float rounding (docs/vessels.md)
+    planners: str = "unrolled"
     _setup: tuple = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
