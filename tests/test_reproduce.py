@@ -256,7 +256,8 @@ def test_report_of_a_parent_touches_nothing_below_its_children_and_redraws_nothi
     committed = Path(__file__).resolve().parents[1] / "results" / "pendulum"
     parent = tmp_path / "parent"
     for rel in ("pendulum", "deep/inner"):
-        shutil.copytree(committed, parent / rel)
+        # without its drawn.json: a folder drawn before those records, judged by modification times
+        shutil.copytree(committed, parent / rel, ignore=shutil.ignore_patterns("drawn.json", "report.*"))
         for name in ("table.md", "boxplots.png", "influence.png"):  # drawn after the results: up to date
             os.utime(parent / rel / name, ns=(2 * 10**18, 2 * 10**18))
 
