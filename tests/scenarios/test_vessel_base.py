@@ -114,13 +114,25 @@ def test_the_slow_down_ramp_follows_the_cost_variant_in_the_cost_and_in_go_to_go
     assert len(scen.ancillary("biased")) == 4
 
 
-def test_the_planners_traced_one_by_one_plan_what_the_vmapped_ones_plan():
-    options = dict(num_steps=20, horizon=20)
-    vmapped = crossing.CrossingScenario(planners="vmap", **options)
-    unrolled = crossing.CrossingScenario(**options)  # the crossing's default
-    a = vmapped.episode_fn("biased", 32)[1](3)
-    b = unrolled.episode_fn("biased", 32)[1](3)
-    np.testing.assert_allclose(np.asarray(b.states), np.asarray(a.states), rtol=1e-3, atol=1e-3)
+@pytest.mark.parametrize("make", [crossing.CrossingScenario, canal.CanalScenario])
+def test_the_planners_option_picks_the_form_plan_all_runs(make, monkeypatch):
+    # plan_all's forms plan the same up to float rounding (tests/core/test_multiagent.py); here: each scenario's
+    # episode asks plan_all for the form its option names, while its episode is traced
+    from biased_mppi.paper.scenarios import ia_mppi
+
+    asked = []
+
+    def spy(*args, unroll=False, **kwargs):
+        asked.append(unroll)
+        raise RuntimeError("traced far enough")
+
+    monkeypatch.setattr(ia_mppi, "plan_all", spy)
+    for form, unroll in (("vmap", False), ("unrolled", True)):
+        with pytest.raises(RuntimeError, match="far enough"):
+            make(planners=form, num_steps=4, chunk=2, horizon=20).episode_fn("ia-mppi", 16)[1](0)
+        assert asked.pop() is unroll
+    unrolled = crossing.CrossingScenario(planners="unrolled")
+    vmapped = crossing.CrossingScenario(planners="vmap")
     assert unrolled.describe("ia-mppi", 32)["planners"] == "unrolled"
     assert "planners" not in vmapped.describe("ia-mppi", 32)
     with pytest.raises(ValueError, match="unrolled"):
