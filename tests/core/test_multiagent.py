@@ -466,20 +466,40 @@ def test_vessel_two_stage_planner_closed_loop_step():
     survivors = np.asarray(infos.survivors)  # [ego, vessel]
     assert survivors[:, 0].max() < 64 and survivors.min() > 0
     np.testing.assert_array_equal(survivors[:, 1], 64)
-    # The planners one after the other (lax.map) or traced one by one (unroll) plan what the vmapped
-    # ones plan, up to float rounding.
-    fresh = jax.vmap(lambda a: ctrl.init(jax.random.fold_in(jax.random.key(0), a)))(jnp.arange(num))
-    for form in ({"batch_size": 1}, {"unroll": True}):
-        u_b, cs_b, infos_b, _ = jax.jit(lambda cs, form=form: ia_mppi.plan_all(ctrl, cs, x, goals, **form))(fresh)
-        np.testing.assert_allclose(np.asarray(u_b), np.asarray(u), rtol=1e-4, atol=1e-4)
-        np.testing.assert_array_equal(np.asarray(infos_b.survivors), survivors)
-        assert jax.tree.structure(cs_b) == jax.tree.structure(cstates)
     with pytest.raises(ValueError, match="batch_size"):
         ia_mppi.plan_all(ctrl, cstates, x, goals, batch_size=0)
     with pytest.raises(TypeError, match="agent_ancillaries"):
         ia_mppi.make_controller(num, 64, vessels.vessel_ancillaries(num), horizon=20, sampling="two-stage")
     with pytest.raises(ValueError, match="sampling"):
         ia_mppi.make_controller(num, 64, horizon=20, sampling="staged")
+
+
+def test_the_planners_one_after_the_other_or_traced_one_by_one_plan_what_the_vmapped_ones_plan():
+    # plan_all's three forms, on a two-stage planner with land samples discarded and a stateful (tracker)
+    # proposal, so that every planner's policy states go through each form; up to float rounding
+    from biased_mppi.ancillary import vessels
+    from biased_mppi.paper.scenarios import ia_mppi
+
+    num = 2
+    ctrl = ia_mppi.make_controller(num, 32, (vessels.agent_go_to_goal(),), horizon=20,
+                                   obstacle=lambda q: (q[1] > 5.05).astype(q.dtype), sampling="two-stage")
+    x = np.zeros((num, 6), np.float32)
+    x[0, :2], x[1, :2], x[1, 2] = (-5.0, 5.0), (0.0, -5.0), np.pi / 2
+    x[:, 3] = 1.0
+    x = jnp.asarray(x.reshape(-1))
+    goals = jnp.asarray([[5.0, 5.0], [0.0, 5.0]])
+
+    def fresh():
+        return jax.vmap(lambda a: ctrl.init(jax.random.fold_in(jax.random.key(0), a)))(jnp.arange(num))
+
+    u, cstates, infos, _ = jax.jit(lambda cs: ia_mppi.plan_all(ctrl, cs, x, goals))(fresh())
+    assert np.asarray(infos.survivors)[:, 0].max() < 32  # vessel 0 by the land: some samples discarded
+    for form in ({"batch_size": 1}, {"unroll": True}):
+        u_b, cs_b, infos_b, _ = jax.jit(lambda cs, form=form: ia_mppi.plan_all(ctrl, cs, x, goals, **form))(fresh())
+        np.testing.assert_allclose(np.asarray(u_b), np.asarray(u), rtol=1e-4, atol=1e-4)
+        np.testing.assert_array_equal(np.asarray(infos_b.survivors), np.asarray(infos.survivors))
+        assert jax.tree.structure(cs_b) == jax.tree.structure(cstates)
+        np.testing.assert_allclose(np.asarray(cs_b.plan), np.asarray(cstates.plan), rtol=1e-4, atol=1e-4)
 
 
 def test_float64_matches_float32():
