@@ -56,7 +56,7 @@ def forbid_simulation(monkeypatch):
 
 
 GOLDEN = Path(__file__).parent / "data" / "golden_tiny_rows.json"
-VOLATILE = ("wall_s", "peak_rss_mb", "version")
+VOLATILE = ("wall_s", "peak_rss_mb", "version", "machine")
 
 
 def same_value(a, b, path=""):

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from biased_mppi.experiments import ResultsError, ResultsStore, grid, run_campaign
+from biased_mppi.experiments.worker import machine
 from biased_mppi.paper.reports.stats import markdown_table, mann_whitney_less
 
 HERE = Path(__file__).resolve().parent
@@ -51,7 +52,8 @@ def test_campaign_writes_rows_and_resumes_without_redoing(tmp_path):
     keys = [(r["method"], r["K"], r["seed"]) for r in map(json.loads, lines[1:])]
     assert len(set(keys)) == len(keys)
     row = json.loads(lines[1])
-    assert {"scenario", "method", "K", "seed", "total_cost", "config", "version"} <= set(row)
+    assert {"scenario", "method", "K", "seed", "total_cost", "config", "version", "machine"} <= set(row)
+    assert row["machine"] == machine() and "jaxlib" in row["machine"]  # the CPU and jaxlib the run was made with
 
 
 def test_parallel_equals_serial(tmp_path):

@@ -6,16 +6,42 @@ executors create it, the parent only ever receives its rows.
 
 from __future__ import annotations
 
+import functools
+import importlib.metadata
 import os
+import platform
 import resource
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from biased_mppi._version import __version__
 from biased_mppi.experiments.contract import RunSpec, Scenario, make_runner
 
-__all__ = ["Worker", "single_thread_xla"]
+__all__ = ["Worker", "single_thread_xla", "machine"]
+
+
+@functools.cache
+def machine() -> str:
+    """The machine a row was made on, as every row records it: the CPU model, its architecture, whether it
+    has AVX-512 (XLA's CPU code differs with the instruction set, and so may the last float bits of a long
+    closed loop) and the jaxlib version, e.g. "AMD EPYC (x86_64, avx512), jaxlib 0.10.2"."""
+    found = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():  # Linux; elsewhere platform's word
+            key = line.split(":", 1)[0].strip()
+            if key in ("model name", "flags") and key not in found:
+                found[key] = line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    cpu, flags = found.get("model name") or platform.processor() or "unknown CPU", found.get("flags", "").split()
+    try:
+        jaxlib = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        jaxlib = "?"
+    isa = ", avx512" if "avx512f" in flags else ""
+    return f"{cpu} ({platform.machine()}{isa}), jaxlib {jaxlib}"
 
 
 def single_thread_xla() -> None:
@@ -46,6 +72,7 @@ class Worker:
             **metrics,
             "config": self.scenario.describe(spec.method, spec.K),
             "version": __version__,
+            "machine": machine(),
             "wall_s": round(time.perf_counter() - t0, 4),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         }

@@ -474,6 +474,10 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
     full = sum(len(grids[s.experiment.name]) for s in sections)
     in_grid = sum(run_key(r) in grids[s.experiment.name] for s in sections for r in s.rows)
     versions = sorted({str(r.get("version")) for s in sections for r in s.rows})
+    made_on: dict[str, int] = {}
+    for s in sections:
+        for r in s.rows:
+            made_on[r.get("machine") or "not recorded"] = made_on.get(r.get("machine") or "not recorded", 0) + 1
     md = ["# Biased-MPPI: reproduction of the paper's experiments", ""]
     if preset == "quick":
         md += [f"**Quick run**: {total} runs, fewer runs per cell and fewer K than the paper (the paper-size "
@@ -495,6 +499,8 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
            f"| package | biased-mppi {info['biased_mppi']} (runs made by {', '.join(versions) or '-'}) |",
            f"| jax | jax {info['jax']}, jaxlib {info['jaxlib']}, numpy {info['numpy']}, python {info['python']} |",
            f"| machine | {info['platform']}; {info['cpu_count']} CPUs ({info['cpu']}) |",
+           "| runs made on | " + "; ".join(f"{m}: {n}" for m, n in sorted(made_on.items(), key=lambda i: -i[1]))
+           + " (a seed's episode may end differently on another CPU: float rounding over a long closed loop) |",
            f"| executor | {executor} |",
            f"| report written | {datetime.datetime.now().isoformat(timespec='seconds')} |"]
     if sessions:

@@ -33,6 +33,7 @@ from biased_mppi._version import __version__
 from biased_mppi.experiments.campaign import open_results
 from biased_mppi.experiments.contract import RunSpec
 from biased_mppi.experiments.store import run_key
+from biased_mppi.experiments.worker import machine
 from biased_mppi.paper.scenarios.thrown_box import ThrownBoxScenario
 from biased_mppi.ros.launch import Peer, Process, node_command, random_domain_id, ros_environment, simulator_command
 
@@ -126,7 +127,7 @@ def _row(scenario, spec: RunSpec, episode: dict, summary: dict, wall: float) -> 
     loop["watchdog_stops"] = int(episode["watchdog_stops"])
     loop = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in loop.items()}
     return {**spec._asdict(), **metrics, **loop, "config": scenario.describe(spec.method, spec.K),
-            "version": __version__, "wall_s": round(wall, 4),
+            "version": __version__, "machine": machine(), "wall_s": round(wall, 4),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
 
 
