@@ -1,5 +1,6 @@
-"""Where and why a canal vessel never arrives (never part of the test suite): the stuck vessels of some seeds,
-and what their own planner cost says about the way out.
+"""Where and why a canal episode fails (never part of the test suite): the stuck vessels of some seeds and
+what their own planner cost says about the way out; with ``--closest``, the closest approach of two vessels
+and what the planners expected of it.
 
 Runs canal episodes (``CanalScenario.episode_fn``, the Table II rerun's settings: ``hulls`` costs, trackers
 from the motion, planners unrolled, predictor v3) of one method and K for each seed. For every vessel that
@@ -11,7 +12,13 @@ horizon (10 s) of three input sequences: the thrusts the method applied, the thr
 tracker's rollout (``ancillary.vessels.go_to_goal``, started from the motion). A tracker rollout cheaper
 than what was applied means the planner's samples missed a better sequence that was there.
 
+With ``--closest`` it prints instead, every 0.5 s over the 4 s before the closest approach of any two
+vessels: their distance, surges and yaw rates, and for each of the two planners the two sources with the
+largest share of its own vessel's weight and of the joint weight (``CanalRecord.own_shares`` / ``shares``)
+and the closest approach of the pair in its plan.
+
   python benchmarks/canal_stall.py --seeds 3,11,20,23 [--method ia-mppi] [--samples 50] [--at 90]
+  python benchmarks/canal_stall.py --closest --seeds 36 --method biased --samples 1000
 
 Results: docs/vessels.md (Table II rerun, K = 50).
 """
@@ -51,15 +58,44 @@ def horizon_cost(scenario: CanalScenario, start, goal, inputs, horizon: int) -> 
     return total, np.asarray(s)
 
 
+def closest(scenario: CanalScenario, rec, seed: int, args) -> None:
+    """The closest approach of two vessels in ``rec`` (module docstring)."""
+    m = scenario.metrics(rec)
+    states = np.asarray(rec.states).reshape(len(rec.states), 4, 6)
+    gaps = np.linalg.norm(states[:, :, None, :2] - states[:, None, :, :2], axis=-1)  # [N + 1, A, A]
+    gaps[:, np.arange(4), np.arange(4)] = np.inf
+    k, i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+    print(f"seed {seed} {args.method} K={args.samples}: collision {m['collision']}, smallest centre distance "
+          f"{m['min_distance']:.2f} m: vessels {i} and {j} at {k * roboat.DT:.1f} s")
+    own, joint = np.asarray(rec.own_shares), np.asarray(rec.shares)  # [N, ego, sources]
+    planned = np.asarray(rec.planned_states)  # [N, ego, T + 1, A * 6]
+    for t in range(max(0, k - 40), min(len(own), k + 1), 5):
+        line = (f"  t {t * roboat.DT:5.1f} s  distance {gaps[t, i, j]:5.2f} m  u {states[t, i, 3]:.2f} / "
+                f"{states[t, j, 3]:.2f}  r {states[t, i, 5]:5.2f} / {states[t, j, 5]:5.2f}")
+        for ego in (i, j):
+            plan = planned[t, ego].reshape(planned.shape[2], 4, 6)
+            expected = np.linalg.norm(plan[:, i, :2] - plan[:, j, :2], axis=1).min()
+            top = ", ".join(f"{rec.own_source_names[q]} {own[t, ego, q]:.2f}" for q in np.argsort(-own[t, ego])[:2])
+            topj = ", ".join(f"{rec.source_names[q]} {joint[t, ego, q]:.2f}" for q in np.argsort(-joint[t, ego])[:2])
+            line += f" | planner {ego}: own {top}; joint {topj}; in its plan {expected:.2f} m"
+        print(line)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="3,11,20,23")
     ap.add_argument("--method", default="ia-mppi")
     ap.add_argument("--samples", type=int, default=50)
     ap.add_argument("--at", type=float, default=90.0, help="seconds into the episode the costs start from")
+    ap.add_argument("--closest", action="store_true", help="the closest approach of two vessels instead")
     args = ap.parse_args()
 
     scenario = CanalScenario(**RERUN)
+    if args.closest:
+        _, run = scenario.episode_fn(args.method, args.samples, record_plans=True)
+        for seed in (int(s) for s in args.seeds.split(",")):
+            closest(scenario, run(seed), seed, args)
+        return
     _, run = scenario.episode_fn(args.method, args.samples)
     go_to_goal = vessels.go_to_goal(1, start=scenario.tracker_start)
 
