@@ -2,8 +2,9 @@
 
 Line 1 is a header ``{"format": "biased-mppi-results", "format_version": 1, "experiment": NAME, ...}``;
 every further line is one tidy row ``{"scenario", "method", "K", "seed", <metrics>, "config", "version",
-"machine", ...}`` (``machine``: ``worker.machine()``; rows from before it have none). A row is written with a single ``write`` of a complete line, flushed and fsynced, as soon as
-its run finishes, so a killed campaign loses at most the run in flight.
+"machine", ...}`` (``machine``: ``worker.machine()``; rows from before it have none). A row is written with
+a single ``write`` of a complete line, flushed and fsynced, as soon as its run finishes, so a killed
+campaign loses at most the run in flight.
 
 Every line is strict JSON (RFC 8259 has no NaN or Infinity). A non-finite float anywhere in a line,
 nested dicts and lists included, is written as a one-key object naming it, and read back as that float:

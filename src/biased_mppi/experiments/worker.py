@@ -19,7 +19,23 @@ from pathlib import Path
 from biased_mppi._version import __version__
 from biased_mppi.experiments.contract import RunSpec, Scenario, make_runner
 
-__all__ = ["Worker", "single_thread_xla", "machine"]
+__all__ = ["Worker", "single_thread_xla", "machine", "cpu_info"]
+
+
+@functools.cache
+def cpu_info() -> tuple[str, frozenset]:
+    """(the CPU's model name, its feature flags) from /proc/cpuinfo on Linux; elsewhere platform's word for
+    the processor (or the architecture) and no flags."""
+    found = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key = line.split(":", 1)[0].strip()
+            if key in ("model name", "flags") and key not in found:
+                found[key] = line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    model = found.get("model name") or platform.processor() or platform.machine()
+    return model, frozenset(found.get("flags", "").split())
 
 
 @functools.cache
@@ -27,15 +43,7 @@ def machine() -> str:
     """The machine a row was made on, as every row records it: the CPU model, its architecture, whether it
     has AVX-512 (XLA's CPU code differs with the instruction set, and so may the last float bits of a long
     closed loop) and the jaxlib version, e.g. "AMD EPYC (x86_64, avx512), jaxlib 0.10.2"."""
-    found = {}
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():  # Linux; elsewhere platform's word
-            key = line.split(":", 1)[0].strip()
-            if key in ("model name", "flags") and key not in found:
-                found[key] = line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    cpu, flags = found.get("model name") or platform.processor() or "unknown CPU", found.get("flags", "").split()
+    cpu, flags = cpu_info()
     try:
         jaxlib = importlib.metadata.version("jaxlib")
     except importlib.metadata.PackageNotFoundError:

@@ -23,6 +23,7 @@ than an input.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import datetime
@@ -41,6 +42,7 @@ from biased_mppi.experiments.campaign import open_results, run_campaign
 from biased_mppi.experiments.contract import RunSpec, check_grid, grid
 from biased_mppi.experiments.executors import Executor, LocalExecutor
 from biased_mppi.experiments.store import ResultsError, ResultsStore, read_header, run_key
+from biased_mppi.experiments.worker import cpu_info
 from biased_mppi.paper.registry import EXPERIMENTS, PRESETS, Experiment, Preset
 from biased_mppi.paper.reports.html import markdown_to_html
 
@@ -132,17 +134,9 @@ def machine_info() -> dict:
         except importlib.metadata.PackageNotFoundError:
             return None
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     return {"biased_mppi": __version__, "jax": version("jax"), "jaxlib": version("jaxlib"),
             "numpy": version("numpy"), "python": platform.python_version(), "platform": platform.platform(),
-            "cpu": cpu, "cpu_count": os.cpu_count()}
+            "cpu": cpu_info()[0], "cpu_count": os.cpu_count()}
 
 
 # ---------------------------------------------------------------------- running
@@ -474,10 +468,7 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
     full = sum(len(grids[s.experiment.name]) for s in sections)
     in_grid = sum(run_key(r) in grids[s.experiment.name] for s in sections for r in s.rows)
     versions = sorted({str(r.get("version")) for s in sections for r in s.rows})
-    made_on: dict[str, int] = {}
-    for s in sections:
-        for r in s.rows:
-            made_on[r.get("machine") or "not recorded"] = made_on.get(r.get("machine") or "not recorded", 0) + 1
+    made_on = collections.Counter(r.get("machine") or "not recorded" for s in sections for r in s.rows)
     md = ["# Biased-MPPI: reproduction of the paper's experiments", ""]
     if preset == "quick":
         md += [f"**Quick run**: {total} runs, fewer runs per cell and fewer K than the paper (the paper-size "
@@ -499,7 +490,7 @@ def write_report(out: Path, sections: Sequence[Section], manifest: dict | None =
            f"| package | biased-mppi {info['biased_mppi']} (runs made by {', '.join(versions) or '-'}) |",
            f"| jax | jax {info['jax']}, jaxlib {info['jaxlib']}, numpy {info['numpy']}, python {info['python']} |",
            f"| machine | {info['platform']}; {info['cpu_count']} CPUs ({info['cpu']}) |",
-           "| runs made on | " + "; ".join(f"{m}: {n}" for m, n in sorted(made_on.items(), key=lambda i: -i[1]))
+           "| runs made on | " + "; ".join(f"{m}: {n}" for m, n in made_on.most_common())
            + " (a seed's episode may end differently on another CPU: float rounding over a long closed loop) |",
            f"| executor | {executor} |",
            f"| report written | {datetime.datetime.now().isoformat(timespec='seconds')} |"]

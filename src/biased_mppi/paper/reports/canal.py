@@ -341,7 +341,8 @@ def _verdict_canal(rows) -> str:
         return sum(bool(r[metric]) for r in group[m] if k is None or r["K"] == k)
 
     more = [k for k in ks if count("biased", "success", k) > count("ia-mppi", "success", k)]
-    collisions = f"{count('biased', 'collision')} collision{'' if count('biased', 'collision') == 1 else 's'}"
+    hits = count("biased", "collision")
+    collisions = f"{hits} collision{'' if hits == 1 else 's'}"
     return (f"Ours: Biased-IA-MPPI succeeded in more runs than IA-MPPI at {len(more)} of {len(ks)} K values "
             f"({count('biased', 'success')} of {len(group['biased'])} runs against {count('ia-mppi', 'success')} of "
             f"{len(group['ia-mppi'])}), with {collisions} against "
