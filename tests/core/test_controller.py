@@ -131,7 +131,8 @@ def test_same_key_same_result_other_key_other_result():
 
 
 def test_jit_equals_no_jit():
-    ctrl = make(ancillary=(FeedbackPolicy(pd, "pd"),), temperature_rule=EtaBand(2, 5))
+    # a short horizon: without jit every op of every rollout step is dispatched on its own
+    ctrl = make(T=5, ancillary=(FeedbackPolicy(pd, "pd"),), temperature_rule=EtaBand(2, 5))
     state = ctrl.init(jax.random.key(0))
     u_jit, s_jit, i_jit = ctrl.step(state, X0, 1.0)
     with jax.disable_jit():
