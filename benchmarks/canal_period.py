@@ -1,16 +1,16 @@
 """What one control period of the canal campaign costs (never part of the test suite): the settings of the
-committed Table II against the rerun's, in CPU time per simulated step.
+first Table II against the rerun's, in CPU time per simulated step.
 
 A canal episode (``CanalScenario.episode_fn``, four vessels, every planner of a period compiled into one
 program) of ``--steps`` steps from seed ``--seed``, for each setting and method, timed ``--repeats``
 times after a first (compiling) run, the settings interleaved so that other load on the machine falls on
 all of them alike; one XLA thread, the process pinned to one core (``benchmarking.pin_to_one_core``), so
 CPU time is the core-time a campaign worker spends. Settings:
-  committed:  the scenario's defaults (our costs, trackers from rest, planners vmapped, predictor v2):
-              what ``results/canal`` ran;
+  from-rest:  the settings of the first Table II (our costs, trackers from rest, planners vmapped, predictor
+              v2): what ``results/canal-from-rest`` ran;
   rerun-vmap: the rerun's costs, trackers and predictor (``hulls``, ``motion``, ``v3``), planners vmapped;
-  rerun:      the same with the planners traced one by one (``unrolled``): what
-              ``results/canal-warm-hulls`` runs.
+  rerun:      the scenario's defaults, the same with the planners traced one by one (``unrolled``): what
+              ``results/canal`` ran.
 An episode stops early when every vessel has arrived, so the number is per step actually simulated.
 
   python benchmarks/canal_period.py [--samples 200] [--steps 200] [--repeats 3] [--methods biased,ia-mppi]
@@ -34,9 +34,9 @@ CORE = pin_to_one_core()
 from biased_mppi.paper.scenarios.canal import CHUNK, CanalScenario  # noqa: E402
 
 SETTINGS = {
-    "committed": {},
-    "rerun-vmap": {"costs": "hulls", "tracker_start": "motion", "predictor": "v3"},
-    "rerun": {"costs": "hulls", "tracker_start": "motion", "predictor": "v3", "planners": "unrolled"},
+    "from-rest": {"costs": "ours", "tracker_start": "rest", "planners": "vmap", "predictor": "v2"},
+    "rerun-vmap": {"planners": "vmap"},
+    "rerun": {},
 }
 
 
@@ -72,11 +72,11 @@ def main() -> None:
     print(f"\ncanal, K = {args.samples}, seed {args.seed}, {args.steps} steps at most, core {CORE}, median of "
           f"{args.repeats}: ms per simulated step (all four vessels' planners), CPU (wall)")
     for method in methods:
-        base = statistics.median(c for c, _ in times["committed", method]) if "committed" in names else None
+        base = statistics.median(c for c, _ in times["from-rest", method]) if "from-rest" in names else None
         for name in names:
             cpu = statistics.median(c for c, _ in times[name, method])
             wall = statistics.median(w for _, w in times[name, method])
-            ratio = f"  x{cpu / base:.2f} committed" if base else ""
+            ratio = f"  x{cpu / base:.2f} from rest" if base else ""
             print(f"  {method:>8} {name:>10}: {cpu:7.1f} ({wall:7.1f}){ratio}")
 
 

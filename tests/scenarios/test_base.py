@@ -45,11 +45,9 @@ def test_the_shared_bases_keep_every_options_name_and_default():
     vessel = {"horizon": 100, "eta_min": 5.0, "eta_max": 10.0, "temperature": 10.0, "chunk": 50, "lookahead": 20.0,
               "sampling": "knots10", "costs": "hulls", "stages": "two-stage", "tracker_start": "motion",
               "planners": "unrolled"}
-    # the canal keeps the settings of its first committed folder until Table II's rerun is complete
-    before = {"costs": "ours", "tracker_start": "rest", "planners": "vmap"}
     assert option_defaults(CrossingScenario) == {**vessel, "num_steps": 300, "coriolis": False, "name": "crossing",
                                                  "methods": ["biased", "ia-mppi"]}
-    assert option_defaults(CanalScenario) == {**vessel, **before, "num_steps": 1200, "learned": True, "predictor": "v2",
+    assert option_defaults(CanalScenario) == {**vessel, "num_steps": 1200, "learned": True, "predictor": "v3",
                                               "map_name": "herengracht_standin", "name": "canal",
                                               "methods": ["biased", "ia-mppi", "biased-no-learned"]}
     assert issubclass(CrossingScenario, VesselScenario) and issubclass(CanalScenario, VesselScenario)

@@ -100,11 +100,11 @@ def test_the_vessel_settings_follow_the_options():
     assert two["sampling"] == "two-stage" and two["coriolis"] is False and "predictor" in two
     assert two["ancillary"] == ["go_slow", "go_fast", "braking", "go_to_goal", "learned"]
     assert "predictor" not in CanalScenario().describe(ABLATION, 16)
-    # The weights are named by their digest: the committed folders' (v2) by default, v3 when asked for.
+    # The weights are named by their digest: the Table II rerun's (v3) by default, v2 when asked for.
     from biased_mppi.predictors import trajectory
 
-    assert two["predictor"] == trajectory.weights_digest("v2")
-    assert CanalScenario(predictor="v3").describe("biased", 16)["predictor"] == trajectory.weights_digest("v3")
+    assert two["predictor"] == trajectory.weights_digest("v3")
+    assert CanalScenario(predictor="v2").describe("biased", 16)["predictor"] == trajectory.weights_digest("v2")
     with pytest.raises(ValueError, match="predictor must be one of"):
         CanalScenario(predictor="v9")
 

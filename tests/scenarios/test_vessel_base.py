@@ -58,9 +58,8 @@ def _first_tracker_states(scenario, method="biased"):
 
 @pytest.mark.parametrize("make", [crossing.CrossingScenario, canal.CanalScenario])
 def test_the_trackers_start_from_the_motion_or_from_rest_as_asked(make):
-    # The crossing starts them from the motion by default (Table I's rerun), the canal from rest until Table II's
-    # rerun is complete; either start is asked for by name.
-    assert make().tracker_start == ("rest" if make is canal.CanalScenario else "motion")
+    # Both start them from the motion by default (the Tables' reruns); either start is asked for by name.
+    assert make().tracker_start == "motion"
     rest, motion = make(tracker_start="rest"), make(tracker_start="motion")
     trackers = 3 if make is canal.CanalScenario else 2  # braking, go_to_goal (and the learned one)
     started = _first_tracker_states(motion)

@@ -221,15 +221,9 @@ class CanalScenario(VesselScenario):
     num_agents: ClassVar[int] = NUM_AGENTS
     num_steps: int = NUM_STEPS
     learned: bool = True
-    # Until Table II's rerun at the paper's size is complete (results/canal-warm-hulls), the canal keeps the
-    # settings its committed folder ran with, so that ``reproduce --full`` resumes that folder; the rerun's are
-    # asked for by name (docs/vessels.md)
-    costs: str = "ours"
-    tracker_start: str = "rest"
-    planners: str = "vmap"
-    # The learned ancillary's weights: "v2" (route-conditioned, what the committed folders ran, so that they
-    # resume) or "v3" (interaction-aware, trained on goal-directed episodes: the Table II rerun's; docs/predictor.md)
-    predictor: str = "v2"
+    # The learned ancillary's weights: "v3" (interaction-aware, trained on goal-directed episodes: Table II's
+    # rerun, results/canal) or "v2" (route-conditioned, what results/canal-from-rest ran; docs/predictor.md)
+    predictor: str = "v3"
     map_name: str = "herengracht_standin"
     name: str = "canal"
     methods: tuple[str, ...] = ("biased", "ia-mppi", ABLATION)
