@@ -202,7 +202,9 @@ def test_the_canal_planners_step_estimated_goals_back_off_land():
 
 # ---------------------------------------------------------------------- a short episode
 def test_a_short_seeded_episode_runs_and_is_deterministic():
-    sc = CanalScenario(num_steps=30, chunk=15, horizon=20)
+    # planners vmapped: the form compiles faster than the default (unrolled) and plans the same up to float
+    # rounding (tests/core/test_multiagent.py; test_vessel_base checks which form each option asks for)
+    sc = CanalScenario(num_steps=30, chunk=15, horizon=20, planners="vmap")
     _, run = sc.episode_fn("biased", 16, record_plans=True)
     rec = run(3)
     assert rec.states.shape == (31, 24) and np.isfinite(rec.states).all()
