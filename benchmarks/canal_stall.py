@@ -2,15 +2,15 @@
 what their own planner cost says about the way out; with ``--closest``, the closest approach of two vessels
 and what the planners expected of it.
 
-Runs canal episodes (``CanalScenario.episode_fn``, the Table II rerun's settings: ``hulls`` costs, trackers
-from the motion, planners unrolled, predictor v3) of one method and K for each seed. For every vessel that
-never came within the arrival radius it prints, every 10 s: position, heading, body velocities (surge u,
-sway v, yaw rate r), distance to its goal and to the nearest other vessel. Then, from its state ``--at``
-seconds in, the vessel's own planner cost (``ia_mppi.vessel_cost`` with the ``hulls`` weights and the map's
-land term; the interaction terms are left out, so use it where the others are far away) summed over one
-horizon (10 s) of three input sequences: the thrusts the method applied, the thrust off, and the Go-to-Goal
-tracker's rollout (``ancillary.vessels.go_to_goal``, started from the motion). A tracker rollout cheaper
-than what was applied means the planner's samples missed a better sequence that was there.
+Runs canal episodes (``CanalScenario.episode_fn``, the scenario's defaults, which are the Table II rerun's:
+``hulls`` costs, trackers from the motion, planners unrolled, predictor v3) of one method and K for each seed.
+For every vessel that never came within the arrival radius it prints, every 10 s: position, heading, body
+velocities (surge u, sway v, yaw rate r), distance to its goal and to the nearest other vessel. Then, from its
+state ``--at`` seconds in, the vessel's own planner cost (``ia_mppi.vessel_cost`` with the ``hulls`` weights
+and the map's land term; the interaction terms are left out, so use it where the others are far away) summed
+over one horizon (10 s) of three input sequences: the thrusts the method applied, the thrust off, and the
+Go-to-Goal tracker's rollout (``ancillary.vessels.go_to_goal``, started from the motion). A tracker rollout
+cheaper than what was applied means the planner's samples missed a better sequence that was there.
 
 With ``--closest`` it prints instead, every 0.5 s over the 4 s before the closest approach of any two
 vessels: their distance, surges and yaw rates, and for each of the two planners the two sources with the
@@ -39,8 +39,6 @@ from biased_mppi.ancillary import vessels  # noqa: E402
 from biased_mppi.models import roboat  # noqa: E402
 from biased_mppi.paper.scenarios import ia_mppi  # noqa: E402
 from biased_mppi.paper.scenarios.canal import ARRIVAL_RADIUS, CanalScenario  # noqa: E402
-
-RERUN = {"costs": "hulls", "tracker_start": "motion", "planners": "unrolled", "predictor": "v3"}
 
 
 def horizon_cost(scenario: CanalScenario, start, goal, inputs, horizon: int) -> tuple[float, np.ndarray]:
@@ -90,7 +88,7 @@ def main() -> None:
     ap.add_argument("--closest", action="store_true", help="the closest approach of two vessels instead")
     args = ap.parse_args()
 
-    scenario = CanalScenario(**RERUN)
+    scenario = CanalScenario()
     if args.closest:
         _, run = scenario.episode_fn(args.method, args.samples, record_plans=True)
         for seed in (int(s) for s in args.seeds.split(",")):
