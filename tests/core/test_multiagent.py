@@ -320,9 +320,13 @@ def test_vmap_equals_a_loop():
     states = jax.vmap(ctrl.init)(keys)
     xs = jnp.asarray(X0) + jnp.array([0.0, 0.1, -0.2])[:, None]
     goals = jnp.asarray(GOALS)[None] * jnp.array([1.0, 0.5, -1.0])[:, None, None]
-    # keys, states and params batched, as plan_all batches the egos' planners
+    # Keys only, then keys, states and params (as plan_all batches the egos' planners).
+    u_k, _, i_k = jax.jit(jax.vmap(lambda s: ctrl.step(s, jnp.asarray(X0), params())))(states)
     u_v, s_v, i_v = jax.jit(jax.vmap(lambda s, x, g: ctrl.step(s, x, params(g))))(states, xs, goals)
     for i in range(3):
+        u, _, info = ctrl.step(ctrl.init(keys[i]), X0, params())
+        np.testing.assert_allclose(u_k[i], u, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(i_k.choices[i]), info.choices)
         u, s, info = ctrl.step(ctrl.init(keys[i]), np.asarray(xs[i]), params(goals[i]))
         np.testing.assert_allclose(u_v[i], u, rtol=1e-5, atol=1e-6)
         np.testing.assert_array_equal(np.asarray(i_v.choices[i]), info.choices)
